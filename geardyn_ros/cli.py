@@ -7,6 +7,8 @@ Errors go to stderr as ``geardyn: error: ...`` with exit status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
 import math
 import sys
@@ -17,6 +19,7 @@ import numpy as np
 from . import __version__
 from .core import (
     EXAMPLES,
+    Block,
     ConfigError,
     DivergenceError,
     GearSystem,
@@ -152,6 +155,8 @@ def cmd_friction(args) -> dict:
 
 
 def cmd_simulate(args) -> dict:
+    if args.from_bag:
+        return _simulate_from_bag(args)
     system = _system(args)
     law = FRICTION_CHOICES[args.friction] if args.friction else None
     if args.mu is not None and law not in (None, "constant"):
@@ -159,49 +164,179 @@ def cmd_simulate(args) -> dict:
     if args.mu is not None:
         law = "constant"
     op = _op(args, system, friction_law=law, mu=args.mu, kind=args.model)
-    fs = args.sample_rate
-    show = sys.stderr.isatty() and args.duration * system.geometry.mesh_frequency(op.speed) > 2e4
+    ramp = _ramp(args, system, op)
+    is_bag = args.out is not None and args.out.suffix.lower() == ".mcap"
+    if ramp is not None and not is_bag:
+        raise CliError("--ramp-* needs --out FILE.mcap (a ramp is recorded block by block)")
+    if not is_bag and (args.split_size or args.split_duration):
+        raise CliError("--split-size / --split-duration need --out FILE.mcap")
+    with _progress_bar(args, system, op) as progress:
+        if is_bag:
+            from .ros.offline import Schedule
+
+            run = _run_to_bag(args, system, Schedule(op, ramp=ramp), progress)
+            return _summary(system, run.tail, args.initial, out=[str(p) for p in run.paths],
+                            duration=run.duration, samples=run.samples)  # fmt: skip
+        block = simulate(system, op, duration=args.duration, sample_rate=args.sample_rate,
+                         initial=args.initial, progress=progress)  # fmt: skip
+    if args.initial != "steady":  # summarise the second half, after the start transient
+        half = block.n // 2
+        tail = Block(block.t0 + half / block.sample_rate, block.sample_rate,
+                     {k: v[half:] for k, v in block.channels.items()}, info=block.info)  # fmt: skip
+    else:
+        tail = block
+    if args.out:
+        _write(args.out, block, system, op)
+    return _summary(system, tail, args.initial, out=str(args.out) if args.out else None,
+                    duration=block.n / block.sample_rate, samples=block.n)  # fmt: skip
+
+
+def _simulate_from_bag(args) -> dict:
+    """Run again what a bag recorded: its configuration, settings and operating points."""
+    from .bag import Bag, BagError
+    from .core import parse_config
+    from .ros.offline import Schedule
+
+    if not args.out or args.out.suffix.lower() != ".mcap":
+        raise CliError("--from-bag writes a new bag: give --out FILE.mcap")
+    for flag in ("example", "config", "speed_rpm", "torque_nm", "oil_temp_c", "friction", "mu"):
+        if getattr(args, flag) is not None:
+            raise CliError(
+                f"--from-bag takes the configuration and operating points from the bag, "
+                f"not --{flag.replace('_', '-')}"
+            )
+    try:
+        info = Bag(args.from_bag).info()
+    except BagError as err:
+        raise CliError(str(err)) from None
+    run = info.geardyn()
+    if run is None:
+        raise CliError(f"{args.from_bag}: the bag has no geardyn metadata (not recorded by geardyn)")
+    system = GearSystem.from_config(parse_config(run["configuration"]))
+    st = run["settings"]
+    op = OperatingCondition(**run["operating_point"])
+    history = run.get("operating_points") or []
+    if run.get("operating_points_truncated"):
+        raise CliError(
+            f"{args.from_bag}: the recorded operating-point history was truncated; cannot re-run it"
+        )
+    state = [t for name, t in info.topics.items() if name.endswith("/state")]
+    blocks = state[0].count if state else 0
+    n = max(1, round(st["block_duration"] * st["sample_rate"]))
+    duration = blocks * n / st["sample_rate"] if blocks else st.get("duration") or args.duration
+    ramp = None
+    if st.get("ramp"):
+        from .ros.offline import Ramp
+
+        ramp = Ramp(**st["ramp"])
+    args.sample_rate, args.block_duration = st["sample_rate"], st["block_duration"]
+    args.initial, args.duration = st.get("initial", "steady"), duration
+    args.decimated_rate, args.tach_pulses_per_rev = st["decimated_rate"], st["tach_pulses_per_rev"]
+    args.tach_duty, args.frame_id = st["tach_duty"], st["frame_id"]
+    with _progress_bar(args, system, op) as progress:
+        result = _run_to_bag(args, system, Schedule(op, ramp=ramp, history=history), progress,
+                             seed=int(run.get("seed", 0)))  # fmt: skip
+    res = _summary(system, result.tail, args.initial, out=[str(p) for p in result.paths],
+                   duration=result.duration, samples=result.samples)  # fmt: skip
+    res["from_bag"] = str(args.from_bag)
+    return res
+
+
+def _ramp(args, system: GearSystem, op: OperatingCondition):
+    if args.ramp_torque_to is None and args.ramp_speed_rpm_to is None:
+        if args.ramp_start is not None or args.ramp_end is not None:
+            raise CliError("--ramp-start / --ramp-end need --ramp-torque-to or --ramp-speed-rpm-to")
+        return None
+    from .ros.offline import Ramp
+
+    start = 0.0 if args.ramp_start is None else args.ramp_start
+    end = args.duration if args.ramp_end is None else args.ramp_end
+    speed = rad_per_s_from_rpm(args.ramp_speed_rpm_to) if args.ramp_speed_rpm_to is not None else None
+    try:
+        ramp = Ramp(start=start, end=end, speed=speed, torque=args.ramp_torque_to)
+        # the final operating point must itself be valid (positive speed, torque >= 0 ...)
+        final = {"speed": speed, "torque": args.ramp_torque_to}
+        dataclasses.replace(op, **{k: v for k, v in final.items() if v is not None})
+    except ValueError as err:
+        raise CliError(f"--ramp: {err}") from None
+    return ramp
+
+
+def _run_to_bag(args, system: GearSystem, schedule, progress, seed: int = 0):
+    from .bag import BagError
+    from .ros.offline import simulate_to_bag
+    from .ros.outputs import OutputSettings
+
+    outputs = OutputSettings(
+        frame_id=args.frame_id,
+        decimated_rate=args.decimated_rate,
+        tach_pulses_per_rev=args.tach_pulses_per_rev,
+        tach_duty=args.tach_duty,
+    )
+    if not 0 < outputs.decimated_rate <= args.sample_rate:
+        raise CliError(f"--decimated-rate {outputs.decimated_rate!r}: allowed 0 < rate <= --sample-rate")
+    if not 0 < outputs.tach_duty < 1:
+        raise CliError(f"--tach-duty {outputs.tach_duty!r}: allowed 0 < duty < 1")
+    try:
+        return simulate_to_bag(
+            system,
+            schedule,
+            out=args.out,
+            duration=args.duration,
+            sample_rate=args.sample_rate,
+            block_duration=args.block_duration,
+            initial=args.initial,
+            outputs=outputs,
+            compression=args.compression,
+            split_size=round(args.split_size * 1e6) if args.split_size else None,
+            split_duration=args.split_duration,
+            seed=seed,
+            command="geardyn " + " ".join(sys.argv[1:]),
+            progress=progress,
+        )
+    except BagError as err:
+        raise CliError(str(err)) from None
+
+
+@contextlib.contextmanager
+def _progress_bar(args, system: GearSystem, op: OperatingCondition):
+    total = round(args.duration * args.sample_rate)
     bar = None
-    if show:
+    if sys.stderr.isatty() and args.duration * system.geometry.mesh_frequency(op.speed) > 2e4:
         from tqdm import tqdm
 
-        bar = tqdm(total=round(args.duration * fs), unit="sample", unit_scale=True, file=sys.stderr)
+        bar = tqdm(total=total, unit="sample", unit_scale=True, file=sys.stderr)
 
     def progress(done: int, total: int) -> None:
         if bar is not None:
+            bar.total = total
             bar.update(done - bar.n)
 
     try:
-        block = simulate(system, op, duration=args.duration, sample_rate=fs, initial=args.initial,
-                         progress=progress)  # fmt: skip
+        yield progress
     finally:
         if bar is not None:
             bar.close()
-    f_m = block.info["mesh_frequency"]
-    steady = block
-    if args.initial != "steady":  # keep the second half, after the start transient
-        from .core import Block
 
-        half = block.n // 2
-        steady = Block(block.t0 + half / fs, fs, {k: v[half:] for k, v in block.channels.items()})
-    summary = channel_summary(steady, f_m, SUMMARY_CHANNELS)
-    if args.out:
-        _write(args.out, block, system, op)
+
+def _summary(system: GearSystem, tail, initial: str, *, out, duration: float, samples: int) -> dict:
+    """The run's description and a summary of the channels over ``tail``."""
+    info = tail.info
     return {
         "name": system.config.name,
-        "model": op.kind,
-        "speed_rpm": rpm_from_rad_per_s(op.speed),
-        "torque_n_m": op.torque,
-        "oil_temp_c": op.oil_temp_c,
-        "friction_law": block.info["friction_law"],
-        "mu_mean": block.info["mu_mean"],
-        "mesh_frequency_hz": f_m,
-        "duration_s": block.n / fs,
-        "sample_rate_hz": fs,
-        "samples": block.n,
-        "initial": args.initial,
-        "out": str(args.out) if args.out else None,
-        "channels": summary,
+        "model": info["model"],
+        "speed_rpm": rpm_from_rad_per_s(info["speed"]),
+        "torque_n_m": info["torque"],
+        "oil_temp_c": info["oil_temp_c"],
+        "friction_law": info["friction_law"],
+        "mu_mean": info["mu_mean"],
+        "mesh_frequency_hz": info["mesh_frequency"],
+        "duration_s": duration,
+        "sample_rate_hz": tail.sample_rate,
+        "samples": samples,
+        "initial": initial,
+        "out": out,
+        "channels": channel_summary(tail, info["mesh_frequency"], SUMMARY_CHANNELS),
     }
 
 
@@ -226,7 +361,90 @@ def _write(path: Path, block, system: GearSystem, op: OperatingCondition) -> Non
         raise CliError(f"--out {path}: the file must end in .npz or .csv")
 
 
+def cmd_bag(args) -> dict:
+    from .bag import Bag, BagError, repair
+
+    if args.bag_command == "repair":
+        out = args.out or args.bag.with_name(args.bag.stem + ".repaired.mcap")
+        try:
+            scan = repair(args.bag, out, compression=args.compression)
+        except BagError as err:
+            raise CliError(str(err)) from None
+        if scan.chunks == 0 and scan.messages == 0:
+            raise CliError(f"{scan.describe()} Nothing to recover; {out} holds no messages.")
+        return {
+            "bag_command": "repair",
+            "source": str(args.bag),
+            "out": str(out),
+            "problem": scan.error if scan.damaged else None,
+            "chunks": scan.chunks,
+            "messages": scan.messages,
+            "bytes_read": scan.good_bytes,
+            "size_bytes": scan.size,
+            "skipped_chunks": scan.bad_chunks,
+        }
+    try:
+        info = Bag(args.bag, allow_damaged=args.allow_damaged).info()
+    except BagError as err:
+        raise CliError(str(err)) from None
+    res = {"bag_command": "info", **info.to_json()}
+    run = res["geardyn"]
+    if run is not None:
+        res["reproduce"] = f"geardyn simulate --from-bag {' '.join(map(str, args.bag))} --out rerun.mcap"
+    if args.config_out:
+        if run is None:
+            raise CliError("--config-out: the bag has no embedded geardyn configuration")
+        import yaml
+
+        args.config_out.write_text(yaml.safe_dump(run["configuration"], sort_keys=False))
+        res["config_out"] = str(args.config_out)
+    return res
+
+
+def _print_bag(res: dict) -> None:
+    if res["bag_command"] == "repair":
+        if res["problem"]:
+            print(f"{res['source']}: {res['problem']}")
+        print(f"wrote {res['out']}: {res['chunks']} chunks, {res['messages']} messages recovered "
+              f"({res['bytes_read']} of {res['size_bytes']} bytes read)")  # fmt: skip
+        for s in res["skipped_chunks"]:
+            print(f"  {s}")
+        return
+    print(f"files:       {', '.join(res['files'])} ({res['size_bytes'] / 1e6:.2f} MB)")
+    print(f"profile:     {res['profile'] or '(none)'}, written by {res['library']}")
+    if res["start_s"] is not None:
+        print(f"duration:    {res['duration_s']:.6f} s ({res['start_s']:.6f} to {res['end_s']:.6f} s)")
+    print(f"messages:    {res['message_count']} in {res['chunks']} chunks ({', '.join(res['compression'])})")
+    width = max((len(t["name"]) for t in res["topics"]), default=10)
+    print("topics:")
+    for t in res["topics"]:
+        q = t["qos"]
+        qos = f"{q['reliability']}/{q['durability']}/depth {q['depth']}" if q else "qos unknown"
+        print(f"  {t['name']:<{width}}  {t['type']:<36} {t['count']:>8} msgs {t['rate_hz']:>9.2f} Hz  {qos}")
+    run = res["geardyn"]
+    if run:
+        cfg, st, op = run["configuration"], run["settings"], run["operating_point"]
+        print(f"recorded by: {run['software']} ({run['source']}), {run['created']}, seed {run['seed']}")
+        print(
+            f"model:       {cfg.get('name')} - {op['kind']}, {st['sample_rate']:g} Hz, "
+            f"blocks of {st['block_duration']:g} s"
+        )
+        print(f"start:       {rpm_from_rad_per_s(op['speed']):.1f} rpm, {op['torque']:.3f} N m, "
+              f"{op['oil_temp_c']:.1f} degC, friction {op['friction_law'] or 'as configured'}")  # fmt: skip
+        changes = run.get("operating_points") or []
+        if len(changes) > 1:
+            print(f"changes:     {len(changes) - 1} operating-point changes recorded")
+        print(f"reproduce:   {res['reproduce']}")
+    for d in res["damage"]:
+        print(f"DAMAGED:     {d}")
+    if res.get("config_out"):
+        print(f"wrote the embedded configuration to {res['config_out']}")
+
+
 def _print_human(name: str, res: dict) -> None:
+    if name == "bag":
+        _print_bag(res)
+        return
     if name == "info":
         print(f"{res['name']}: contact ratio {res['contact_ratio']:.4f}, "
               f"base pitch {res['base_pitch_m'] * 1e3:.4f} mm")  # fmt: skip
@@ -253,7 +471,7 @@ def _print_human(name: str, res: dict) -> None:
             h = " ".join(f"{a:.3e}" for a in s["harmonics"])
             print(f"  {ch:<22} {s['unit']:>4} {s['mean']:>12.4e} {s['rms']:>12.4e}  {h}")
         if res["out"]:
-            print(f"  wrote {res['out']}")
+            print(f"  wrote {res['out'] if isinstance(res['out'], str) else ', '.join(res['out'])}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -284,8 +502,56 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--sample-rate", type=_positive(float), default=51200.0, help="output rate [Hz]")
     ps.add_argument("--initial", choices=["steady", "static", "rest"], default="steady",
                     help="initial state (default: the periodic steady state)")  # fmt: skip
-    ps.add_argument("--out", type=Path, help="write every channel to FILE.npz or FILE.csv")
-    for q in (pi, pf, ps):
+    ps.add_argument("--out", type=Path,
+                    help="write every channel to FILE.npz or FILE.csv, or the node's topics "
+                    "to FILE.mcap")  # fmt: skip
+    g = ps.add_argument_group("bag output (--out FILE.mcap)")
+    g.add_argument(
+        "--block-duration", type=_positive(float), default=0.01, help="block length [s] (node default)"
+    )
+    g.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd", help="chunk compression")
+    g.add_argument(
+        "--split-size", type=_positive(float), metavar="MB", help="start a new file every MB megabytes"
+    )
+    g.add_argument(
+        "--split-duration", type=_positive(float), metavar="S", help="start a new file every S seconds"
+    )
+    g.add_argument("--frame-id", default="gearbox_loa", help="frame of vector channels")
+    g.add_argument(
+        "--decimated-rate", type=_positive(float), default=1000.0, help="JointState/Wrench rate [Hz]"
+    )
+    g.add_argument("--tach-pulses-per-rev", type=_positive(int), default=1, help="tachometer pulses per rev")
+    g.add_argument("--tach-duty", type=_positive(float), default=0.1, help="TTL high fraction of a pulse")
+    g.add_argument("--ramp-torque-to", type=_finite, metavar="NM", help="ramp the torque linearly to NM")
+    g.add_argument("--ramp-speed-rpm-to", type=_positive(float), metavar="RPM", help="ramp the speed to RPM")
+    g.add_argument("--ramp-start", type=_finite, metavar="S", help="ramp start [s] (default 0)")
+    g.add_argument("--ramp-end", type=_finite, metavar="S", help="ramp end [s] (default: the end of the run)")
+    g.add_argument("--from-bag", type=Path, metavar="BAG",
+                   help="re-run a recorded bag (configuration, settings, operating points)")  # fmt: skip
+    pb = sub.add_parser("bag", help="inspect and repair MCAP bags")
+    bsub = pb.add_subparsers(dest="bag_command", required=True)
+    pbi = bsub.add_parser(
+        "info", help="topics, types, counts, rates, duration and the embedded configuration"
+    )
+    pbi.add_argument(
+        "bag", nargs="+", type=Path, help="an .mcap file, the parts of a split bag, or a directory"
+    )
+    pbi.add_argument(
+        "--config-out", type=Path, metavar="FILE", help="write the embedded configuration (YAML)"
+    )
+    pbi.add_argument(
+        "--allow-damaged", action="store_true", help="summarise the intact part of a damaged file"
+    )
+    pbr = bsub.add_parser(
+        "repair", help="rewrite the intact chunks of a cut-off or damaged file with an index"
+    )
+    pbr.add_argument("bag", type=Path)
+    pbr.add_argument("-o", "--out", type=Path, help="repaired file (default: NAME.repaired.mcap)")
+    pbr.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+    from .ros.replay import build_parser as replay_parser
+
+    replay_parser(sub)
+    for q in (pi, pf, ps, pbi, pbr):
         q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p
 
@@ -297,14 +563,22 @@ def main(argv: list[str] | None = None) -> int:
 
         return node_main(["geardyn", *argv[1:]])
     parser = build_parser()
+    ros_args: list[str] = []
+    if argv[:1] == ["replay"] and "--ros-args" in argv:
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
     args = parser.parse_args(argv)
+    if args.command == "replay":
+        from .ros.replay import run
+
+        return run(args, ros_args)
     if args.command in ("topics", "echo"):
         from .ros import tools
 
         if args.command == "topics":
             return tools.topics(args.wait)
         return tools.echo(args.topic, count=args.count, timeout=args.timeout, full=args.full)
-    handlers = {"info": cmd_info, "friction": cmd_friction, "simulate": cmd_simulate}
+    handlers = {"info": cmd_info, "friction": cmd_friction, "simulate": cmd_simulate, "bag": cmd_bag}
     try:
         res = handlers[args.command](args)
     except (ConfigError, CliError, DivergenceError, ValueError) as err:

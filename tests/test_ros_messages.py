@@ -23,7 +23,7 @@ def block(systems):
 
 def test_signal_block_is_channel_major(block):
     names = ("dte", "pinion_y")
-    msg = conv.signal_block(block.channels, names, stamp=3.25, frame_id="f", sequence=9, sample_rate=51200.0)
+    msg = conv.signal_block(block.channels, names, stamp_ns=3_250_000_000, frame_id="f", sequence=9, sample_rate=51200.0)
     s = np.asarray(msg.samples)
     assert msg.n_samples == 5120
     assert np.array_equal(s[:5120], block["dte"])
@@ -37,8 +37,8 @@ def test_fixed_layout_cdr_decodes_with_rclpy(block, frame_id):
     idx = conv.decimation_indices(block, 1000.0)
     assert idx.size == 100
     stamps = 7.5 + idx / block.sample_rate
-    joints = conv.joint_states(block, idx, stamp0=7.5, speeds=(510.5, 510.5), torques=(56.5, 56.5))
-    wr = conv.wrenches(block, idx, stamp0=7.5, frame_id=frame_id)
+    joints = conv.joint_states(block, idx, stamp0_ns=7_500_000_000, speeds=(510.5, 510.5), torques=(56.5, 56.5))
+    wr = conv.wrenches(block, idx, stamp0_ns=7_500_000_000, frame_id=frame_id)
     for k in (0, 17, 99):
         j = deserialize_message(joints[k], JointState)
         assert list(j.name) == ["pinion", "gear"]

@@ -23,6 +23,7 @@ __all__ = [
     "diagnostics",
     "gearbox_state",
     "joint_states",
+    "sample_times_ns",
     "signal_block",
     "tach_signals",
     "time_msg",
@@ -38,17 +39,23 @@ SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
 TTL_HIGH_V = 5.0
 
 
-def time_msg(t: float) -> TimeMsg:
-    """A builtin_interfaces/Time from seconds (rounded to the nanosecond)."""
-    ns = round(t * 1e9)
+def time_msg(ns: int) -> TimeMsg:
+    """A builtin_interfaces/Time from integer nanoseconds (ROS time stays exact at epoch
+    scale, where a float in seconds resolves only ~0.2 us)."""
+    ns = int(ns)
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def sample_times_ns(stamp_ns: int, offsets_s: np.ndarray) -> np.ndarray:
+    """``stamp_ns`` plus offsets in seconds, as integer nanoseconds."""
+    return int(stamp_ns) + np.round(np.asarray(offsets_s, dtype=float) * 1e9).astype(np.int64)
 
 
 def signal_block(
     channels: dict[str, np.ndarray],
     names,
     *,
-    stamp: float,
+    stamp_ns: int,
     frame_id: str,
     sequence: int,
     sample_rate: float,
@@ -56,7 +63,7 @@ def signal_block(
 ) -> SignalBlock:
     """A SignalBlock (channel-major samples) of ``names`` from a dict of equal-length arrays."""
     msg = SignalBlock()
-    msg.header.stamp = time_msg(stamp)
+    msg.header.stamp = time_msg(stamp_ns)
     msg.header.frame_id = frame_id
     msg.sequence = sequence
     msg.sample_rate = float(sample_rate)
@@ -100,11 +107,12 @@ def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dic
     return waves, edges
 
 
-def tach_pulses(shaft: str, times: np.ndarray, *, stamp: float, frame_id: str, ppr: int) -> TachPulses:
+def tach_pulses(shaft: str, times_ns: np.ndarray, *, stamp_ns: int, frame_id: str, ppr: int) -> TachPulses:
+    """Rising-edge times [ns of ROS time] of one shaft's tachometer in one block."""
     msg = TachPulses(shaft=shaft, pulses_per_revolution=ppr)
-    msg.header.stamp = time_msg(stamp)
+    msg.header.stamp = time_msg(stamp_ns)
     msg.header.frame_id = frame_id
-    msg.pulse_times = [time_msg(float(x)) for x in times]
+    msg.pulse_times = [time_msg(x) for x in times_ns]
     return msg
 
 
@@ -164,12 +172,11 @@ class _CdrTemplate:
         return [row.tobytes() for row in raw]
 
 
-def _stamps(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ns = np.round(np.asarray(times) * 1e9).astype(np.int64)
+def _stamps(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 
-def joint_states(block: Block, idx: np.ndarray, *, stamp0: float, speeds: tuple[float, float],
+def joint_states(block: Block, idx: np.ndarray, *, stamp0_ns: int, speeds: tuple[float, float],
                  torques: tuple[float, float]) -> list[bytes]:  # fmt: skip
     """Serialised sensor_msgs/JointState of the two shafts at the decimated samples (angle
     rad, speed rad/s = nominal + vibratory, effort = applied torque N m)."""
@@ -179,7 +186,7 @@ def joint_states(block: Block, idx: np.ndarray, *, stamp0: float, speeds: tuple[
     tpl.strings(["pinion", "gear"])
     for name in ("position", "velocity", "effort"):
         tpl.doubles(name, 2, sequence=True)
-    sec, nsec = _stamps(stamp0 + idx / block.sample_rate)
+    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
     n = idx.size
     return tpl.fill(n, {
         "stamp_sec": sec, "stamp_nanosec": nsec,
@@ -190,13 +197,13 @@ def joint_states(block: Block, idx: np.ndarray, *, stamp0: float, speeds: tuple[
     })  # fmt: skip
 
 
-def wrenches(block: Block, idx: np.ndarray, *, stamp0: float, frame_id: str) -> dict[str, list[bytes]]:
+def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) -> dict[str, list[bytes]]:
     """Serialised geometry_msgs/WrenchStamped of each bearing's force on its shaft (Eq. 18) [N]."""
     tpl = _CdrTemplate()
     tpl.stamp("stamp")
     tpl.string(frame_id)
     tpl.doubles("wrench", 6, sequence=False)  # force x y z, torque x y z
-    sec, nsec = _stamps(stamp0 + idx / block.sample_rate)
+    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
     out = {}
     for body in ("pinion", "gear"):
         w = np.zeros((idx.size, 6))
@@ -206,11 +213,11 @@ def wrenches(block: Block, idx: np.ndarray, *, stamp0: float, frame_id: str) -> 
 
 
 def gearbox_state(
-    block: Block, *, stamp: float, frame_id: str, sequence: int, ratio: float, rtf: float
+    block: Block, *, stamp_ns: int, frame_id: str, sequence: int, ratio: float, rtf: float
 ) -> GearboxState:
     info = block.info
     msg = GearboxState()
-    msg.header.stamp = time_msg(stamp)
+    msg.header.stamp = time_msg(stamp_ns)
     msg.header.frame_id = frame_id
     msg.sequence = sequence
     msg.pinion_speed = info["speed"]
@@ -232,7 +239,7 @@ def gearbox_state(
 
 def diagnostics(
     *,
-    stamp: float,
+    stamp_ns: int,
     name: str,
     rtf: float,
     compute_rtf: float,
@@ -262,5 +269,5 @@ def diagnostics(
     }
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     arr = DiagnosticArray(status=[status])
-    arr.header.stamp = time_msg(stamp)
+    arr.header.stamp = time_msg(stamp_ns)
     return arr

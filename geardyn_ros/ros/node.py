@@ -16,6 +16,7 @@ executor (parameters, commands, services) runs in the main thread.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import signal
@@ -27,18 +28,17 @@ from collections import deque
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geardyn_msgs.msg import GearboxState, SignalBlock, TachPulses
-from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from .. import __version__
+from ..bag import BagWriter, QosSpec
 from ..core import (
     EXAMPLES,
     ConfigError,
@@ -50,9 +50,16 @@ from ..core import (
     load_example,
 )
 from . import messages as conv
+from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, BlockOutputs, OutputSettings, message_class
+from .recording import RunRecorder, run_metadata
 
 __all__ = ["GearboxNode", "main"]
 
+_RECORDED_SETTINGS = (
+    "config_file", "example", "model", "sample_rate", "block_duration", "frame_id", "decimated_rate",
+    "tach_pulses_per_rev", "tach_duty", "time_mode", "rate_factor", "max_duration", "seed",
+    "speed_ramp", "torque_ramp", "qos_depth", "qos_reliability",
+)  # fmt: skip
 _RUNTIME = ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "friction_law")
 _STARTUP = {
     "config_file": ("", "gearbox YAML file (empty: use `example`)"),
@@ -73,6 +80,10 @@ _STARTUP = {
     "wait_for_subscribers": (0, "start once the node's topics have this many subscriptions in total"),
     "speed_ramp": (0.0, "max rate of change of the speed set-point [rad/s^2] (0: step)"),
     "torque_ramp": (0.0, "max rate of change of the torque set-point [N m/s] (0: step)"),
+    "record": ("", "record every published topic to this .mcap file (empty: no recording)"),
+    "record_compression": ("zstd", "chunk compression of the recording: zstd, lz4 or none"),
+    "record_split_size": (0.0, "start a new bag file every this many MB (0: never)"),
+    "record_split_duration": (0.0, "start a new bag file every this many s (0: never)"),
 }
 
 
@@ -105,38 +116,45 @@ class GearboxNode(Node):
         Stepper(self.system, self._op, sample_rate=p["sample_rate"]).advance(self.block_samples)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        reliability = "best_effort" if p["qos_reliability"] == "best_effort" else "reliable"
         qos = QoSProfile(
             depth=p["qos_depth"],
             reliability=ReliabilityPolicy.BEST_EFFORT
-            if p["qos_reliability"] == "best_effort"
+            if reliability == "best_effort"
             else ReliabilityPolicy.RELIABLE,
         )
-        self.pub_blocks = {
-            g: self.create_publisher(SignalBlock, g, qos) for g in (*conv.SIGNAL_GROUPS, "tach")
+        self.pubs = {
+            rel: self.create_publisher(message_class(t), rel, qos) for rel, t in BLOCK_TOPICS.items()
         }
-        self.pub_pulses = {
-            s: self.create_publisher(TachPulses, f"tach/{s}_pulses", qos) for s in ("pinion", "gear")
-        }
-        self.pub_joint = self.create_publisher(JointState, "joint_states", qos)
-        self.pub_wrench = {
-            b: self.create_publisher(WrenchStamped, f"{b}_bearing/wrench", qos) for b in ("pinion", "gear")
-        }
-        self.pub_state = self.create_publisher(GearboxState, "state", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10) if p["time_mode"] == "sim" else None
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC[0], 10)
+        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC[0], 10) if p["time_mode"] == "sim" else None
+        self.outputs = BlockOutputs(
+            self.system,
+            OutputSettings(
+                frame_id=p["frame_id"],
+                decimated_rate=p["decimated_rate"],
+                tach_pulses_per_rev=p["tach_pulses_per_rev"],
+                tach_duty=p["tach_duty"],
+            ),
+        )
+        self.recorder = (
+            self._make_recorder(QosSpec(reliability=reliability, depth=p["qos_depth"]))
+            if p["record"]
+            else None
+        )
         self.create_subscription(Float64, "cmd/speed", lambda m: self._command("pinion_speed", m.data), 10)
         self.create_subscription(Float64, "cmd/torque", lambda m: self._command("pinion_torque", m.data), 10)
         self.create_service(Trigger, "reset", self._on_reset)
         self.create_service(Trigger, "get_config", self._on_get_config)
 
         self.sequence = 0
+        self._t0_ns = 0
         self.misses = 0
         self.latency_ms: deque[float] = deque(maxlen=2000)
         self.rtf = 0.0
         self.compute_rtf = 0.0
         self.healthy = True
         self.health_message = "running"
-        self._tach_count: dict[str, int] = {}
         self._reset_requested = False
         self._stop = threading.Event()
         self.finished = threading.Event()
@@ -164,6 +182,14 @@ class GearboxNode(Node):
             ("wait_for_subscribers", 0 <= p["wait_for_subscribers"] <= 1000, "0 to 1000"),
             ("speed_ramp", p["speed_ramp"] >= 0.0, ">= 0"),
             ("torque_ramp", p["torque_ramp"] >= 0.0, ">= 0"),
+            ("record", not p["record"] or p["record"].endswith(".mcap"), "empty, or a path ending in .mcap"),
+            ("record_compression", p["record_compression"] in ("zstd", "lz4", "none"), "zstd, lz4 or none"),
+            (
+                "record_split_size",
+                p["record_split_size"] == 0 or p["record_split_size"] >= 0.1,
+                "0, or >= 0.1 MB",
+            ),
+            ("record_split_duration", p["record_split_duration"] >= 0.0, ">= 0"),
             ("example", p["config_file"] or p["example"] in EXAMPLES, ", ".join(EXAMPLES)),
         ]
         for name, ok, allowed in checks:
@@ -228,14 +254,42 @@ class GearboxNode(Node):
         )
         return response
 
+    def _make_recorder(self, qos: QosSpec) -> RunRecorder:
+        p = self.p
+        settings = {k: v for k, v in p.items() if k in _RECORDED_SETTINGS}
+        writer = BagWriter(
+            p["record"],
+            compression=p["record_compression"],
+            split_size=round(p["record_split_size"] * 1e6) if p["record_split_size"] else None,
+            split_duration=p["record_split_duration"] or None,
+            metadata=run_metadata(
+                source="node",
+                system=self.system,
+                settings=settings,
+                op=self._op,
+                seed=p["seed"],
+                command="geardyn node --ros-args "
+                + " ".join(f"-p {k}:={v!r}" for k, v in p.items() if v != ""),
+            ),
+        )
+        extra = {DIAGNOSTICS_TOPIC[0]: (DIAGNOSTICS_TOPIC[1], QosSpec())}
+        if p["time_mode"] == "sim":
+            extra[CLOCK_TOPIC[0]] = (CLOCK_TOPIC[1], QosSpec())
+        return RunRecorder(writer, namespace=self.get_namespace(), qos=qos, extra_topics=extra, threaded=True)
+
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:
         self._worker.start()
 
     def stop(self) -> None:
+        """Stop stepping; finish the recording (summary and index written)."""
         self._stop.set()
         if self._worker.is_alive():
             self._worker.join(timeout=5.0)
+        if self.recorder is not None:
+            self.recorder.close()
+            self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
+            self.recorder = None
 
     def _next_op(self, dt: float) -> OperatingCondition:
         """The operating point for the next block: the target, rate-limited if ramps are set."""
@@ -259,7 +313,7 @@ class GearboxNode(Node):
         except DivergenceError as err:
             self.healthy, self.health_message = False, str(err)
             self.get_logger().error(f"model diverged, publishing stopped: {err}")
-            self._publish_diagnostics(self.stepper.time)
+            self._publish_diagnostics(self._stamp_ns(self.sequence))
         except Exception as err:  # never die silently: report, and exit non-zero
             self.healthy, self.health_message = False, f"internal error: {err!r}"
             self.get_logger().error(f"stepping failed, publishing stopped: {err!r}")
@@ -276,7 +330,7 @@ class GearboxNode(Node):
         pace = p["rate_factor"] if sim and p["rate_factor"] > 0 else 1.0  # simulated s per wall s
         while not self._stop.is_set() and self._matched_subscriptions() < p["wait_for_subscribers"]:
             time.sleep(0.01)
-        t0_ros = 0.0 if sim else self.get_clock().now().nanoseconds * 1e-9
+        self._t0_ns = 0 if sim else self.get_clock().now().nanoseconds
         wall0 = time.monotonic()
         next_diag = 0.0
         while not self._stop.is_set():
@@ -291,20 +345,27 @@ class GearboxNode(Node):
             if op != self._op:
                 self.stepper.set_operating_point(op)
                 self._op = op
+            if self.recorder is not None:
+                self.recorder.operating_point(k, t_sim, op)
             c0 = time.perf_counter()
             block = self.stepper.advance(n)
-            stamp = t0_ros + t_sim
-            outgoing = self._messages(block, stamp)  # built before the deadline, sent at it
+            stamp_ns, end_ns = self._stamp_ns(k), self._stamp_ns(k + 1)
+            outgoing = self.outputs.messages(block, stamp_ns=stamp_ns, sequence=k, rtf=self.rtf)
             compute = time.perf_counter() - c0
             if sim:
-                self.pub_clock.publish(Clock(clock=conv.time_msg(stamp)))
+                clock = serialize_message(Clock(clock=conv.time_msg(stamp_ns)))
+                self.pub_clock.publish(clock)
+                if self.recorder is not None:
+                    self.recorder.write([(CLOCK_TOPIC[0], stamp_ns, clock)])
             # the block's data is complete, and so published, at the end of its span
             due = wall0 + (t_sim + t_block) / pace if paced else None
             if due is not None:
                 self._sleep_until(due)
-            for pub, msg in outgoing:
-                pub.publish(msg)
+            for rel, data in outgoing:
+                self.pubs[rel].publish(data)
             done = time.monotonic()
+            if self.recorder is not None:  # logged at the block's publication instant
+                self.recorder.write([(rel, end_ns, data) for rel, data in outgoing])
             if due is not None:
                 late = (done - due) * 1e3
                 self.latency_ms.append(late)
@@ -314,12 +375,15 @@ class GearboxNode(Node):
             self.compute_rtf = t_block / max(compute, 1e-9)  # head-room of the computation alone
             self.sequence += 1
             if t_sim >= next_diag:
-                self._publish_diagnostics(stamp)
+                self._publish_diagnostics(end_ns)
                 next_diag = t_sim + 1.0
 
+    def _stamp_ns(self, block: int) -> int:
+        """ROS time [ns] of the first sample of block ``block``."""
+        return self._t0_ns + round(block * self.block_samples * 1e9 / self.p["sample_rate"])
+
     def _matched_subscriptions(self) -> int:
-        pubs = [*self.pub_blocks.values(), *self.pub_pulses.values(), self.pub_joint, self.pub_state,
-                *self.pub_wrench.values(), *([self.pub_clock] if self.pub_clock else [])]  # fmt: skip
+        pubs = [*self.pubs.values(), *([self.pub_clock] if self.pub_clock else [])]
         return sum(pub.get_subscription_count() for pub in pubs)
 
     def _sleep_until(self, deadline: float) -> None:
@@ -329,85 +393,58 @@ class GearboxNode(Node):
                 return
             time.sleep(min(left, 0.05))
 
-    def _messages(self, block, stamp: float) -> list:
-        """Every (publisher, message) of one block, in publication order."""
-        p, seq, fid = self.p, self.sequence, self.p["frame_id"]
-        fs = block.sample_rate
-        out = []
-        for group, names in conv.SIGNAL_GROUPS.items():
-            out.append(
-                (
-                    self.pub_blocks[group],
-                    conv.signal_block(
-                        block.channels, names, stamp=stamp, frame_id=fid, sequence=seq, sample_rate=fs
-                    ),
-                )
-            )
-        ppr = p["tach_pulses_per_rev"]
-        waves, edges = conv.tach_signals(block, ppr, p["tach_duty"], self._tach_count)
-        out.append(
-            (
-                self.pub_blocks["tach"],
-                conv.signal_block(
-                    waves,
-                    ("pinion_tach", "gear_tach"),
-                    stamp=stamp,
-                    frame_id=fid,
-                    sequence=seq,
-                    sample_rate=fs,
-                    units={"pinion_tach": "V", "gear_tach": "V"},
-                ),
-            )
-        )
-        offset = stamp - block.t0  # ROS time minus model time
-        for shaft, times in edges.items():
-            out.append(
-                (
-                    self.pub_pulses[shaft],
-                    conv.tach_pulses(shaft, times + offset, stamp=stamp, frame_id=fid, ppr=ppr),
-                )
-            )
-        idx = conv.decimation_indices(block, p["decimated_rate"])
-        info = block.info
-        ratio = self.system.geometry.gear_ratio
-        joints = conv.joint_states(
-            block,
-            idx,
-            stamp0=stamp,
-            speeds=(info["speed"], info["speed"] / ratio),
-            torques=(info["torque"], info["torque"] * ratio),
-        )
-        out += [(self.pub_joint, m) for m in joints]
-        for body, msgs in conv.wrenches(block, idx, stamp0=stamp, frame_id=fid).items():
-            out += [(self.pub_wrench[body], m) for m in msgs]
-        out.append(
-            (
-                self.pub_state,
-                conv.gearbox_state(block, stamp=stamp, frame_id=fid, sequence=seq, ratio=ratio, rtf=self.rtf),
-            )
-        )
-        return out
-
-    def _publish_diagnostics(self, stamp: float) -> None:
+    def _publish_diagnostics(self, stamp_ns: int) -> None:
         lat = np.array(self.latency_ms) if self.latency_ms else np.zeros(0)
-        self.pub_diag.publish(
-            conv.diagnostics(
-                stamp=stamp,
-                name=f"{self.get_name()}: virtual gearbox",
-                rtf=self.rtf,
-                compute_rtf=self.compute_rtf,
-                misses=self.misses,
-                latency_ms=lat,
-                healthy=self.healthy,
-                message=self.health_message,
-                realtime=self.p["time_mode"] == "realtime",
-            )
+        msg = conv.diagnostics(
+            stamp_ns=stamp_ns,
+            name=f"{self.get_name()}: virtual gearbox",
+            rtf=self.rtf,
+            compute_rtf=self.compute_rtf,
+            misses=self.misses,
+            latency_ms=lat,
+            healthy=self.healthy,
+            message=self.health_message,
+            realtime=self.p["time_mode"] == "realtime",
         )
+        data = serialize_message(msg)
+        self.pub_diag.publish(data)
+        if self.recorder is not None:
+            self.recorder.write([(DIAGNOSTICS_TOPIC[0], stamp_ns, data)])
+
+
+def _with_options(argv: list[str]) -> list[str]:
+    """Turn ``geardyn node [--record PATH ...] [--ros-args ...]`` options into parameters."""
+    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    parser = argparse.ArgumentParser(
+        prog="geardyn node",
+        description="Run the virtual gearbox node until Ctrl-C / SIGTERM. Node parameters: "
+        "--ros-args -p name:=value (see the README).",
+    )
+    parser.add_argument("--record", metavar="PATH", help="record every published topic to PATH (.mcap)")
+    parser.add_argument(
+        "--compression", choices=["zstd", "lz4", "none"], help="chunk compression (default zstd)"
+    )
+    parser.add_argument(
+        "--split-size", type=float, metavar="MB", help="start a new bag file every MB megabytes"
+    )
+    parser.add_argument(
+        "--split-duration", type=float, metavar="S", help="start a new bag file every S seconds"
+    )
+    opts = parser.parse_args(argv[1:cut])
+    params = {
+        "record": opts.record,
+        "record_compression": opts.compression,
+        "record_split_size": opts.split_size,
+        "record_split_duration": opts.split_duration,
+    }
+    extra = [x for k, v in params.items() if v is not None for x in ("-p", f"{k}:={v}")]
+    ros = argv[cut + 1 :] if cut < len(argv) else []
+    return [argv[0], *(["--ros-args", *extra, *ros] if extra or cut < len(argv) else [])]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``geardyn node [--ros-args ...]``: run the node until Ctrl-C / SIGTERM (exit 0)."""
-    args = list(sys.argv if argv is None else argv)
+    """``geardyn node [--record PATH] [--ros-args ...]``: run the node until Ctrl-C / SIGTERM (exit 0)."""
+    args = _with_options(list(sys.argv if argv is None else argv))
     # Our own handlers: stop the worker first, then tear ROS down in order (rclpy's would
     # shut the context down under a publishing thread).
     stop = threading.Event()

@@ -1,0 +1,105 @@
+"""The node's topics, and stepper blocks turned into their serialised messages.
+
+One place decides what a block publishes, so the live node, a recording made by the node
+and an offline ``geardyn simulate --out run.mcap`` carry the same messages. Messages are
+serialised once (CDR bytes): the node publishes the bytes and the recorder stores them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable
+
+from rclpy.serialization import serialize_message
+
+from ..core import GearSystem
+from ..core.block import Block
+from . import messages as conv
+
+__all__ = ["BLOCK_TOPICS", "DIAGNOSTICS_TOPIC", "BlockOutputs", "OutputSettings", "message_class"]
+
+# topic (relative to the node's namespace) -> message type, in publication order
+BLOCK_TOPICS: dict[str, str] = {
+    **{g: "geardyn_msgs/msg/SignalBlock" for g in (*conv.SIGNAL_GROUPS, "tach")},
+    "tach/pinion_pulses": "geardyn_msgs/msg/TachPulses",
+    "tach/gear_pulses": "geardyn_msgs/msg/TachPulses",
+    "joint_states": "sensor_msgs/msg/JointState",
+    "pinion_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
+    "gear_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
+    "state": "geardyn_msgs/msg/GearboxState",
+}
+DIAGNOSTICS_TOPIC = ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+CLOCK_TOPIC = ("/clock", "rosgraph_msgs/msg/Clock")
+
+
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if not installed)."""
+    parts = type_name.split("/")
+    pkg, typ = (parts[0], parts[-1]) if len(parts) in (2, 3) else (None, None)
+    if pkg is None:
+        raise ValueError(f"message type {type_name!r} is not of the form pkg/msg/Type")
+    return getattr(importlib.import_module(f"{pkg}.msg"), typ)
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSettings:
+    frame_id: str = "gearbox_loa"
+    decimated_rate: float = 1000.0  # JointState / WrenchStamped rate [Hz]
+    tach_pulses_per_rev: int = 1
+    tach_duty: float = 0.1
+
+
+class BlockOutputs:
+    """Serialised messages of every block topic for successive blocks of one run."""
+
+    def __init__(self, system: GearSystem, settings: OutputSettings) -> None:
+        self.system = system
+        self.settings = settings
+        self._tach_count: dict[str, float] = {}
+
+    def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
+        """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
+        the ROS time of the block's first sample."""
+        s, fs, fid = self.settings, block.sample_rate, self.settings.frame_id
+        ser: Callable = serialize_message
+        out: list[tuple[str, bytes]] = []
+        for group, names in conv.SIGNAL_GROUPS.items():
+            msg = conv.signal_block(
+                block.channels, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs
+            )
+            out.append((group, ser(msg)))
+        ppr = s.tach_pulses_per_rev
+        waves, edges = conv.tach_signals(block, ppr, s.tach_duty, self._tach_count)
+        tach = conv.signal_block(
+            waves,
+            ("pinion_tach", "gear_tach"),
+            stamp_ns=stamp_ns,
+            frame_id=fid,
+            sequence=sequence,
+            sample_rate=fs,
+            units={"pinion_tach": "V", "gear_tach": "V"},
+        )
+        out.append(("tach", ser(tach)))
+        for shaft, times in edges.items():
+            times_ns = conv.sample_times_ns(stamp_ns, times - block.t0)
+            pulses = conv.tach_pulses(shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=ppr)
+            out.append((f"tach/{shaft}_pulses", ser(pulses)))
+        idx = conv.decimation_indices(block, s.decimated_rate)
+        info = block.info
+        ratio = self.system.geometry.gear_ratio
+        joints = conv.joint_states(
+            block,
+            idx,
+            stamp0_ns=stamp_ns,
+            speeds=(info["speed"], info["speed"] / ratio),
+            torques=(info["torque"], info["torque"] * ratio),
+        )
+        out += [("joint_states", m) for m in joints]
+        for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():
+            out += [(f"{body}_bearing/wrench", m) for m in msgs]
+        state = conv.gearbox_state(
+            block, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, ratio=ratio, rtf=rtf
+        )
+        out.append(("state", ser(state)))
+        return out
