@@ -24,7 +24,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata, Schema
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import MAGIC_SIZE, breakup_chunk
 from mcap.writer import Writer
 
@@ -509,6 +509,21 @@ def _finished(path: Path) -> bool:
             return False
 
 
+def _profile(path: Path) -> str:
+    """The profile in a file's header record ('' if the file is too damaged to say)."""
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC) + _RECORD_HEADER)
+        if len(head) < len(MAGIC) + _RECORD_HEADER or head[: len(MAGIC)] != MAGIC:
+            return ""
+        opcode, length = struct.unpack_from("<BQ", head, len(MAGIC))
+        if opcode != Opcode.HEADER or length > 1 << 20:
+            return ""
+        try:
+            return Header.read(ReadDataStream(io.BytesIO(f.read(length)))).profile
+        except (McapError, struct.error, UnicodeDecodeError):
+            return ""
+
+
 def repair(src: str | Path, dst: str | Path, *, compression: str = "zstd") -> ScanResult:
     """Rewrite the intact chunks (and metadata) of ``src`` into a finished, indexed ``dst``."""
     src, dst = Path(src), Path(dst)
@@ -516,8 +531,7 @@ def repair(src: str | Path, dst: str | Path, *, compression: str = "zstd") -> Sc
         raise BagError(f"{dst}: the repaired file must not overwrite its source")
     if compression not in COMPRESSIONS:
         raise ValueError(f"compression = {compression!r} is not allowed; allowed: {', '.join(COMPRESSIONS)}")
-    with open(src, "rb") as fh:
-        profile = make_reader(fh).get_header().profile if fh.read(len(MAGIC)) == MAGIC else ""
+    profile = _profile(src)
     out = open(dst, "wb")  # noqa: SIM115
     writer = Writer(out, compression=COMPRESSIONS[compression])
     writer.start(profile=profile, library=f"{LIBRARY}, repaired from {src.name}")
