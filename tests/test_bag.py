@@ -58,7 +58,8 @@ def test_bag_layout_is_rosbag2s(sim_bag):
     assert {c.topic for c in summary.channels.values()} == TOPICS
     for ch in summary.channels.values():
         schema = summary.schemas[ch.schema_id]
-        assert ch.message_encoding == "cdr" and schema.encoding == "ros2msg"
+        assert ch.message_encoding == "cdr"
+        assert schema.encoding == "ros2msg"
         assert schema.name == BLOCK_TOPICS[ch.topic.removeprefix("/gearbox/")]
         assert QosSpec.from_yaml(ch.metadata["offered_qos_profiles"]) == QosSpec()
         assert ch.metadata["topic_type_hash"] == type_hash(schema.name)
@@ -70,7 +71,8 @@ def test_qos_yaml_reads_both_rosbag2_forms():
     assert QosSpec.from_yaml(q.to_yaml()) == q
     old = "- history: 1\n  depth: 5\n  reliability: 2\n  durability: 1\n  liveliness: 1\n"  # metadata v8
     assert QosSpec.from_yaml(old) == QosSpec(reliability="best_effort", durability="transient_local", depth=5)
-    assert QosSpec.from_yaml("") is None and QosSpec.from_yaml(":: not yaml [") is None
+    assert QosSpec.from_yaml("") is None
+    assert QosSpec.from_yaml(":: not yaml [") is None
 
 
 # ---- content -------------------------------------------------------------------------------------
@@ -84,7 +86,8 @@ def test_independent_readers_decode_every_message(sim_bag):
 
     info = Bag(sim_bag).info()
     counts = {t.name: t.count for t in info.topics.values()}
-    assert counts["/gearbox/probes"] == 30 and counts["/gearbox/joint_states"] == 300
+    assert counts["/gearbox/probes"] == 30
+    assert counts["/gearbox/joint_states"] == 300
     got: dict[str, int] = {}
     with AnyReader([sim_bag]) as reader:
         for conn, _, raw in reader.messages():
@@ -99,7 +102,8 @@ def test_independent_readers_decode_every_message(sim_bag):
         for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             got2[channel.topic] = got2.get(channel.topic, 0) + 1
             if channel.topic == "/gearbox/state":
-                assert msg.model == "mdof" and msg.mesh_frequency == pytest.approx(2275.0)
+                assert msg.model == "mdof"
+                assert msg.mesh_frequency == pytest.approx(2275.0)
     assert got2 == counts
 
 
@@ -163,7 +167,8 @@ def test_chunks_close_on_size_and_log_time(tmp_path):
         w.write("/x", k * 1_000_000, serialize_message(Float64(data=float(k))))
     w.close()
     info = Bag(w.paths).info()
-    assert info.chunks == 4 and info.message_count == 200
+    assert info.chunks == 4
+    assert info.message_count == 200
     assert [m.data for m in decoded(w.paths)["/x"]] == [float(k) for k in range(200)]
 
 
@@ -207,7 +212,8 @@ def test_cut_file_gives_a_clear_error_and_repair_recovers_complete_chunks(tmp_pa
         assert scan == 0
         got = decoded(fixed)
         n = sum(len(v) for v in got.values())
-        assert n == scan_file(bad).messages and n > 0
+        assert n == scan_file(bad).messages
+        assert n > 0
         # the recovered messages are exactly the first n of the original, in order
         assert [(m.topic, m.log_time_ns) for m in Bag(fixed).messages()] == order[:n]
         for topic, msgs in got.items():
@@ -230,7 +236,8 @@ def test_corrupt_chunk_is_reported_and_skipped_by_repair(tmp_path, capsys):
     fixed = tmp_path / "fixed.mcap"
     assert main(["bag", "repair", str(bad), "-o", str(fixed)]) == 0
     out = capsys.readouterr().out
-    assert "corrupt" in out and "skipped" in out
+    assert "corrupt" in out
+    assert "skipped" in out
     n_total = Bag(src).info().message_count
     n_fixed = Bag(fixed).info().message_count
     assert 0 < n_fixed < n_total
@@ -242,7 +249,8 @@ def test_bag_info_on_a_damaged_file(tmp_path, capsys, sim_bag):
     assert main(["bag", "info", str(bad)]) == 2
     assert "geardyn bag repair" in capsys.readouterr().err
     res = run_cli(capsys, "bag", "info", str(bad), "--allow-damaged")
-    assert res["damage"] and res["message_count"] == scan_file(bad).messages
+    assert res["damage"]
+    assert res["message_count"] == scan_file(bad).messages
     assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
     assert "no such file" in capsys.readouterr().err
     (tmp_path / "junk.mcap").write_bytes(b"hello world, not a bag")
@@ -258,10 +266,13 @@ def test_bag_info_json_and_the_embedded_configuration_reproduces_the_run(tmp_pat
     assert res["message_count"] == 30 * 7 + 300 * 3
     assert res["duration_s"] == pytest.approx(0.29)
     probes = next(t for t in res["topics"] if t["name"] == "/gearbox/probes")
-    assert probes["count"] == 30 and probes["rate_hz"] == pytest.approx(100.0)
+    assert probes["count"] == 30
+    assert probes["rate_hz"] == pytest.approx(100.0)
     run = res["geardyn"]
-    assert run["configuration"]["name"] == "example_ii_b" and run["source"] == "simulate"
-    assert run["settings"]["sample_rate"] == 51200.0 and run["seed"] == "0"
+    assert run["configuration"]["name"] == "example_ii_b"
+    assert run["source"] == "simulate"
+    assert run["settings"]["sample_rate"] == 51200.0
+    assert run["seed"] == "0"
     assert run["software"].startswith("geardyn_ros ")
     # the configuration written out by `bag info` runs the same model ...
     op = run["operating_point"]
