@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import shlex
 import sys
 from pathlib import Path
 
@@ -291,7 +292,7 @@ def _run_to_bag(args, system: GearSystem, schedule, progress, seed: int = 0):
             split_size=round(args.split_size * 1e6) if args.split_size else None,
             split_duration=args.split_duration,
             seed=seed,
-            command="geardyn " + " ".join(sys.argv[1:]),
+            command=shlex.join(["geardyn", *args.argv]),
             progress=progress,
         )
     except BagError as err:
@@ -568,6 +569,7 @@ def main(argv: list[str] | None = None) -> int:
         cut = argv.index("--ros-args")
         argv, ros_args = argv[:cut], argv[cut:]
     args = parser.parse_args(argv)
+    args.argv = argv
     if args.command == "replay":
         from .ros.replay import run
 

@@ -33,6 +33,9 @@ __all__ = ["ReplayOptions", "Replayer", "main", "shift_times"]
 
 _TIME = "builtin_interfaces/Time"
 _END = object()
+_PRIME = 5000  # messages read ahead before the clock starts
+_AHEAD = 20000  # at most this many messages read ahead
+_SPIN = 3e-4  # [s] of busy waiting before a message is due
 
 
 @dataclasses.dataclass
@@ -197,17 +200,23 @@ class Replayer(Node):
             self._play_once(stop)
 
     def _play_once(self, stop: threading.Event) -> None:
-        q: queue.Queue = queue.Queue(maxsize=20000)
+        q: queue.Queue = queue.Queue(maxsize=_AHEAD)
         reader_stop = threading.Event()
         reader = threading.Thread(target=self._read_ahead, args=(q, reader_stop), daemon=True)
         reader.start()
-        offset = self.get_clock().now().nanoseconds - self.start_ns if self.o.stamps == "now" else 0
         hz = self.o.clock_hz
         next_tick = self.start_ns
+        # the clock starts once the read-ahead is primed: a reader thread working flat out
+        # would compete with the publishing thread for the interpreter
+        while not stop.is_set() and reader.is_alive() and q.qsize() < _PRIME:
+            time.sleep(0.005)
+        item = q.get()
+        offset = self.get_clock().now().nanoseconds - self.start_ns if self.o.stamps == "now" else 0
         wall0 = time.monotonic_ns()
         try:
             while not stop.is_set():
-                item = q.get()
+                if item is None:
+                    item = q.get()
                 if item is _END:
                     return
                 if isinstance(item, BaseException):
@@ -227,6 +236,7 @@ class Replayer(Node):
                 self.pubs[item.topic].publish(data)
                 self.published += 1
                 self.late_ms.append(late)
+                item = None
         finally:
             reader_stop.set()
             reader.join(timeout=2.0)
@@ -238,7 +248,8 @@ class Replayer(Node):
             left = (due - time.monotonic_ns()) * 1e-9
             if left <= 0:
                 break
-            time.sleep(min(left, 0.05))
+            if left > _SPIN:  # sleep (it overshoots by ~0.1 ms), then spin the last bit
+                time.sleep(min(left - _SPIN, 0.05))
         return (time.monotonic_ns() - due) * 1e-6
 
 
