@@ -1,0 +1,88 @@
+"""Regenerate the sample bags in bags/ and bags/README.md (the exact command of each bag).
+
+    .venv/bin/python scripts/make_bags.py
+
+Each bag is written by ``geardyn simulate --out FILE.mcap``: the node's topics, offline, in
+simulated time starting at 0. The paper's operating point of Example II is 500 lb in of pinion
+torque (56.492 N m), 4875 rpm and 140 degF (60 degC) oil, the built-in default of both
+Example II configurations.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+from geardyn_ros.core.units import LBF_IN
+
+ROOT = Path(__file__).resolve().parent.parent
+BAGS = ROOT / "bags"
+
+SAMPLES = [
+    (
+        "example_ii_a_500lbin.mcap",
+        "Example II-A (long tip relief) at the paper's operating point: 500 lb in, 4875 rpm, 140 degF, "
+        "Benedict-Kelley friction; 0.5 s from the periodic steady state.",
+        ["--example", "example_ii_a", "--duration", "0.5"],
+    ),
+    (
+        "example_ii_b_500lbin.mcap",
+        "Example II-B (short tip relief, designed for 500 lb in) at the same operating point; 0.5 s.",
+        ["--example", "example_ii_b", "--duration", "0.5"],
+    ),
+    (
+        "example_ii_b_torque_ramp.mcap",
+        "Example II-B, torque ramped linearly from 100 to 900 lb in between 0.1 s and 0.9 s at 4875 rpm "
+        "(one step per 10 ms block, the transient included); 1 s.",
+        ["--example", "example_ii_b", "--duration", "1.0", "--torque-nm", f"{100 * LBF_IN:.6f}",
+         "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.1", "--ramp-end", "0.9"],  # fmt: skip
+    ),
+]
+
+
+def main() -> int:
+    BAGS.mkdir(exist_ok=True)
+    geardyn = [sys.executable, "-m", "geardyn_ros"]
+    lines = [
+        "# Sample bags",
+        "",
+        "Small recordings made by the project itself with `geardyn simulate --out FILE.mcap` (the node's",
+        "topics in simulated time from 0 s; rosbag2 MCAP layout, zstd chunks). Each embeds its model",
+        "configuration and settings: `geardyn bag info FILE` shows them, `geardyn replay FILE` plays the",
+        "bag through a ROS graph, and `geardyn simulate --from-bag FILE --out again.mcap` re-runs it.",
+        "Regenerate all of them with `.venv/bin/python scripts/make_bags.py`.",
+        "",
+    ]
+    for name, text, args in SAMPLES:
+        out = BAGS / name
+        cmd = ["simulate", *args, "--out", f"bags/{name}"]
+        subprocess.run([*geardyn, *cmd, "--json"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+        info = json.loads(
+            subprocess.run([*geardyn, "bag", "info", str(out), "--json"], check=True, capture_output=True).stdout
+        )
+        lines += [
+            f"## `{name}`",
+            "",
+            text,
+            "",
+            "```",
+            shlex.join(["geardyn", *cmd]),
+            "```",
+            "",
+            f"{info['size_bytes'] / 1e6:.2f} MB, {info['message_count']} messages over {info['duration_s']:.2f} s:",
+            "",
+            "| topic | type | messages |",
+            "|---|---|---|",
+            *[f"| `{t['name']}` | `{t['type']}` | {t['count']} |" for t in info["topics"]],
+            "",
+        ]
+        print(f"{name}: {info['size_bytes'] / 1e6:.2f} MB")
+    (BAGS / "README.md").write_text("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
