@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
 """Benchmark of the ROS 2 node at its defaults (example_ii_b, 51.2 kHz, 10 ms blocks).
 
-Runs the node as its own process, twice:
+Runs the node as its own process, three times:
 
 * real-time mode for ``--seconds`` of simulated time: its CPU use over the steady part of
   the run (fraction of one core, from /proc), and the p50 / p99 / max lateness of block
   publication that the node measures against its absolute schedule (from /diagnostics);
+* the same while recording every topic to an MCAP bag (``--record``, zstd): the overhead
+  of recording, and the bag's size and write rate;
 * simulated-time mode, as fast as it can: the achieved real-time factor, from the stamps
   and arrival times of the blocks received here.
 
@@ -20,7 +22,9 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -33,8 +37,8 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _run(node, params: list[str], on_block, timeout: float):
-    args = [sys.executable, "-m", "geardyn_ros", "node", "--ros-args"]
+def _run(node, params: list[str], on_block, timeout: float, options: tuple[str, ...] = ()):
+    args = [sys.executable, "-m", "geardyn_ros", "node", *options, "--ros-args"]
     for p in params:
         args += ["-p", p]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -68,22 +72,39 @@ def main() -> None:
     node.create_subscription(SignalBlock, "/gearbox/mesh", on_mesh, 1000)
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100)
 
-    # ---- real time --------------------------------------------------------------------------
-    cpu = {}
+    # ---- real time, without and with recording ---------------------------------------------
     total = args.seconds
 
-    def sample_cpu(proc):
-        n = len(blocks)
-        if "t1" not in cpu and n >= 100:  # 1 s in: the start-up is over
-            cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
-        if "t1" in cpu and n <= int(total * 100) - 20 and proc.poll() is None:
-            with contextlib.suppress(FileNotFoundError, ProcessLookupError):  # the steady part
-                cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+    def realtime(options: tuple[str, ...] = ()) -> dict:
+        cpu: dict[str, float] = {}
+        blocks.clear()
+        diags.clear()
 
-    _run(node, [f"max_duration:={total}"], sample_cpu, total + 30)
-    cpu_fraction = (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"])
-    values = {kv.key: kv.value for kv in diags[-1].status[0].values}
-    realtime_blocks = len(blocks)
+        def sample_cpu(proc):
+            n = len(blocks)
+            if "t1" not in cpu and n >= 100:  # 1 s in: the start-up is over
+                cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+            if "t1" in cpu and n <= int(total * 100) - 20 and proc.poll() is None:
+                with contextlib.suppress(FileNotFoundError, ProcessLookupError):  # the steady part
+                    cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+
+        _run(node, [f"max_duration:={total}"], sample_cpu, total + 30, options)
+        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+        return {
+            "cpu_fraction": (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"]),
+            "lateness_p50_ms": float(values["block_latency_p50_ms"]),
+            "lateness_p99_ms": float(values["block_latency_p99_ms"]),
+            "lateness_max_ms": float(values["block_latency_max_ms"]),
+            "deadline_misses": int(values["deadline_misses"]),
+            "blocks_received": len(blocks),
+        }
+
+    plain = realtime()
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bench.mcap"
+        recording = realtime(("--record", str(bag)))
+        recording["bag_bytes"] = bag.stat().st_size
+    recording["bag_mb_per_s"] = recording["bag_bytes"] / 1e6 / total
 
     # ---- simulated time, as fast as possible -----------------------------------------------
     blocks.clear()
@@ -95,22 +116,20 @@ def main() -> None:
 
     res = {
         "example": "example_ii_b", "sample_rate_hz": 51200.0, "block_duration_s": 0.01,
-        "simulated_s": total, "realtime_blocks_received": realtime_blocks,
-        "cpu_fraction": cpu_fraction,
-        "lateness_p50_ms": float(values["block_latency_p50_ms"]),
-        "lateness_p99_ms": float(values["block_latency_p99_ms"]),
-        "lateness_max_ms": float(values["block_latency_max_ms"]),
-        "deadline_misses": int(values["deadline_misses"]),
+        "simulated_s": total, "realtime": plain, "realtime_recording": recording,
         "sim_time_rtf": sim_rtf, "sim_blocks_received": len(blocks),
     }  # fmt: skip
     if args.json:
         print(json.dumps(res))
         return
     print(f"node at defaults, {total:g} s simulated")
-    print(f"  real time: CPU {100 * cpu_fraction:.1f} % of one core (target < 25 %), "
-          f"{realtime_blocks} blocks received, {res['deadline_misses']} deadline misses")  # fmt: skip
-    print(f"  lateness p50 / p99 / max: {res['lateness_p50_ms']:.2f} / {res['lateness_p99_ms']:.2f} / "
-          f"{res['lateness_max_ms']:.2f} ms (target p99 < 2 ms)")  # fmt: skip
+    for name, r in (("real time", plain), ("real time + --record", recording)):
+        print(f"  {name}: CPU {100 * r['cpu_fraction']:.1f} % of one core (target < 25 %), "
+              f"{r['blocks_received']} blocks received, {r['deadline_misses']} deadline misses")  # fmt: skip
+        print(f"    lateness p50 / p99 / max: {r['lateness_p50_ms']:.2f} / {r['lateness_p99_ms']:.2f} / "
+              f"{r['lateness_max_ms']:.2f} ms (target p99 < 2 ms)")  # fmt: skip
+    print(f"  recording overhead: CPU x{recording['cpu_fraction'] / plain['cpu_fraction']:.2f}, "
+          f"bag {recording['bag_mb_per_s']:.2f} MB per simulated s (zstd)")  # fmt: skip
     print(f"  simulated time, as fast as possible: real-time factor {sim_rtf:.1f} (target >= 10)")
 
 

@@ -38,7 +38,7 @@ SAMPLES = [
         "Example II-B, torque ramped linearly from 100 to 900 lb in between 0.1 s and 0.9 s at 4875 rpm "
         "(one step per 10 ms block, the transient included); 1 s.",
         ["--example", "example_ii_b", "--duration", "1.0", "--torque-nm", f"{100 * LBF_IN:.6f}",
-         "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.1", "--ramp-end", "0.9"],  # fmt: skip
+         "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.1", "--ramp-end", "0.9"],
     ),
 ]
 
@@ -60,9 +60,8 @@ def main() -> int:
         out = BAGS / name
         cmd = ["simulate", *args, "--out", f"bags/{name}"]
         subprocess.run([*geardyn, *cmd, "--json"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-        info = json.loads(
-            subprocess.run([*geardyn, "bag", "info", str(out), "--json"], check=True, capture_output=True).stdout
-        )
+        shown = subprocess.run([*geardyn, "bag", "info", str(out), "--json"], check=True, capture_output=True)
+        info = json.loads(shown.stdout)
         lines += [
             f"## `{name}`",
             "",
@@ -72,7 +71,8 @@ def main() -> int:
             shlex.join(["geardyn", *cmd]),
             "```",
             "",
-            f"{info['size_bytes'] / 1e6:.2f} MB, {info['message_count']} messages over {info['duration_s']:.2f} s:",
+            f"{info['size_bytes'] / 1e6:.2f} MB, {info['message_count']} messages, "
+            f"log times {info['start_s']:.2f} to {info['end_s']:.2f} s:",
             "",
             "| topic | type | messages |",
             "|---|---|---|",
