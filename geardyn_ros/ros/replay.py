@@ -33,8 +33,8 @@ __all__ = ["ReplayOptions", "Replayer", "main", "shift_times"]
 
 _TIME = "builtin_interfaces/Time"
 _END = object()
-_PRIME = 5000  # messages read ahead before the clock starts
-_AHEAD = 20000  # at most this many messages read ahead
+_PRIME = 20000  # messages read ahead before the clock starts (or the whole bag)
+_AHEAD = 40000  # at most this many messages read ahead
 _SPIN = 3e-4  # [s] of busy waiting before a message is due
 
 
@@ -312,6 +312,9 @@ def run(args, ros_args: list[str]) -> int:
         return 2
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # A thread holding the interpreter keeps it for up to the switch interval (5 ms by
+    # default) after the publishing thread wakes up for a due message: keep that short.
+    sys.setswitchinterval(1e-4)
     rclpy.init(args=["geardyn replay", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
