@@ -94,8 +94,8 @@ def main() -> None:
     res = {
         "seconds": args.seconds, "rate": args.rate, "messages_in_bag": info.message_count,
         "messages_received": int(sum(map(len, got.values()))),
-        "interval_error_ms": dict(zip(("p50", "p95", "p99", "max"), np.percentile(e, [50, 95, 99, 100]).tolist(),
-                                      strict=True)),
+        "interval_error_ms": dict(zip(("p50", "p95", "p99", "max"),
+                                      np.percentile(e, [50, 95, 99, 100]).tolist(), strict=True)),
         "replay_cpu_fraction": (cpu1 - cpu0) / (t1 - t0) if cpu1 is not None and t1 > t0 else None,
         "replay_summary": err.strip().splitlines()[-1] if err.strip() else "",
     }  # fmt: skip
