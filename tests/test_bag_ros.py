@@ -76,6 +76,10 @@ def test_node_recording_equals_offline_simulate(ros, tmp_path, short_bag):
     assert run["source"] == "node"
     assert run["settings"]["time_mode"] == "sim"
     assert run["operating_points"][0]["block"] == 0
+    # the node's bag re-runs offline from its own description
+    rerun = tmp_path / "rerun.mcap"
+    assert main(["simulate", "--from-bag", str(path), "--out", str(rerun), "--json"]) == 0
+    assert decoded(rerun) == decoded(path, exclude=("/clock", "/diagnostics"))
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -58,13 +58,19 @@ class TopicInfo:
     last_ns: int | None = None
     qos: QosSpec | None = None
     type_hash: str = ""
+    burst: int = 1  # messages sharing the first log time (published together, e.g. per block)
 
     @property
     def rate_hz(self) -> float:
-        """Mean message rate over the topic's own span (messages - 1 intervals)."""
+        """Mean message rate [Hz]. Messages published in bursts of ``burst`` at one log time
+        (the 1 kHz topics: ten per 10 ms block) count as ``burst`` per burst interval."""
         if self.count < 2 or self.first_ns is None or self.last_ns == self.first_ns:
             return 0.0
-        return (self.count - 1) / ((self.last_ns - self.first_ns) * 1e-9)
+        span = (self.last_ns - self.first_ns) * 1e-9
+        groups = self.count / max(self.burst, 1)
+        if groups < 2:
+            return (self.count - 1) / span
+        return self.count / (span + span / (groups - 1))
 
 
 @dataclasses.dataclass
@@ -342,7 +348,7 @@ class Bag:
 
                 self._iter_scanned(f, count)
                 channels, schemas = scan.channels, scan.schemas
-                stats = {cid: (len(ts), min(ts), max(ts)) for cid, ts in counts.items()}
+                stats = {cid: (len(ts), min(ts), max(ts), ts.count(min(ts))) for cid, ts in counts.items()}
                 for m in scan.metadata:
                     metadata[m.name] = dict(m.metadata)
                 with open(f, "rb") as fh:
@@ -375,7 +381,9 @@ class Bag:
                         qos=QosSpec.from_yaml(ch.metadata.get("offered_qos_profiles", "")),
                         type_hash=ch.metadata.get("topic_type_hash", ""),
                     )
-                n, lo, hi = stats.get(cid, (0, None, None))
+                n, lo, hi, burst = stats.get(cid, (0, None, None, 1))
+                if t.first_ns is None:
+                    t.burst = burst
                 t.count += n
                 if lo is not None:
                     t.first_ns = lo if t.first_ns is None else min(t.first_ns, lo)
@@ -468,27 +476,29 @@ class Bag:
         yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
 
 
-def _channel_span(fh, chunk_indexes, channel_id: int) -> tuple[int | None, int | None]:
-    """First and last log time of a channel, from the message indexes of its first and last
-    chunks (no decompression)."""
+def _channel_span(fh, chunk_indexes, channel_id: int) -> tuple[int | None, int | None, int]:
+    """First and last log time of a channel, and how many messages share the first, from
+    the message indexes of its first and last chunks (no decompression)."""
     idx = sorted(
         (c for c in chunk_indexes if channel_id in c.message_index_offsets),
         key=lambda c: c.message_start_time,
     )
     if not idx:
-        return None, None
+        return None, None, 1
     times = []
     for c in {id(idx[0]): idx[0], id(idx[-1]): idx[-1]}.values():
         fh.seek(c.message_index_offsets[channel_id])
         head = fh.read(_RECORD_HEADER)
         opcode, length = struct.unpack("<BQ", head)
         if opcode != Opcode.MESSAGE_INDEX:
-            return idx[0].message_start_time, idx[-1].message_end_time
+            return idx[0].message_start_time, idx[-1].message_end_time, 1
         entry = MessageIndex.read(ReadDataStream(io.BytesIO(fh.read(length))))
-        times += [t for t, _ in entry.records]
-    if not times:
-        return idx[0].message_start_time, idx[-1].message_end_time
-    return min(times), max(times)
+        times.append([t for t, _ in entry.records])
+    flat = [t for ts in times for t in ts]
+    if not flat:
+        return idx[0].message_start_time, idx[-1].message_end_time, 1
+    first = min(times[0])
+    return min(flat), max(flat), times[0].count(first)
 
 
 def _finished(path: Path) -> bool:
