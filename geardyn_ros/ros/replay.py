@@ -19,6 +19,7 @@ import threading
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -172,6 +173,16 @@ class Replayer(Node):
         self.published = 0
         self.late_ms: list[float] = []
 
+    def drain(self, timeout: float = 2.0) -> None:
+        """Wait (a bounded time) until reliable subscribers have acknowledged everything, so
+        the last messages are not lost when the process ends right after publishing them."""
+        deadline = time.monotonic() + timeout
+        for pub in self.pubs.values():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
     def matched(self) -> int:
         return sum(p.get_subscription_count() for p in self.pubs.values())
 
@@ -323,6 +334,7 @@ def run(args, ros_args: list[str]) -> int:
         t0 = time.monotonic()
         node.play(stop)
         wall = time.monotonic() - t0
+        node.drain()
         late = sorted(node.late_ms) or [0.0]
         print(
             f"geardyn replay: {node.published} messages on {len(node.pubs)} topics in {wall:.3f} s "
