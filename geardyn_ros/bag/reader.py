@@ -440,7 +440,7 @@ class Bag:
             yield from msgs
             return
         with open(f, "rb") as fh:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)
             try:
                 for schema, channel, message in reader.iter_messages(
                     topics=None if topics is None else sorted(topics),
