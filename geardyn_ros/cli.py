@@ -84,6 +84,34 @@ def _add_op(p: argparse.ArgumentParser, *, required: bool = False) -> None:
     p.add_argument("--oil-temp-c", type=_finite, help="oil temperature [degC]")
 
 
+def _add_rerun(p: argparse.ArgumentParser, default: str | None = None) -> None:
+    g = p.add_argument_group("Rerun")
+    g.add_argument("--rerun", metavar="TARGET", default=default,
+                   help="spawn | connect[:URL] | serve[:HOST:PORT] (web viewer, localhost by default) "
+                   "| FILE.rrd")  # fmt: skip
+    g.add_argument("--rerun-rate", type=_positive(float), default=1000.0, metavar="HZ",
+                   help="decimation buckets per second (default 1000)")  # fmt: skip
+    g.add_argument("--rerun-decimation", choices=["minmax", "stride", "none"], default="minmax",
+                   help="minmax: min and max of each bucket (default); stride: every N-th; none")  # fmt: skip
+
+
+def cmd_view(args) -> dict:
+    from .bag import BagError
+    from .viz.bag_view import view_bag
+
+    target = str(args.out) if args.out else args.rerun
+    if args.out and args.out.suffix != ".rrd":
+        raise CliError(f"--out {args.out}: the file must end in .rrd")
+    try:
+        res = view_bag(args.bag, target, _rerun_settings(args))
+    except BagError as err:
+        raise CliError(str(err)) from None
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    res.pop("server", None)
+    return {"view": [str(b) for b in args.bag], **res}
+
+
 def _system(args) -> GearSystem:
     cfg = load_config(args.config) if args.config else load_example(args.example or DEFAULT_EXAMPLE)
     return GearSystem.from_config(cfg)
@@ -171,15 +199,20 @@ def cmd_simulate(args) -> dict:
         raise CliError("--ramp-* needs --out FILE.mcap (a ramp is recorded block by block)")
     if not is_bag and (args.split_size or args.split_duration):
         raise CliError("--split-size / --split-duration need --out FILE.mcap")
-    with _progress_bar(args, system, op) as progress:
+    viz = _rerun_sink(args, system)
+    with _progress_bar(args, system, op) as progress, _closing(viz):
         if is_bag:
             from .ros.offline import Schedule
 
-            run = _run_to_bag(args, system, Schedule(op, ramp=ramp), progress)
-            return _summary(system, run.tail, args.initial, out=[str(p) for p in run.paths],
-                            duration=run.duration, samples=run.samples)  # fmt: skip
+            run = _run_to_bag(args, system, Schedule(op, ramp=ramp), progress, observer=viz and viz.log_block)
+            res = _summary(system, run.tail, args.initial, out=[str(p) for p in run.paths],
+                           duration=run.duration, samples=run.samples)  # fmt: skip
+            res["rerun"] = args.rerun
+            return res
         block = simulate(system, op, duration=args.duration, sample_rate=args.sample_rate,
                          initial=args.initial, progress=progress)  # fmt: skip
+        if viz is not None:
+            viz.log_block(block, 0)
     if args.initial != "steady":  # summarise the second half, after the start transient
         half = block.n // 2
         tail = Block(block.t0 + half / block.sample_rate, block.sample_rate,
@@ -188,8 +221,42 @@ def cmd_simulate(args) -> dict:
         tail = block
     if args.out:
         _write(args.out, block, system, op)
-    return _summary(system, tail, args.initial, out=str(args.out) if args.out else None,
-                    duration=block.n / block.sample_rate, samples=block.n)  # fmt: skip
+    res = _summary(system, tail, args.initial, out=str(args.out) if args.out else None,
+                   duration=block.n / block.sample_rate, samples=block.n)  # fmt: skip
+    res["rerun"] = args.rerun
+    return res
+
+
+def _rerun_settings(args):
+    from .viz.rerun_sink import RerunSettings
+
+    try:
+        return RerunSettings(rate=args.rerun_rate, decimation=args.rerun_decimation)
+    except ValueError as err:
+        raise CliError(str(err)) from None
+
+
+def _rerun_sink(args, system: GearSystem):
+    """The Rerun sink asked for with --rerun, or None."""
+    if not args.rerun:
+        return None
+    from .viz.rerun_sink import RerunSink, open_recording
+
+    settings = _rerun_settings(args)
+    try:
+        rec, _ = open_recording(args.rerun, system, recording_id=f"geardyn-{system.config.name}")
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    return RerunSink(system, rec, settings)
+
+
+@contextlib.contextmanager
+def _closing(sink):
+    try:
+        yield sink
+    finally:
+        if sink is not None:
+            sink.close()
 
 
 def _simulate_from_bag(args) -> dict:
@@ -263,7 +330,7 @@ def _ramp(args, system: GearSystem, op: OperatingCondition):
     return ramp
 
 
-def _run_to_bag(args, system: GearSystem, schedule, progress, seed: int = 0):
+def _run_to_bag(args, system: GearSystem, schedule, progress, seed: int = 0, observer=None):
     from .bag import BagError
     from .ros.offline import simulate_to_bag
     from .ros.outputs import OutputSettings
@@ -294,6 +361,7 @@ def _run_to_bag(args, system: GearSystem, schedule, progress, seed: int = 0):
             seed=seed,
             command=shlex.join(["geardyn", *args.argv]),
             progress=progress,
+            observer=observer,
         )
     except BagError as err:
         raise CliError(str(err)) from None
@@ -446,6 +514,10 @@ def _print_human(name: str, res: dict) -> None:
     if name == "bag":
         _print_bag(res)
         return
+    if name == "view":
+        print(f"{', '.join(res['view'])}: {res['blocks']} blocks ({res['samples']} samples) "
+              f"sent to {res['target']}")  # fmt: skip
+        return
     if name == "info":
         print(f"{res['name']}: contact ratio {res['contact_ratio']:.4f}, "
               f"base pitch {res['base_pitch_m'] * 1e3:.4f} mm")  # fmt: skip
@@ -473,6 +545,8 @@ def _print_human(name: str, res: dict) -> None:
             print(f"  {ch:<22} {s['unit']:>4} {s['mean']:>12.4e} {s['rms']:>12.4e}  {h}")
         if res["out"]:
             print(f"  wrote {res['out'] if isinstance(res['out'], str) else ', '.join(res['out'])}")
+        if res.get("rerun"):
+            print(f"  Rerun: {res['rerun']}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -527,8 +601,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--ramp-speed-rpm-to", type=_positive(float), metavar="RPM", help="ramp the speed to RPM")
     g.add_argument("--ramp-start", type=_finite, metavar="S", help="ramp start [s] (default 0)")
     g.add_argument("--ramp-end", type=_finite, metavar="S", help="ramp end [s] (default: the end of the run)")
+    _add_rerun(ps)
     g.add_argument("--from-bag", type=Path, metavar="BAG",
                    help="re-run a recorded bag (configuration, settings, operating points)")  # fmt: skip
+    pv = sub.add_parser("view", help="show a recorded bag in Rerun with the default layout")
+    pv.add_argument("bag", nargs="+", type=Path, help="an .mcap file, a split bag's parts, or a directory")
+    pv.add_argument("--out", type=Path, metavar="FILE.rrd", help="write an .rrd file, no viewer")
+    _add_rerun(pv, default="spawn")
     pb = sub.add_parser("bag", help="inspect and repair MCAP bags")
     bsub = pb.add_subparsers(dest="bag_command", required=True)
     pbi = bsub.add_parser(
@@ -552,7 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .ros.replay import build_parser as replay_parser
 
     replay_parser(sub)
-    for q in (pi, pf, ps, pbi, pbr):
+    for q in (pi, pf, ps, pbi, pbr, pv):
         q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p
 
@@ -580,7 +659,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "topics":
             return tools.topics(args.wait)
         return tools.echo(args.topic, count=args.count, timeout=args.timeout, full=args.full)
-    handlers = {"info": cmd_info, "friction": cmd_friction, "simulate": cmd_simulate, "bag": cmd_bag}
+    handlers = {"info": cmd_info, "friction": cmd_friction, "simulate": cmd_simulate, "bag": cmd_bag,
+                "view": cmd_view}  # fmt: skip
     try:
         res = handlers[args.command](args)
     except (ConfigError, CliError, DivergenceError, ValueError) as err:

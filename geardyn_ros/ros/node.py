@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import signal
 import sys
 import threading
@@ -53,6 +54,8 @@ from . import messages as conv
 from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, BlockOutputs, OutputSettings, message_class
 from .recording import RunRecorder, run_metadata
 
+DECIMATIONS = ("minmax", "stride", "none")  # as geardyn_ros.viz (not imported unless --rerun)
+
 __all__ = ["GearboxNode", "main"]
 
 _RECORDED_SETTINGS = (
@@ -84,6 +87,9 @@ _STARTUP = {
     "record_compression": ("zstd", "chunk compression of the recording: zstd, lz4 or none"),
     "record_split_size": (0.0, "start a new bag file every this many MB (0: never)"),
     "record_split_duration": (0.0, "start a new bag file every this many s (0: never)"),
+    "rerun": ("", "log to Rerun: spawn, connect[:URL], serve[:HOST:PORT] or FILE.rrd (empty: off)"),
+    "rerun_rate": (1000.0, "Rerun time-series decimation buckets per second [Hz]"),
+    "rerun_decimation": ("minmax", "Rerun decimation: minmax, stride or none"),
 }
 
 
@@ -142,6 +148,7 @@ class GearboxNode(Node):
             if p["record"]
             else None
         )
+        self.viz, self._viz_server = self._make_viz() if p["rerun"] else (None, None)
         self.create_subscription(Float64, "cmd/speed", lambda m: self._command("pinion_speed", m.data), 10)
         self.create_subscription(Float64, "cmd/torque", lambda m: self._command("pinion_torque", m.data), 10)
         self.create_service(Trigger, "reset", self._on_reset)
@@ -190,6 +197,9 @@ class GearboxNode(Node):
                 "0, or >= 0.1 MB",
             ),
             ("record_split_duration", p["record_split_duration"] >= 0.0, ">= 0"),
+            ("rerun_rate", p["rerun_rate"] >= 1.0, ">= 1 Hz"),
+            ("rerun_decimation", p["rerun_decimation"] in DECIMATIONS, ", ".join(DECIMATIONS)),
+            ("rerun", _rerun_target_ok(p["rerun"]), "empty, spawn, connect[:URL], serve[:HOST:PORT], .rrd"),
             ("example", p["config_file"] or p["example"] in EXAMPLES, ", ".join(EXAMPLES)),
         ]
         for name, ok, allowed in checks:
@@ -277,6 +287,15 @@ class GearboxNode(Node):
             extra[CLOCK_TOPIC[0]] = (CLOCK_TOPIC[1], QosSpec())
         return RunRecorder(writer, namespace=self.get_namespace(), qos=qos, extra_topics=extra, threaded=True)
 
+    def _make_viz(self):
+        from ..viz.rerun_sink import RerunSettings, RerunSink, ThreadedRerunSink, open_recording
+
+        p = self.p
+        settings = RerunSettings(rate=p["rerun_rate"], decimation=p["rerun_decimation"])
+        rec, server = open_recording(p["rerun"], self.system, recording_id=f"geardyn-node-{os.getpid()}")
+        kind = "duration" if p["time_mode"] == "sim" else "timestamp"
+        return ThreadedRerunSink(RerunSink(self.system, rec, settings, time_kind=kind)), server
+
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:
         self._worker.start()
@@ -290,6 +309,12 @@ class GearboxNode(Node):
             self.recorder.close()
             self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
             self.recorder = None
+        if self.viz is not None:
+            self.viz.close()
+            self.viz = None
+        if self._viz_server is not None:
+            self._viz_server.terminate()
+            self._viz_server = None
 
     def _next_op(self, dt: float) -> OperatingCondition:
         """The operating point for the next block: the target, rate-limited if ramps are set."""
@@ -366,6 +391,8 @@ class GearboxNode(Node):
             done = time.monotonic()
             if self.recorder is not None:  # logged at the block's publication instant
                 self.recorder.write([(rel, end_ns, data) for rel, data in outgoing])
+            if self.viz is not None:  # handed to the Rerun thread (dropped, never late, if it lags)
+                self.viz.log_block(block, stamp_ns)
             if due is not None:
                 late = (done - due) * 1e3
                 self.latency_ms.append(late)
@@ -412,6 +439,11 @@ class GearboxNode(Node):
             self.recorder.write([(DIAGNOSTICS_TOPIC[0], stamp_ns, data)])
 
 
+def _rerun_target_ok(target: str) -> bool:
+    return (not target or target in ("spawn", "connect", "serve") or target.endswith(".rrd")
+            or target.startswith(("connect:", "serve:", "rerun+http")))  # fmt: skip
+
+
 def _with_options(argv: list[str]) -> list[str]:
     """Turn ``geardyn node [--record PATH ...] [--ros-args ...]`` options into parameters."""
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -430,12 +462,16 @@ def _with_options(argv: list[str]) -> list[str]:
     parser.add_argument(
         "--split-duration", type=float, metavar="S", help="start a new bag file every S seconds"
     )
+    parser.add_argument(
+        "--rerun", metavar="TARGET", help="Rerun: spawn, connect[:URL], serve[:HOST:PORT] or FILE.rrd"
+    )
     opts = parser.parse_args(argv[1:cut])
     params = {
         "record": opts.record,
         "record_compression": opts.compression,
         "record_split_size": opts.split_size,
         "record_split_duration": opts.split_duration,
+        "rerun": opts.rerun,
     }
     extra = [x for k, v in params.items() if v is not None for x in ("-p", f"{k}:={v}")]
     ros = argv[cut + 1 :] if cut < len(argv) else []

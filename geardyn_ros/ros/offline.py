@@ -100,10 +100,11 @@ def simulate_to_bag(
     settings: dict | None = None,
     keep: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
+    observer: Callable[[Block, int], None] | None = None,
 ) -> OfflineRun:
     """Run ``duration`` seconds (rounded up to whole blocks) into the bag ``out``; the
     returned tail is the last ``keep`` seconds (at most half the run after a non-steady
-    start)."""
+    start). ``observer(block, stamp_ns)`` sees every block (e.g. the Rerun sink)."""
     outputs = outputs or OutputSettings()
     n = max(1, round(block_duration * sample_rate))
     t_block = n / sample_rate
@@ -154,6 +155,8 @@ def simulate_to_bag(
             end_ns = round((k + 1) * n * 1e9 / sample_rate)
             msgs = builder.messages(block, stamp_ns=stamp_ns, sequence=k, rtf=rtf)
             recorder.write([(rel, end_ns, data) for rel, data in msgs])
+            if observer is not None:
+                observer(block, stamp_ns)
             tail.append(block)
             rtf = (k + 1) * t_block / max(time.perf_counter() - wall0, 1e-9)
             if progress is not None:

@@ -1,0 +1,1 @@
+"""Views of the virtual gearbox: the gear pair drawn in its plane, and the Rerun sink."""
