@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Benchmark of the ROS 2 node at its defaults (example_ii_b, 51.2 kHz, 10 ms blocks).
 
-Runs the node as its own process, three times:
+Runs the node as its own process, four times:
 
 * real-time mode for ``--seconds`` of simulated time: its CPU use over the steady part of
   the run (fraction of one core, from /proc), and the p50 / p99 / max lateness of block
   publication that the node measures against its absolute schedule (from /diagnostics);
 * the same while recording every topic to an MCAP bag (``--record``, zstd): the overhead
   of recording, and the bag's size and write rate;
+* the same while logging to Rerun (``--rerun FILE.rrd``, default decimation): the overhead of
+  the Rerun sink (its own thread), and the .rrd size per simulated second;
 * simulated-time mode, as fast as it can: the achieved real-time factor, from the stamps
   and arrival times of the blocks received here.
 
@@ -105,6 +107,10 @@ def main() -> None:
         recording = realtime(("--record", str(bag)))
         recording["bag_bytes"] = bag.stat().st_size
     recording["bag_mb_per_s"] = recording["bag_bytes"] / 1e6 / total
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "bench.rrd"
+        rerun = realtime(("--rerun", str(rrd)))
+        rerun["rrd_mb_per_s"] = rrd.stat().st_size / 1e6 / total
 
     # ---- simulated time, as fast as possible -----------------------------------------------
     blocks.clear()
@@ -116,20 +122,23 @@ def main() -> None:
 
     res = {
         "example": "example_ii_b", "sample_rate_hz": 51200.0, "block_duration_s": 0.01,
-        "simulated_s": total, "realtime": plain, "realtime_recording": recording,
+        "simulated_s": total, "realtime": plain, "realtime_recording": recording, "realtime_rerun": rerun,
         "sim_time_rtf": sim_rtf, "sim_blocks_received": len(blocks),
     }  # fmt: skip
     if args.json:
         print(json.dumps(res))
         return
     print(f"node at defaults, {total:g} s simulated")
-    for name, r in (("real time", plain), ("real time + --record", recording)):
+    runs = (("real time", plain), ("real time + --record", recording), ("real time + --rerun", rerun))
+    for name, r in runs:
         print(f"  {name}: CPU {100 * r['cpu_fraction']:.1f} % of one core (target < 25 %), "
               f"{r['blocks_received']} blocks received, {r['deadline_misses']} deadline misses")  # fmt: skip
         print(f"    lateness p50 / p99 / max: {r['lateness_p50_ms']:.2f} / {r['lateness_p99_ms']:.2f} / "
               f"{r['lateness_max_ms']:.2f} ms (target p99 < 2 ms)")  # fmt: skip
     print(f"  recording overhead: CPU x{recording['cpu_fraction'] / plain['cpu_fraction']:.2f}, "
           f"bag {recording['bag_mb_per_s']:.2f} MB per simulated s (zstd)")  # fmt: skip
+    print(f"  Rerun overhead: CPU x{rerun['cpu_fraction'] / plain['cpu_fraction']:.2f}, "
+          f".rrd {rerun['rrd_mb_per_s']:.2f} MB per simulated s")  # fmt: skip
     print(f"  simulated time, as fast as possible: real-time factor {sim_rtf:.1f} (target >= 10)")
 
 

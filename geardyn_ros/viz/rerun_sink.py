@@ -73,7 +73,7 @@ class RerunSettings:
     flush_period: float = 0.1  # stream time between send_columns batches [s]
     spectrum_period: float = 2.0  # stream time between spectra [s]
     spectrum_window: float = 1.0  # samples per spectrum [s]
-    gear_rate: float = 20.0  # gear-view frames per second of stream time
+    gear_rate: float = 10.0  # gear-view frames per second of stream time
 
     def __post_init__(self) -> None:
         if self.decimation not in DECIMATIONS:

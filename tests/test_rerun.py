@@ -1,0 +1,196 @@
+"""Rerun views (issue 5): .rrd files read back with Rerun's own dataframe API; decimation;
+the gear drawing's geometry; `geardyn view`; the node's Rerun sink."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+
+import itertools
+
+from geardyn_ros.cli import main  # noqa: E402
+from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example  # noqa: E402
+from geardyn_ros.viz.gear_drawing import GearDrawing  # noqa: E402
+from geardyn_ros.viz.rerun_sink import GROUPS, decimate  # noqa: E402
+
+PROBES = ("pinion_x", "pinion_y", "gear_x", "gear_y")
+
+
+class _Dataset:
+    """An .rrd file opened through Rerun's catalog (a local server) and its dataframe API."""
+
+    def __init__(self, path) -> None:
+        self.server = rr.server.Server(datasets={"run": [str(path)]})
+        self.ds = rr.catalog.CatalogClient(self.server.url()).get_dataset("run")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.shutdown()
+
+    def entities(self) -> set[str]:
+        return {c.entity_path for c in self.ds.schema().component_columns()}
+
+    def scalars(self, entity: str) -> tuple[np.ndarray, np.ndarray]:
+        """(times [ns], values (rows, series)) of a Scalars entity on the ros_time timeline."""
+        tbl = self.ds.filter_contents(entity).reader(index="ros_time").to_arrow_table()
+        times = tbl.column("ros_time").cast("int64").to_numpy()
+        values = tbl.column(f"{entity}:Scalars:scalars").to_pylist()
+        keep = [i for i, v in enumerate(values) if v is not None]
+        return times[keep], np.array([values[i] for i in keep], dtype=float)
+
+
+def read_entity(path, entity: str):
+    with _Dataset(path) as d:
+        return d.scalars(entity)
+
+
+def entities(path) -> set[str]:
+    with _Dataset(path) as d:
+        return d.entities()
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The stepper's own samples of the run the CLI makes (0.3 s, Example II-B defaults)."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    d = system.config.operating_point
+    st = Stepper(system, OperatingCondition(d.pinion_speed_rad_per_s, d.pinion_torque_n_m, d.oil_temperature_c))
+    blocks = [st.advance(512) for _ in range(30)]
+    return {c: np.concatenate([b[c] for b in blocks]) for c in blocks[0].channels}
+
+
+def test_decimation_policies():
+    t = np.arange(20, dtype=np.int64) * 100
+    x = np.column_stack([np.sin(np.arange(20)), np.arange(20.0)])
+    td, vd = decimate(t, x, 5, "minmax")
+    assert td.tolist() == [0, 200, 500, 700, 1000, 1200, 1500, 1700]
+    for b in range(4):  # each bucket: its min and max, in the order they occur
+        seg = x[5 * b : 5 * b + 5, 0]
+        lo, hi = seg.argmin(), seg.argmax()
+        assert vd[2 * b : 2 * b + 2, 0].tolist() == [seg[min(lo, hi)], seg[max(lo, hi)]]
+        assert vd[2 * b : 2 * b + 2, 1].tolist() == [5 * b, 5 * b + 4]
+    ts, vs = decimate(t, x, 5, "stride")
+    assert ts.tolist() == [0, 500, 1000, 1500]
+    assert vs[:, 1].tolist() == [0, 5, 10, 15]
+    tn, vn = decimate(t, x, 5, "none")
+    assert (tn == t).all()
+    assert (vn == x).all()
+
+
+@pytest.mark.parametrize("name", ["example_i", "example_ii_a", "example_ii_b"])
+def test_gear_drawing_meshes_on_the_line_of_action(name):
+    """Teeth placed from the mesh phase: the contact point lies on both outlines (to the
+    polyline's chord error) and neither gear's outline enters the other's."""
+    d = GearDrawing(GearSystem.from_config(load_example(name)))
+    g = d.geometry
+
+    def distance(p, poly):
+        a, b = poly[:-1], poly[1:]
+        ab = b - a
+        t = np.clip(((p - a) * ab).sum(1) / (ab * ab).sum(1), 0, 1)
+        return np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1))
+
+    def inside(points, poly):
+        x, y = points[:, 0], points[:, 1]
+        res = np.zeros(len(points), bool)
+        for (x1, y1), (x2, y2) in itertools.pairwise(poly):
+            res ^= ((y1 > y) != (y2 > y)) & (x < (x2 - x1) * (y - y1) / (y2 - y1 + 1e-300) + x1)
+        return res
+
+    for s in np.linspace(g.L_XA, g.L_XD, 7):
+        pinion, gear = d.outlines(s)
+        for k in range(-2, 3):  # every pair in the path, a base pitch apart
+            if g.L_XA <= s + k * g.base_pitch <= g.L_XD:
+                p = d.point(s + k * g.base_pitch)
+                assert distance(p, pinion) < 5e-3 * g.module, (s, k)
+                assert distance(p, gear) < 5e-3 * g.module, (s, k)
+        assert not inside(gear, pinion).any()
+        assert not inside(pinion, gear).any()
+    assert np.allclose(np.linalg.norm(d.X), g.r_bp)
+    assert math.isclose(np.linalg.norm(d.path_points["P"]), math.hypot(g.r_bp, g.L_XP))
+
+
+@pytest.mark.parametrize("policy", ["minmax", "stride", "none"])
+def test_rrd_from_simulate_holds_the_decimated_samples(tmp_path, capsys, reference, policy):
+    rrd, bag = tmp_path / "run.rrd", tmp_path / "run.mcap"
+    assert main(["simulate", "--duration", "0.3", "--out", str(bag), "--rerun", str(rrd),
+                 "--rerun-decimation", policy, "--json"]) == 0  # fmt: skip
+    capsys.readouterr()
+    names = entities(rrd)
+    for g in GROUPS:
+        assert f"/signals/{g}" in names, g
+    for e in ("/gears/pinion", "/gears/gear", "/gears/contacts", "/gears/normal_forces", "/gears/friction_forces",
+              "/gears/line_of_action", "/gears/path_points", "/spectra/dte", "/spectra/pinion_y",
+              "/spectra/mesh_harmonics", "/spectra/natural_frequencies", "/state"):  # fmt: skip
+        assert e in names, e
+    t, v = read_entity(rrd, "/signals/probes")
+    n = 1 if policy == "none" else round(51200 / 1000)
+    whole = (15360 // n) * n
+    times = np.round(np.arange(15360) * 1e9 / 51200).astype(np.int64)
+    ref = np.column_stack([reference[c] for c in PROBES])
+    t_ref, v_ref = decimate(times[:whole], ref[:whole], n, policy)
+    assert t.tolist() == t_ref.tolist()  # sample counts and time range
+    np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * np.abs(ref).max())  # values
+    assert t[0] == 0
+    assert t[-1] <= 0.3e9
+
+
+def test_rrd_has_the_default_blueprint(tmp_path, capsys):
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / "run.rrd"
+    assert main(["simulate", "--duration", "0.05", "--rerun", str(rrd), "--json"]) == 0
+    capsys.readouterr()
+    assert RrdReader(rrd).blueprints()  # the layout travels with the file
+
+
+def test_view_bag_shows_the_recorded_signals(tmp_path, capsys):
+    from bagtools import decoded
+
+    bag, rrd = tmp_path / "run.mcap", tmp_path / "view.rrd"
+    assert main(["simulate", "--duration", "0.2", "--out", str(bag), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["view", str(bag), "--out", str(rrd), "--rerun-decimation", "stride", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["blocks"] == 20
+    names = entities(rrd)
+    for e in ("/signals/probes", "/signals/bearing_forces", "/signals/dte", "/signals/mesh_forces",
+              "/signals/mu_in_force", "/gears/contacts", "/spectra/dte", "/state"):  # fmt: skip
+        assert e in names, e
+    blocks = decoded(bag)["/gearbox/probes"]
+    data = np.concatenate([np.asarray(b.samples).reshape(4, b.n_samples) for b in blocks], axis=1).T
+    _t, v = read_entity(rrd, "/signals/probes")
+    np.testing.assert_array_equal(v, data[::51][: len(v)])
+    assert len(v) == 10240 // 51
+    assert main(["view", str(tmp_path / "none.mcap"), "--out", str(rrd)]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_bad_rerun_target_is_named(capsys):
+    assert main(["simulate", "--duration", "0.01", "--rerun", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert "nowhere" in err
+    assert "spawn" in err
+
+
+@pytest.mark.slow
+def test_node_logs_to_rerun(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(20 + (os.getpid() * 3 + int(time.time())) % 80))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rrd = tmp_path / "node.rrd"
+    proc = subprocess.run([sys.executable, "-m", "geardyn_ros", "node", "--rerun", str(rrd), "--ros-args",
+                           "-p", "time_mode:=sim", "-p", "max_duration:=0.3", "-p", "rerun_decimation:=stride"],
+                          capture_output=True, text=True, timeout=120, env=os.environ.copy())  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    t, _v = read_entity(rrd, "/signals/probes")
+    assert len(t) == 15360 // 51  # every block reached the viewer (none dropped)
+    assert t[0] == 0
