@@ -1,6 +1,7 @@
 """Rerun views (issue 5): .rrd files read back with Rerun's own dataframe API; decimation;
 the gear drawing's geometry; `geardyn view`; the node's Rerun sink."""
 
+import itertools
 import json
 import math
 import os
@@ -10,15 +11,12 @@ import time
 
 import numpy as np
 import pytest
+import rerun as rr
 
-rr = pytest.importorskip("rerun")
-
-import itertools
-
-from geardyn_ros.cli import main  # noqa: E402
-from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example  # noqa: E402
-from geardyn_ros.viz.gear_drawing import GearDrawing  # noqa: E402
-from geardyn_ros.viz.rerun_sink import GROUPS, decimate  # noqa: E402
+from geardyn_ros.cli import main
+from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example
+from geardyn_ros.viz.gear_drawing import GearDrawing
+from geardyn_ros.viz.rerun_sink import GROUPS, decimate
 
 PROBES = ("pinion_x", "pinion_y", "gear_x", "gear_y")
 
