@@ -192,3 +192,25 @@ def test_node_logs_to_rerun(tmp_path, monkeypatch):
     t, _v = read_entity(rrd, "/signals/probes")
     assert len(t) == 15360 // 51  # every block reached the viewer (none dropped)
     assert t[0] == 0
+
+
+def test_served_web_viewer_is_bound_to_localhost(tmp_path, capsys):
+    import socket
+    import urllib.request
+
+    import psutil  # comes with rerun-sdk
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    try:
+        assert main(["simulate", "--duration", "0.05", "--rerun", f"serve:127.0.0.1:{port}", "--json"]) == 0
+        assert f"http://127.0.0.1:{port}" in capsys.readouterr().err
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
+            assert page.status == 200
+        bound = {c.laddr.ip for c in psutil.net_connections("tcp") if c.status == "LISTEN" and c.laddr.port == port}
+        assert bound == {"127.0.0.1"}
+    finally:
+        for proc in psutil.process_iter(["cmdline"]):
+            if str(port) in (proc.info["cmdline"] or []) and "--serve-web" in (proc.info["cmdline"] or []):
+                proc.kill()
