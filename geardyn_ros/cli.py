@@ -608,6 +608,9 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("bag", nargs="+", type=Path, help="an .mcap file, a split bag's parts, or a directory")
     pv.add_argument("--out", type=Path, metavar="FILE.rrd", help="write an .rrd file, no viewer")
     _add_rerun(pv, default="spawn")
+    pval = sub.add_parser("validate", help="re-run the paper's studies: a report with figures and checks")
+    pval.add_argument("--out", type=Path, default=Path("validation"), help="report directory (./validation)")
+    pval.add_argument("--quick", action="store_true", help="a reduced set that runs in a few minutes")
     pb = sub.add_parser("bag", help="inspect and repair MCAP bags")
     bsub = pb.add_subparsers(dest="bag_command", required=True)
     pbi = bsub.add_parser(
@@ -653,6 +656,14 @@ def main(argv: list[str] | None = None) -> int:
         from .ros.replay import run
 
         return run(args, ros_args)
+    if args.command == "validate":
+        from .validate import run as validate
+
+        report = validate(args.out, quick=args.quick)
+        n = report.counts
+        print(f"geardyn validate: {n['pass']} pass, {n['differs']} differ (known), {n['fail']} fail; "
+              f"report in {args.out / 'report.md'}")  # fmt: skip
+        return 1 if report.failed else 0
     if args.command in ("topics", "echo"):
         from .ros import tools
 
