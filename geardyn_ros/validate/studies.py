@@ -61,9 +61,14 @@ class Context:
         return self._systems[name]
 
     def save(self, fig, name: str, caption: str, section: Section) -> None:
+        """The figure as a small PNG (256-colour palette) in the report directory."""
+        from PIL import Image
+
         fig.tight_layout()
-        fig.savefig(self.out / name, dpi=72 if self.quick else 90)
+        path = self.out / name
+        fig.savefig(path, dpi=72 if self.quick else 80)
         plt.close(fig)
+        Image.open(path).convert("RGB").quantize(256).save(path, optimize=True)
         section.figures.append((name, caption))
 
 
@@ -472,9 +477,10 @@ def pair_loads(ctx: Context) -> Section:
         n = round(2 * b.sample_rate / f_m)
         t = b.times[:n] * f_m
         pairs = sorted(c[: -len("_normal_load")] for c in b.channels if c.endswith("_normal_load"))
-        for p in pairs:
-            axes[0, col].plot(t, b[f"{p}_normal_load"][:n], label=p)
-            axes[1, col].plot(t, b[f"{p}_friction_force"][:n], label=p)
+        for row, kind in enumerate(("normal_load", "friction_force")):
+            shown = [v[:n] for v in _by_tooth_pair(b, kind, len(pairs)) if np.nanmax(np.abs(v[:n]), initial=0) > 0]
+            for j, v in enumerate(shown):
+                axes[row, col].plot(t, v, label=f"tooth pair {j + 1}")
         axes[0, col].set(title=f"{name}: normal loads", xlabel="t / t_c", ylabel="N_i [N]")
         axes[1, col].set(title=f"{name}: friction forces", xlabel="t / t_c", ylabel="F_f,i [N]")
         for ax in axes[:, col]:
@@ -514,6 +520,25 @@ def pair_loads(ctx: Context) -> Section:
     )
     sec.checks += checks
     return sec
+
+
+def _by_tooth_pair(b, kind: str, n_slots: int) -> list[np.ndarray]:
+    """A per-pair channel followed along each physical tooth pair (NaN outside its mesh).
+
+    The model stores pairs by slot within the mesh cycle (slot 0 the oldest); at each new cycle
+    every pair moves one slot on, so pair j is in slot j - (cycles elapsed)."""
+    phase = b["mesh_phase"]
+    cycle = np.concatenate([[0], np.cumsum(np.diff(phase) < -0.5)])
+    slots = np.stack([b[f"pair{i}_{kind}"] for i in range(n_slots)])
+    out = []
+    for j in range(int(cycle[-1]) + n_slots):
+        slot = j - cycle
+        ok = (slot >= 0) & (slot < n_slots)
+        v = np.full(phase.size, np.nan)
+        v[ok] = slots[slot[ok], np.flatnonzero(ok)]
+        if np.nanmax(np.abs(v), initial=0.0) > 0:
+            out.append(v)
+    return out
 
 
 # ---- Figs. 14-15: II-A against II-B -----------------------------------------------------------------------------
