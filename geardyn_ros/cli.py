@@ -204,7 +204,8 @@ def cmd_simulate(args) -> dict:
         if is_bag:
             from .ros.offline import Schedule
 
-            run = _run_to_bag(args, system, Schedule(op, ramp=ramp), progress, observer=viz and viz.log_block)
+            run = _run_to_bag(args, system, Schedule(op, ramp=ramp), progress, seed=args.seed,
+                              observer=viz and viz.log_block)  # fmt: skip
             res = _summary(system, run.tail, args.initial, out=[str(p) for p in run.paths],
                            duration=run.duration, samples=run.samples)  # fmt: skip
             res["rerun"] = args.rerun
@@ -597,6 +598,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--tach-pulses-per-rev", type=_positive(int), default=1, help="tachometer pulses per rev")
     g.add_argument("--tach-duty", type=_positive(float), default=0.1, help="TTL high fraction of a pulse")
+    g.add_argument("--seed", type=int, default=0, help="seed of the sensors' noise (same seed, same data)")
     g.add_argument("--ramp-torque-to", type=_finite, metavar="NM", help="ramp the torque linearly to NM")
     g.add_argument("--ramp-speed-rpm-to", type=_positive(float), metavar="RPM", help="ramp the speed to RPM")
     g.add_argument("--ramp-start", type=_finite, metavar="S", help="ramp start [s] (default 0)")

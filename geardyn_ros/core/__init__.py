@@ -30,10 +30,12 @@ from .config import (
 from .geometry import GearPairGeometry, GeometryError
 from .mesh_stiffness import CycleTable, MeshStiffnessModel, StiffnessTableError
 from .model import GearSystem, LTVModel, OperatingCondition, eq21_frequencies
+from .sensors import SENSOR_CHANNELS, SensorSuite
 from .stepper import DiscreteCycle, DivergenceError, Stepper, simulate
 
 __all__ = [
     "EXAMPLES",
+    "SENSOR_CHANNELS",
     "Block",
     "ConfigError",
     "CycleTable",
@@ -46,6 +48,7 @@ __all__ = [
     "LTVModel",
     "MeshStiffnessModel",
     "OperatingCondition",
+    "SensorSuite",
     "Stepper",
     "StiffnessTableError",
     "amplitude_spectrum",

@@ -17,6 +17,8 @@ CHANNEL_UNITS = {
     "mesh_normal_force": "N", "mesh_friction_force": "N", "mesh_stiffness": "N/m", "mu_in_force": "1",
     "pinion_angle": "rad", "gear_angle": "rad", "pinion_speed": "rad/s", "gear_speed": "rad/s",
     "pinion_rotation_angle": "rad", "gear_rotation_angle": "rad", "mesh_phase": "1",
+    "pinion_x_probe": "V", "pinion_y_probe": "V", "gear_x_probe": "V", "gear_y_probe": "V",
+    "housing_acceleration": "m/s^2",
 }  # fmt: skip
 
 

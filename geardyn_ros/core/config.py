@@ -12,6 +12,7 @@ Validation happens once, here, at the edge; the physics only ever sees these fro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -31,6 +32,8 @@ __all__ = [
     "MeshStiffnessSpec",
     "OperatingPoint",
     "PairSpec",
+    "ProbeSpec",
+    "SensorsSpec",
     "ShaftSpec",
     "Support",
     "TipRelief",
@@ -262,6 +265,76 @@ class OperatingPoint(_Frozen):
     oil_temperature_c: _bounded(-40.0, 250.0, "degC")
 
 
+class RunoutHarmonic(_Frozen):
+    """One order of a target collar's runout: amplitude * cos(order * shaft angle + phase)."""
+
+    order: Annotated[int, Field(strict=True, ge=1, le=50)]
+    amplitude_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT)
+    phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT, hint_below=_DEG_HINT) = 0.0
+
+
+class ProbeSpec(_Frozen):
+    """Eddy-current proximity probes facing a collar on each shaft, one per axis (x along
+    the LOA, y across it), on the positive side of their axis: the gap shrinks as the shaft
+    moves towards the probe. Output (API 670 sense): V = -sensitivity * gap, plus runout of
+    the collar (mechanical: the surface; electrical: its material, seen as an apparent gap),
+    noise, a low-pass of the probe driver and the ADC."""
+
+    sensitivity_v_per_m: _bounded(100.0, 1e5, "V/m", hint_below="the value looks like V/mm or mV/mil") = 7874.0
+    gap_m: _bounded(1e-5, 5e-3, "m", hint_above=_LENGTH_HINT) = 1.27e-3
+    mechanical_runout: tuple[RunoutHarmonic, ...] = ()
+    electrical_runout: tuple[RunoutHarmonic, ...] = ()
+    noise_rms_v: _bounded(0.0, 1.0, "V") = 0.0
+    bandwidth_hz: _bounded(0.0, 1e6, "Hz") = 0.0  # 2nd-order Butterworth -3 dB point; 0: none
+    adc_bits: Annotated[int, Field(strict=True, ge=0, le=32)] = 0  # 0: no quantisation
+    adc_min_v: _bounded(-100.0, 100.0, "V") = -24.0
+    adc_max_v: _bounded(-100.0, 100.0, "V") = 0.0
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.adc_max_v <= self.adc_min_v:
+            raise ValueError(f"adc_max_v = {self.adc_max_v!r} must exceed adc_min_v = {self.adc_min_v!r}")
+        return self
+
+
+class HousingMode(_Frozen):
+    """One structural mode of the transfer path from the bearing forces to the housing
+    accelerometer: a'' of H(s) = s^2 sum_i g_i F_i / (s^2 + 2 zeta w s + w^2)."""
+
+    frequency_hz: _bounded(1.0, 1e5, "Hz")
+    damping_ratio: _bounded(1e-4, 1.0, "(dimensionless)") = 0.03
+    # acceleration per bearing force well above the mode [m/s^2 per N = 1/kg]
+    gain_pinion_fx: _bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_pinion_fy: _bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_gear_fx: _bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_gear_fy: _bounded(-10.0, 10.0, "1/kg") = 0.0
+
+
+class AccelerometerSpec(_Frozen):
+    """A housing accelerometer driven by the bearing forces through a few structural modes."""
+
+    modes: tuple[HousingMode, ...] = (
+        HousingMode(frequency_hz=1800.0, damping_ratio=0.04, gain_pinion_fy=0.02, gain_gear_fy=0.02),
+        HousingMode(frequency_hz=3900.0, damping_ratio=0.03, gain_pinion_fx=0.03, gain_gear_fx=-0.03),
+        HousingMode(frequency_hz=7300.0, damping_ratio=0.02, gain_pinion_fx=0.015, gain_pinion_fy=0.01),
+    )
+    noise_rms_m_per_s2: _bounded(0.0, 1e3, "m/s^2") = 0.0
+
+
+class TachSpec(_Frozen):
+    """Keyphasor / tachometer edges: Gaussian jitter of each rising edge [s rms]."""
+
+    jitter_s: _bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
+
+
+class SensorsSpec(_Frozen):
+    """The rig's transducers (defaults: ideal probes at 7.874 V/mm, 1.27 mm gap)."""
+
+    probes: ProbeSpec = ProbeSpec()
+    accelerometer: AccelerometerSpec = AccelerometerSpec()
+    tach: TachSpec = TachSpec()
+
+
 class GearboxConfig(_Frozen):
     """A complete gear pair with its rig, lubricant and default operating point."""
 
@@ -274,6 +347,7 @@ class GearboxConfig(_Frozen):
     lubricant: Lubricant
     friction: FrictionSpec
     mesh_stiffness: MeshStiffnessSpec = MeshStiffnessSpec()
+    sensors: SensorsSpec = SensorsSpec()
     operating_point: OperatingPoint
     base_dir: str = Field(default="", exclude=True, description="for relative table paths")
 

@@ -79,7 +79,7 @@ _STARTUP = {
     "time_mode": ("realtime", "realtime (wall clock) or sim (publish /clock)"),
     "rate_factor": (0.0, "sim mode: simulated s per wall s (0: as fast as possible)"),
     "max_duration": (0.0, "stop after this much simulated time [s] (0: run until shut down)"),
-    "seed": (0, "random seed (noise models, later issues)"),
+    "seed": (0, "seed of the sensors' noise (same seed, same data)"),
     "wait_for_subscribers": (0, "start once the node's topics have this many subscriptions in total"),
     "speed_ramp": (0.0, "max rate of change of the speed set-point [rad/s^2] (0: step)"),
     "torque_ramp": (0.0, "max rate of change of the torque set-point [N m/s] (0: step)"),
@@ -142,6 +142,7 @@ class GearboxNode(Node):
                 tach_pulses_per_rev=p["tach_pulses_per_rev"],
                 tach_duty=p["tach_duty"],
             ),
+            seed=p["seed"],
         )
         self.recorder = (
             self._make_recorder(QosSpec(reliability=reliability, depth=p["qos_depth"]))

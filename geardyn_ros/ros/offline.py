@@ -134,7 +134,7 @@ def simulate_to_bag(
         ),
     )
     recorder = RunRecorder(writer, namespace=NAMESPACE, qos=QosSpec())
-    builder = BlockOutputs(system, outputs)
+    builder = BlockOutputs(system, outputs, seed=seed)
     stepper = Stepper(system, schedule.initial, sample_rate=sample_rate, initial=initial)
     window = max(1, round(keep / t_block))
     if initial != "steady":

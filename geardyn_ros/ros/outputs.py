@@ -13,15 +13,21 @@ from collections.abc import Callable
 
 from rclpy.serialization import serialize_message
 
-from ..core import GearSystem
+from ..core import GearSystem, SensorSuite
 from ..core.block import Block
+from ..core.sensors import PROBES
 from . import messages as conv
 
-__all__ = ["BLOCK_TOPICS", "DIAGNOSTICS_TOPIC", "BlockOutputs", "OutputSettings", "message_class"]
+__all__ = ["BLOCK_TOPICS", "DIAGNOSTICS_TOPIC", "SENSOR_GROUPS", "BlockOutputs", "OutputSettings", "message_class"]
 
-# topic (relative to the node's namespace) -> message type, in publication order
+# what the rig's transducers read (core.sensors): probe gap voltages, housing acceleration
+SENSOR_GROUPS: dict[str, tuple[str, ...]] = {
+    "sensors/probes": tuple(f"{p}_probe" for p in PROBES),
+    "sensors/accelerometer": ("housing_acceleration",),
+}
+# topic (relative to the node's namespace) -> message type
 BLOCK_TOPICS: dict[str, str] = {
-    **{g: "geardyn_msgs/msg/SignalBlock" for g in (*conv.SIGNAL_GROUPS, "tach")},
+    **{g: "geardyn_msgs/msg/SignalBlock" for g in (*conv.SIGNAL_GROUPS, "tach", *SENSOR_GROUPS)},
     "tach/pinion_pulses": "geardyn_msgs/msg/TachPulses",
     "tach/gear_pulses": "geardyn_msgs/msg/TachPulses",
     "joint_states": "sensor_msgs/msg/JointState",
@@ -53,10 +59,12 @@ class OutputSettings:
 class BlockOutputs:
     """Serialised messages of every block topic for successive blocks of one run."""
 
-    def __init__(self, system: GearSystem, settings: OutputSettings) -> None:
+    def __init__(self, system: GearSystem, settings: OutputSettings, *, seed: int = 0) -> None:
         self.system = system
         self.settings = settings
+        self.seed = seed
         self._tach_count: dict[str, float] = {}
+        self._sensors: SensorSuite | None = None
 
     def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
         """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
@@ -64,6 +72,10 @@ class BlockOutputs:
         s, fs, fid = self.settings, block.sample_rate, self.settings.frame_id
         ser: Callable = serialize_message
         out: list[tuple[str, bytes]] = []
+        if self._sensors is None:
+            self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
+        k0 = round(block.t0 * fs)  # the block's first sample in the run: keys the seeded noise
+        sensed = self._sensors.process(block, k0)
         for group, names in conv.SIGNAL_GROUPS.items():
             msg = conv.signal_block(
                 block.channels, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs
@@ -81,7 +93,8 @@ class BlockOutputs:
             units={"pinion_tach": "V", "gear_tach": "V"},
         )
         out.append(("tach", ser(tach)))
-        for shaft, times in edges.items():
+        for i, (shaft, times) in enumerate(edges.items()):
+            times = self._sensors.jitter(times, k0, i)
             times_ns = conv.sample_times_ns(stamp_ns, times - block.t0)
             pulses = conv.tach_pulses(shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=ppr)
             out.append((f"tach/{shaft}_pulses", ser(pulses)))
@@ -98,6 +111,11 @@ class BlockOutputs:
         out += [("joint_states", m) for m in joints]
         for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():
             out += [(f"{body}_bearing/wrench", m) for m in msgs]
+        for group, names in SENSOR_GROUPS.items():
+            msg = conv.signal_block(
+                sensed, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs
+            )
+            out.append((group, ser(msg)))
         state = conv.gearbox_state(
             block, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, ratio=ratio, rtf=rtf
         )
