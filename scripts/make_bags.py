@@ -35,10 +35,10 @@ SAMPLES = [
     ),
     (
         "example_ii_b_torque_ramp.mcap",
-        "Example II-B, torque ramped linearly from 100 to 900 lb in between 0.1 s and 0.9 s at 4875 rpm "
-        "(one step per 10 ms block, the transient included); 1 s.",
-        ["--example", "example_ii_b", "--duration", "1.0", "--torque-nm", f"{100 * LBF_IN:.6f}",
-         "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.1", "--ramp-end", "0.9"],
+        "Example II-B, torque ramped linearly from 100 to 900 lb in between 0.05 s and 0.55 s at 4875 rpm "
+        "(one step per 10 ms block, the transient included); 0.6 s.",
+        ["--example", "example_ii_b", "--duration", "0.6", "--torque-nm", f"{100 * LBF_IN:.6f}",
+         "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.05", "--ramp-end", "0.55"],
     ),
 ]
 
