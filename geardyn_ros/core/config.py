@@ -280,7 +280,9 @@ class ProbeSpec(_Frozen):
     the collar (mechanical: the surface; electrical: its material, seen as an apparent gap),
     noise, a low-pass of the probe driver and the ADC."""
 
-    sensitivity_v_per_m: _bounded(100.0, 1e5, "V/m", hint_below="the value looks like V/mm or mV/mil") = 7874.0
+    sensitivity_v_per_m: _bounded(100.0, 1e5, "V/m", hint_below="the value looks like V/mm or mV/mil") = (
+        7874.0  # 200 mV/mil
+    )
     gap_m: _bounded(1e-5, 5e-3, "m", hint_above=_LENGTH_HINT) = 1.27e-3
     mechanical_runout: tuple[RunoutHarmonic, ...] = ()
     electrical_runout: tuple[RunoutHarmonic, ...] = ()

@@ -18,7 +18,14 @@ from ..core.block import Block
 from ..core.sensors import PROBES
 from . import messages as conv
 
-__all__ = ["BLOCK_TOPICS", "DIAGNOSTICS_TOPIC", "SENSOR_GROUPS", "BlockOutputs", "OutputSettings", "message_class"]
+__all__ = [
+    "BLOCK_TOPICS",
+    "DIAGNOSTICS_TOPIC",
+    "SENSOR_GROUPS",
+    "BlockOutputs",
+    "OutputSettings",
+    "message_class",
+]
 
 # what the rig's transducers read (core.sensors): probe gap voltages, housing acceleration
 SENSOR_GROUPS: dict[str, tuple[str, ...]] = {
