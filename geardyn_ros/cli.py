@@ -248,7 +248,7 @@ def _rerun_sink(args, system: GearSystem):
         rec, _ = open_recording(args.rerun, system, recording_id=f"geardyn-{system.config.name}")
     except ValueError as err:
         raise CliError(str(err)) from None
-    return RerunSink(system, rec, settings)
+    return RerunSink(system, rec, settings, seed=getattr(args, "seed", 0))
 
 
 @contextlib.contextmanager

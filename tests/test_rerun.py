@@ -162,13 +162,17 @@ def test_view_bag_shows_the_recorded_signals(tmp_path, capsys):
     assert res["blocks"] == 20
     names = entities(rrd)
     for e in ("/signals/probes", "/signals/bearing_forces", "/signals/dte", "/signals/mesh_forces",
-              "/signals/mu_in_force", "/gears/contacts", "/spectra/dte", "/state"):  # fmt: skip
+              "/signals/mu_in_force", "/signals/sensor_probes", "/signals/housing_acceleration",
+              "/gears/contacts", "/spectra/dte", "/state"):  # fmt: skip
         assert e in names, e
     blocks = decoded(bag)["/gearbox/probes"]
     data = np.concatenate([np.asarray(b.samples).reshape(4, b.n_samples) for b in blocks], axis=1).T
     _t, v = read_entity(rrd, "/signals/probes")
     np.testing.assert_array_equal(v, data[::51][: len(v)])
     assert len(v) == 10240 // 51
+    sensed = decoded(bag)["/gearbox/sensors/probes"]  # the transducers' topic, as recorded
+    volts = np.concatenate([np.asarray(b.samples).reshape(4, b.n_samples) for b in sensed], axis=1).T
+    np.testing.assert_array_equal(read_entity(rrd, "/signals/sensor_probes")[1], volts[::51][: len(v)])
     assert main(["view", str(tmp_path / "none.mcap"), "--out", str(rrd)]) == 2
     assert "no such file" in capsys.readouterr().err
 

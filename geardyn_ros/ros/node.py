@@ -295,7 +295,8 @@ class GearboxNode(Node):
         settings = RerunSettings(rate=p["rerun_rate"], decimation=p["rerun_decimation"])
         rec, server = open_recording(p["rerun"], self.system, recording_id=f"geardyn-node-{os.getpid()}")
         kind = "duration" if p["time_mode"] == "sim" else "timestamp"
-        return ThreadedRerunSink(RerunSink(self.system, rec, settings, time_kind=kind)), server
+        sink = RerunSink(self.system, rec, settings, time_kind=kind, seed=p["seed"])
+        return ThreadedRerunSink(sink), server
 
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:

@@ -21,7 +21,7 @@ from ..core.block import Block
 
 __all__ = ["bag_blocks", "bag_system"]
 
-_SIGNALS = ("probes", "bearing_forces", "mesh")
+_SIGNALS = ("probes", "bearing_forces", "mesh", "sensors/probes", "sensors/accelerometer")
 
 
 def bag_system(bag: Bag) -> GearSystem:
@@ -49,7 +49,7 @@ def bag_blocks(bag: Bag) -> Iterator[tuple[Block, int, list[bool]]]:
     topics = [t for t in (f"{ns}/{k}" for k in (*_SIGNALS, "state")) if t in bag.info().topics]
     pending: dict[int, dict] = {}
     for m in bag.messages(topics):
-        kind = m.topic.rsplit("/", 1)[1]
+        kind = m.topic[len(ns) + 1 :]
         msg = deserialize_message(m.data, GearboxState if kind == "state" else SignalBlock)
         entry = pending.setdefault(msg.sequence, {})
         entry[kind] = msg

@@ -37,9 +37,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..core import GearSystem, OperatingCondition
+from ..core import GearSystem, OperatingCondition, SensorSuite
 from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, unit_of
+from ..core.sensors import PROBES
 from .gear_drawing import GearDrawing
 
 __all__ = ["DECIMATIONS", "GROUPS", "RerunSettings", "RerunSink", "blueprint", "open_recording"]
@@ -56,6 +57,8 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "pair_normal_loads": (),  # pair{i}_normal_load
     "pair_friction_forces": (),  # pair{i}_friction_force
     "mu_in_force": ("mu_in_force",),
+    "sensor_probes": tuple(f"{p}_probe" for p in PROBES),  # what the transducers read (core.sensors)
+    "housing_acceleration": ("housing_acceleration",),
 }
 _PAIR_GROUPS = {"mesh_stiffness": "_stiffness", "pair_normal_loads": "_normal_load",
                 "pair_friction_forces": "_friction_force"}  # fmt: skip
@@ -135,11 +138,19 @@ def blueprint(groups=tuple(GROUPS), mesh_zone: tuple[tuple[float, float], tuple[
         "mesh_forces": "Mesh forces [N]", "mesh_stiffness": "Mesh stiffness [N/m]",
         "pair_normal_loads": "Pair normal loads [N]", "pair_friction_forces": "Pair friction forces [N]",
         "mu_in_force": "Friction coefficient in force",
+        "sensor_probes": "Probe gap voltages [V]", "housing_acceleration": "Housing acceleration [m/s^2]",
     }  # fmt: skip
     main = [g for g in ("probes", "bearing_forces", "dte", "mesh_forces") if g in groups]
     more = [
         g
-        for g in ("mesh_stiffness", "pair_normal_loads", "pair_friction_forces", "mu_in_force")
+        for g in (
+            "mesh_stiffness",
+            "pair_normal_loads",
+            "pair_friction_forces",
+            "mu_in_force",
+            "sensor_probes",
+            "housing_acceleration",
+        )
         if g in groups
     ]
     # the last WINDOW seconds before the time cursor: a few mesh cycles, so waveforms show
@@ -253,12 +264,14 @@ class RerunSink:
     0: simulated time, offline) or ``timestamp`` (ns since the epoch: real time)."""
 
     def __init__(self, system: GearSystem, rec: rr.RecordingStream, settings: RerunSettings | None = None,
-                 *, time_kind: str = "duration") -> None:  # fmt: skip
+                 *, time_kind: str = "duration", seed: int = 0) -> None:  # fmt: skip
         self.system = system
         self.rec = rec
         self.s = settings or RerunSettings()
         self.time_kind = time_kind
         self.drawing = GearDrawing(system)
+        self.seed = seed
+        self._sensors: SensorSuite | None = None
         self._fs = 1.0
         self._groups: dict[str, tuple[str, ...]] | None = None
         self._buf_t: list[np.ndarray] = []
@@ -289,6 +302,11 @@ class RerunSink:
     def log_block(self, block: Block, stamp_ns: int, *, pairs_in_contact=None) -> None:
         """One block; ``stamp_ns`` is the ROS time of its first sample."""
         fs = self._fs = block.sample_rate
+        if "housing_acceleration" not in block.channels:  # the transducers, as published (same seed)
+            if self._sensors is None:
+                self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
+            sensed = self._sensors.process(block, round(block.t0 * fs))
+            block = Block(t0=block.t0, sample_rate=fs, channels={**block.channels, **sensed}, info=block.info)
         if self._groups is None:
             self._groups = _groups(block.channels)
             self._log_static(block)
