@@ -18,7 +18,7 @@ CHANNEL_UNITS = {
     "pinion_angle": "rad", "gear_angle": "rad", "pinion_speed": "rad/s", "gear_speed": "rad/s",
     "pinion_rotation_angle": "rad", "gear_rotation_angle": "rad", "mesh_phase": "1",
     "pinion_x_probe": "V", "pinion_y_probe": "V", "gear_x_probe": "V", "gear_y_probe": "V",
-    "housing_acceleration": "m/s^2",
+    "housing_acceleration": "m/s^2", "mesh_cycle": "1", "ste": "m",
 }  # fmt: skip
 
 

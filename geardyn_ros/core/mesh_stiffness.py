@@ -200,6 +200,14 @@ class MeshStiffnessModel:
         cap = _GAP_CAP_MODULES * self.geometry.module
         return -float(np.interp(cap, ga, d)), self.contact_end + float(np.interp(cap, gd, d))
 
+    @cached_property
+    def slot_offsets(self) -> np.ndarray:
+        """Roll distance from A [m] of each pair slot at the start of a mesh cycle, oldest
+        first (whole base pitches; slot i = n - m is the paper's pair i). Torque-independent."""
+        lam = self.geometry.base_pitch
+        u_lo, u_hi = self.support
+        return np.arange(math.floor(u_hi / lam), math.floor(u_lo / lam) - 1, -1) * lam
+
     def separation(self, u) -> np.ndarray:
         """Initial separation e(u) [m] of a pair at u: tip relief of both flanks, and beyond
         the path of contact the gap between the tip corner and the mating flank."""
@@ -245,9 +253,8 @@ class MeshStiffnessModel:
             seg1 = np.append(seg1, lam)
         s = np.concatenate([seg0, seg1])
         segment = np.concatenate([np.zeros(seg0.size, int), np.ones(seg1.size, int)])
+        offsets = self.slot_offsets
         u_lo, u_hi = self.support
-        slots = np.arange(math.floor(u_hi / lam), math.floor(u_lo / lam) - 1, -1)
-        offsets = slots * lam  # oldest pair first; slot i = n - m is the paper's pair i
         u = s[:, None] + offsets[None, :]
         # In segment 0 the oldest pair is still in contact up to and including s_exit; in
         # segment 1 it has left (its u is past the end); s = lambda is the left limit

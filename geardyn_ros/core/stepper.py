@@ -193,6 +193,7 @@ class Stepper:
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
         self._pending: OperatingCondition | None = None
+        self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
         self._rot0 = 0.0  # nominal pinion rotation at the cycle start [rad]
@@ -229,7 +230,9 @@ class Stepper:
             z[-1] = 1.0
         else:
             raise ValueError(f"initial = {initial!r} is not one of steady, static, rest")
-        # Re-anchor the cycle at the next sample time with phase 0.
+        # Re-anchor the cycle at the next sample time with phase 0 (a new mesh cycle begins).
+        if self._k > 0:
+            self._cycles_done += 1
         self._anchor(self.time)
         self._z_cs = z
 
@@ -319,6 +322,9 @@ class Stepper:
         out["pinion_rotation_angle"] = rot + out["pinion_angle"]
         out["gear_rotation_angle"] = rot / ratio + out["gear_angle"]
         out["mesh_phase"] = frac
+        out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
+        out["ste"] = self._model.table.static_te(frac * self._lam)
+        self._cycles_done += adv
         # Keep the cycle containing the next sample as the anchor.
         self._z_cs = Z0[adv]
         self._rot0 += self._op.speed * adv * self._t_c

@@ -14,7 +14,7 @@ from array import array
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geardyn_msgs.msg import GearboxState, SignalBlock, TachPulses
+from geardyn_msgs.msg import GearboxState, GroundTruth, SignalBlock, TachPulses
 
 from ..core.block import Block, unit_of
 
@@ -22,6 +22,7 @@ __all__ = [
     "SIGNAL_GROUPS",
     "diagnostics",
     "gearbox_state",
+    "ground_truth",
     "joint_states",
     "sample_times_ns",
     "signal_block",
@@ -234,6 +235,25 @@ def gearbox_state(
     msg.pairs_in_contact = [bool(block[k][0] > 0) for k in pairs]
     msg.model = info["model"]
     msg.real_time_factor = float(rtf)
+    return msg
+
+
+def ground_truth(block: Block, *, stamp_ns: int, sequence: int, teeth: tuple[np.ndarray, np.ndarray],
+                 hunting_period: int) -> GroundTruth:  # fmt: skip
+    """What the model did at the block's first sample: the physical teeth of the pairs carrying
+    load (``teeth``: pinion and gear tooth of every pair slot), their loads, k and the STE."""
+    msg = GroundTruth(sequence=sequence, hunting_period=hunting_period)
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.mesh_cycle = int(block["mesh_cycle"][0])
+    slots = sorted(int(k[4:].split("_")[0]) for k in block.channels
+                   if k.startswith("pair") and k.endswith("_normal_load"))  # fmt: skip
+    loads = np.array([block[f"pair{i}_normal_load"][0] for i in slots])
+    on = np.flatnonzero(loads > 0)
+    msg.pinion_teeth_in_contact = [int(teeth[0][i]) for i in on]
+    msg.gear_teeth_in_contact = [int(teeth[1][i]) for i in on]
+    msg.pair_normal_loads = [float(loads[i]) for i in on]
+    msg.mesh_stiffness = float(block["mesh_stiffness"][0])
+    msg.static_transmission_error = float(block["ste"][0])
     return msg
 
 

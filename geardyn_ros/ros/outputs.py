@@ -16,6 +16,7 @@ from rclpy.serialization import serialize_message
 from ..core import GearSystem, SensorSuite
 from ..core.block import Block
 from ..core.sensors import PROBES
+from ..core.teeth import hunting_period, slot_teeth
 from . import messages as conv
 
 __all__ = [
@@ -41,6 +42,7 @@ BLOCK_TOPICS: dict[str, str] = {
     "pinion_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
     "gear_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
     "state": "geardyn_msgs/msg/GearboxState",
+    "truth": "geardyn_msgs/msg/GroundTruth",
 }
 DIAGNOSTICS_TOPIC = ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
 CLOCK_TOPIC = ("/clock", "rosgraph_msgs/msg/Clock")
@@ -72,6 +74,8 @@ class BlockOutputs:
         self.seed = seed
         self._tach_count: dict[str, float] = {}
         self._sensors: SensorSuite | None = None
+        g = system.geometry
+        self.hunting_period = hunting_period(g.z_p, g.z_g)
 
     def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
         """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
@@ -127,4 +131,10 @@ class BlockOutputs:
             block, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, ratio=ratio, rtf=rtf
         )
         out.append(("state", ser(state)))
+        offsets = self.system.stiffness.slot_offsets
+        teeth = slot_teeth(block["mesh_cycle"][0], offsets, self.system.geometry.base_pitch,
+                           self.system.geometry.z_p, self.system.geometry.z_g)  # fmt: skip
+        truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=sequence, teeth=teeth,
+                                  hunting_period=self.hunting_period)  # fmt: skip
+        out.append(("truth", ser(truth)))
         return out

@@ -48,6 +48,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SignalBlock.msg"
   "msg/GearboxState.msg"
   "msg/TachPulses.msg"
+  "msg/Fault.msg"
+  "msg/GroundTruth.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 
