@@ -297,7 +297,7 @@ class BagInfo:
         }
 
 
-_JSON_KEYS = ("configuration", "settings", "operating_point")
+_JSON_KEYS = ("configuration", "settings", "operating_point", "faults")
 
 
 class Bag:

@@ -36,6 +36,7 @@ def run_metadata(
             "configuration": json.dumps(system.config.model_dump(mode="json")),
             "settings": json.dumps(settings),
             "operating_point": json.dumps(dataclasses.asdict(op)),
+            "faults": json.dumps([]),  # ground truth: faults in force (see the truth topic); none yet
         }
     }
 
