@@ -14,8 +14,6 @@ rest). Times are integer nanoseconds.
 from __future__ import annotations
 
 import dataclasses
-import queue
-import threading
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
+from ..background import Background
 from .schema import message_definition, normalise_type, type_hash
 
 __all__ = ["COMPRESSIONS", "BagWriter", "QosSpec", "ThreadedBagWriter"]
@@ -305,51 +304,28 @@ class BagWriter:
 
 
 class ThreadedBagWriter:
-    """A :class:`BagWriter` fed through a queue by a thread of its own, so compression and
-    file writes never hold up the caller (the node's real-time loop). ``write_many`` takes
-    a list of ``(topic, log_time_ns, data)``; errors of the writer thread are raised on the
-    next call. The queue is bounded (``max_pending`` lists): when the disk cannot keep up,
-    the caller waits rather than data being dropped."""
+    """A :class:`BagWriter` fed by a thread of its own, so compression and file writes never
+    hold up the caller (the node's real-time loop). ``write_many`` takes a list of
+    ``(topic, log_time_ns, data)``; errors of the writer thread are raised on the next call.
+    The queue is bounded (``max_pending`` lists): when the disk cannot keep up, the caller
+    waits rather than data being dropped."""
 
     def __init__(self, writer: BagWriter, *, max_pending: int = 1000) -> None:
         self.writer = writer
-        self._queue: queue.Queue = queue.Queue(maxsize=max_pending)
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="geardyn-bag-writer", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            if self._error is not None:
-                continue
-            try:
-                if callable(item):
-                    item(self.writer)
-                else:
-                    for topic, t_ns, data in item:
-                        self.writer.write(topic, t_ns, data)
-            except BaseException as err:  # reported to the caller on its next call
-                self._error = err
-
-    def _check(self) -> None:
-        if self._error is not None:
-            raise RuntimeError(f"bag writing failed: {self._error!r}") from self._error
+        self._worker = Background("geardyn-bag-writer", max_pending=max_pending)
 
     def write_many(self, items: list[tuple[str, int, bytes]]) -> None:
-        self._check()
-        self._queue.put(items)
+        def job() -> None:
+            for topic, t_ns, data in items:
+                self.writer.write(topic, t_ns, data)
+
+        self._worker.submit(job)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._check()
-        self._queue.put(lambda w: w.add_metadata(name, data))
+        self._worker.submit(lambda: self.writer.add_metadata(name, data))
 
     def close(self) -> None:
         """Write out everything queued, then finish the file."""
-        if self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
+        self._worker.close()
         self.writer.close()
-        self._check()
+        self._worker.check()

@@ -29,14 +29,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import queue
-import threading
 from collections import deque
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ..background import Background
 from ..core import GearSystem, OperatingCondition, SensorSuite
 from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, unit_of
@@ -520,31 +519,21 @@ class RerunSink:
 
 
 class ThreadedRerunSink:
-    """A :class:`RerunSink` fed through a queue by a thread of its own (the node's real-time
-    loop hands a block over and goes on; spectra and drawing happen elsewhere)."""
+    """A :class:`RerunSink` fed by a thread of its own: the node's real-time loop hands a block
+    over and goes on (spectra and drawing happen elsewhere); if the viewer cannot keep up,
+    blocks are dropped from the view (``dropped``), never delaying publication."""
 
     def __init__(self, sink: RerunSink, max_pending: int = 200) -> None:
         self.sink = sink
-        self._q: queue.Queue = queue.Queue(maxsize=max_pending)
-        self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="geardyn-rerun", daemon=True)
-        self._thread.start()
+        self._worker = Background("geardyn-rerun", max_pending=max_pending, drop_when_full=True)
 
-    def _run(self) -> None:
-        while (item := self._q.get()) is not None:
-            if self.error is None:
-                try:
-                    self.sink.log_block(*item[0], **item[1])
-                except BaseException as err:  # reported by the owner (the node's diagnostics)
-                    self.error = err
+    @property
+    def dropped(self) -> int:
+        return self._worker.dropped
 
     def log_block(self, *args, **kwargs) -> None:
-        try:
-            self._q.put_nowait((args, kwargs))
-        except queue.Full:  # the viewer cannot keep up: drop this block rather than be late
-            self.dropped = getattr(self, "dropped", 0) + 1
+        self._worker.submit(lambda: self.sink.log_block(*args, **kwargs))
 
     def close(self) -> None:
-        self._q.put(None)
-        self._thread.join(timeout=30)
+        self._worker.close(timeout=30)
         self.sink.close()
