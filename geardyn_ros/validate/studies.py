@@ -102,6 +102,17 @@ def _monotonic(x) -> bool:
     return bool(np.all(np.diff(x) > 0))
 
 
+def _within(id_: str, title: str, value: float, paper: float, rel: float, unit: str, known: str | None) -> Check:
+    """A value against the paper's, within a relative tolerance."""
+    return Check(id_, title, float(value), paper, f"within {100 * rel:g} %", abs(value / paper - 1) < rel,
+                 unit=unit, known_difference=known)  # fmt: skip
+
+
+def _holds(id_: str, title: str, ok, paper: str, tolerance: str) -> Check:
+    """A check of a stated trend or property: value "yes" or "no"."""
+    return Check(id_, title, "yes" if ok else "no", paper, tolerance, bool(ok))
+
+
 # ---- Figs. 2, 11, 12: mesh stiffness ---------------------------------------------------------------
 def stiffness(ctx: Context) -> Section:
     sec = Section(
@@ -427,34 +438,13 @@ def ste_vs_torque(ctx: Context) -> Section:
         ax.legend(fontsize=7)
     ctx.save(fig, "ste_harmonics.png", "STE mesh harmonics 1-5 against torque, II-A and II-B", sec)
     t_min = [int(torques[np.argmin(h["example_ii_b"][:, k])]) for k in (0, 1)]
-    sec.checks += [
-        Check(
-            "fig10_a",
-            "II-A STE harmonics 1 and 2 grow with torque",
-            "yes" if _monotonic(h["example_ii_a"][:, 0]) and _monotonic(h["example_ii_a"][:, 1]) else "no",
-            "monotonic growth",
-            "strictly increasing",
-            _monotonic(h["example_ii_a"][:, 0]) and _monotonic(h["example_ii_a"][:, 1]),
-        ),
-        Check(
-            "fig10_b",
-            "II-B STE harmonic 1 smallest near the design torque",
-            float(t_min[0]),
-            500.0,
-            "+-100 lb in",
-            abs(t_min[0] - 500) <= 100,
-            unit="lb in",
-        ),
-        Check(
-            "fig10_b2",
-            "II-B STE harmonic 2 smallest near the design torque",
-            float(t_min[1]),
-            500.0,
-            "+-100 lb in",
-            abs(t_min[1] - 500) <= 100,
-            unit="lb in",
-        ),
-    ]
+    h_a = h["example_ii_a"]
+    sec.checks.append(_holds("fig10_a", "II-A STE harmonics 1 and 2 grow with torque",
+                             _monotonic(h_a[:, 0]) and _monotonic(h_a[:, 1]), "monotonic growth", "strictly increasing"))
+    for order, suffix in ((1, ""), (2, "2")):
+        t = float(t_min[order - 1])
+        sec.checks.append(Check(f"fig10_b{suffix}", f"II-B STE harmonic {order} smallest near the design torque", t,
+                                500.0, "+-100 lb in", abs(t - 500) <= 100, unit="lb in"))  # fmt: skip
     return sec
 
 
@@ -478,7 +468,9 @@ def pair_loads(ctx: Context) -> Section:
         t = b.times[:n] * f_m
         pairs = sorted(c[: -len("_normal_load")] for c in b.channels if c.endswith("_normal_load"))
         for row, kind in enumerate(("normal_load", "friction_force")):
-            shown = [v[:n] for v in _by_tooth_pair(b, kind, len(pairs)) if np.nanmax(np.abs(v[:n]), initial=0) > 0]
+            shown = [
+                v[:n] for v in _by_tooth_pair(b, kind, len(pairs)) if np.nanmax(np.abs(v[:n]), initial=0) > 0
+            ]
             for j, v in enumerate(shown):
                 axes[row, col].plot(t, v, label=f"tooth pair {j + 1}")
         axes[0, col].set(title=f"{name}: normal loads", xlabel="t / t_c", ylabel="N_i [N]")
@@ -670,13 +662,12 @@ def harmonics(ctx: Context) -> Section:
     min_x = int(torques[int(np.argmin(xb[:, 0]))])
     i500 = list(torques).index(500)
     sec.checks += [
-        Check(
+        _holds(
             "fig17_a",
             "II-A x_p harmonics 1-2 grow with torque",
-            "yes" if _monotonic(xa[:, 0]) and _monotonic(xa[:, 1]) else "no",
+            _monotonic(xa[:, 0]) and _monotonic(xa[:, 1]),
             "monotonic growth (Fig. 17)",
             "strictly increasing",
-            _monotonic(xa[:, 0]) and _monotonic(xa[:, 1]),
         ),
         Check(
             "fig17_b",
@@ -695,29 +686,27 @@ def harmonics(ctx: Context) -> Section:
             "> 1",
             bool(xa[i500, 0] > xb[i500, 0] and xa[i500, 1] > xb[i500, 1]),
         ),
-        Check(
+        _holds(
             "fig18",
             "II-B y_p harmonic 1 grows monotonically with torque",
-            "yes" if _monotonic(yb[:, 0]) else "no",
+            _monotonic(yb[:, 0]),
             "monotonic growth (Fig. 18)",
             "strictly increasing",
-            _monotonic(yb[:, 0]),
         ),
-        Check(
+        _holds(
             "fig19_a",
             "II-A delta harmonics 1-2 grow with torque",
-            "yes" if _monotonic(da[:, 0]) and _monotonic(da[:, 1]) else "no",
+            _monotonic(da[:, 0]) and _monotonic(da[:, 1]),
             "monotonic growth (Fig. 19a)",
             "strictly increasing",
-            _monotonic(da[:, 0]) and _monotonic(da[:, 1]),
         ),
         Check(
             "fig19_b",
             "II-B delta: 2nd harmonic comparable to the 1st at 500 lb in (H2 / H1)",
-            float(db[list(torques).index(500), 1] / db[list(torques).index(500), 0]),
+            float(db[i500, 1] / db[i500, 0]),
             "comparable (Fig. 19)",
             ">= 0.5",
-            db[list(torques).index(500), 1] >= 0.5 * db[list(torques).index(500), 0],
+            db[i500, 1] >= 0.5 * db[i500, 0],
         ),
         Check(
             "fig20_21",
@@ -757,56 +746,19 @@ def natural_frequencies(ctx: Context) -> Section:
     )
     why = "the analytic mean mesh stiffness is about 16 % below the paper's FE-based one, and f ~ sqrt(k_m)"
     for i, (f, p) in enumerate(zip(f21, PAPER_FREQS["eq21"], strict=True)):
-        sec.checks.append(
-            Check(
-                f"eq21_{i + 1}",
-                f"Eq. 21 mode {i + 1}",
-                float(f),
-                p,
-                "within 5 %",
-                abs(f / p - 1) < 0.05,
-                unit="Hz",
-                known_difference=why,
-            )
-        )
+        sec.checks.append(_within(f"eq21_{i + 1}", f"Eq. 21 mode {i + 1}", f, p, 0.05, "Hz", why))
     matched = bool(
         np.allclose(
             np.sort(np.concatenate([f21, [f_oloa, math.sqrt(b.K_gy / b.m_g) / (2 * math.pi)]])), f6, rtol=1e-9
         )
     )
     sec.checks += [
-        Check(
-            "eq21_6dof",
-            "Eq. 21 equals the averaged 6-DOF LOA modes",
-            "yes" if matched else "no",
-            "yes (Section 5.3)",
-            "rtol 1e-9",
-            matched,
-        ),
-        Check(
-            "sdof",
-            "SDOF natural frequency",
-            f_sdof,
-            PAPER_FREQS["sdof"],
-            "within 5 %",
-            abs(f_sdof / PAPER_FREQS["sdof"] - 1) < 0.05,
-            unit="Hz",
-            known_difference=why,
-        ),
-        Check(
-            "oloa",
-            "OLOA bearing mode sqrt(K_py / m_p)",
-            f_oloa,
-            PAPER_FREQS["oloa"],
-            "within 5 %",
-            abs(f_oloa / PAPER_FREQS["oloa"] - 1) < 0.05,
-            unit="Hz",
-            known_difference=(
+        _holds("eq21_6dof", "Eq. 21 equals the averaged 6-DOF LOA modes", matched, "yes (Section 5.3)", "rtol 1e-9"),
+        _within("sdof", "SDOF natural frequency", f_sdof, PAPER_FREQS["sdof"], 0.05, "Hz", why),
+        _within("oloa", "OLOA bearing mode sqrt(K_py / m_p)", f_oloa, PAPER_FREQS["oloa"], 0.05, "Hz",
                 "Table 1's bearing stiffness and pinion mass give 8683 Hz; the paper's 9748 Hz is not "
-                "reproducible from its own Table 1"
-            ),
-        ),
-    ]
+                "reproducible from its own Table 1"),
+    ]  # fmt: skip
     return sec
 
 
