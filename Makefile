@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench validate bags clean
 
 $(STAMP): pyproject.toml msg_defs/geardyn_msgs/CMakeLists.txt $(wildcard msg_defs/geardyn_msgs/msg/*.msg)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,6 +23,13 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_stepper.py
 	$(BIN)/python scripts/bench_node.py
+	$(BIN)/python scripts/bench_replay.py
+
+validate: $(STAMP)
+	$(BIN)/geardyn validate --out docs/validation
+
+bags: $(STAMP)
+	$(BIN)/python scripts/make_bags.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
