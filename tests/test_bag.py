@@ -253,6 +253,11 @@ def test_bag_info_on_a_damaged_file(tmp_path, capsys, sim_bag):
     assert res["message_count"] == scan_file(bad).messages
     assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
     assert "no such file" in capsys.readouterr().err
+    stub = tmp_path / "stub.mcap"
+    stub.write_bytes(sim_bag.read_bytes()[:12])  # cut inside the header record
+    res = run_cli(capsys, "bag", "info", str(stub), "--allow-damaged")
+    assert res["message_count"] == 0
+    assert "cut off" in res["damage"][0]
     (tmp_path / "junk.mcap").write_bytes(b"hello world, not a bag")
     assert main(["bag", "info", str(tmp_path / "junk.mcap")]) == 2
     assert "not an MCAP file" in capsys.readouterr().err

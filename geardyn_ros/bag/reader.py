@@ -351,8 +351,7 @@ class Bag:
                 stats = {cid: (len(ts), min(ts), max(ts), ts.count(min(ts))) for cid, ts in counts.items()}
                 for m in scan.metadata:
                     metadata[m.name] = dict(m.metadata)
-                with open(f, "rb") as fh:
-                    header = make_reader(fh).get_header()
+                header = _header(f)
             else:
                 with open(f, "rb") as fh:
                     reader = make_reader(fh)
@@ -519,19 +518,20 @@ def _finished(path: Path) -> bool:
             return False
 
 
-def _profile(path: Path) -> str:
-    """The profile in a file's header record ('' if the file is too damaged to say)."""
+def _header(path: Path) -> Header:
+    """A file's header record (empty profile and library if the file is too damaged to say)."""
+    unknown = Header(profile="", library="")
     with open(path, "rb") as f:
         head = f.read(len(MAGIC) + _RECORD_HEADER)
         if len(head) < len(MAGIC) + _RECORD_HEADER or head[: len(MAGIC)] != MAGIC:
-            return ""
+            return unknown
         opcode, length = struct.unpack_from("<BQ", head, len(MAGIC))
         if opcode != Opcode.HEADER or length > 1 << 20:
-            return ""
+            return unknown
         try:
-            return Header.read(ReadDataStream(io.BytesIO(f.read(length)))).profile
+            return Header.read(ReadDataStream(io.BytesIO(f.read(length))))
         except (McapError, struct.error, UnicodeDecodeError):
-            return ""
+            return unknown
 
 
 def repair(src: str | Path, dst: str | Path, *, compression: str = "zstd") -> ScanResult:
@@ -541,7 +541,7 @@ def repair(src: str | Path, dst: str | Path, *, compression: str = "zstd") -> Sc
         raise BagError(f"{dst}: the repaired file must not overwrite its source")
     if compression not in COMPRESSIONS:
         raise ValueError(f"compression = {compression!r} is not allowed; allowed: {', '.join(COMPRESSIONS)}")
-    profile = _profile(src)
+    profile = _header(src).profile
     out = open(dst, "wb")  # noqa: SIM115
     writer = Writer(out, compression=COMPRESSIONS[compression])
     writer.start(profile=profile, library=f"{LIBRARY}, repaired from {src.name}")
