@@ -95,14 +95,17 @@ def locate(s, nodes, cell_first, inv_cell, out_j, out_theta):  # pragma: no cove
 
 @njit(cache=True, nogil=True)
 def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, split_a, split_b,
-                  out):  # pragma: no cover  # fmt: skip
-    """Output channels from states z (S, 2N) in interval j at fraction theta.
+                  exc, excR, out):  # pragma: no cover  # fmt: skip
+    """Output channels from states z (S, 2N [+ oscillators]) in interval j at fraction theta.
 
     k_i and mu_i s_i are linear in theta inside an interval (the stiffness table's nodes
-    are nodes of the grid); c_i = c_damp sqrt(k_i) (Eq. 8).
+    are nodes of the grid); c_i = c_damp sqrt(k_i) (Eq. 8). The mesh deflection is
+    delta + eps with the gear-error excitation eps = exc . w, eps' = excR . w (w the
+    oscillator states after q and q'; exc empty without gear errors).
     """
     n_dof = g.size
     n_pairs = kS.shape[1]
+    n_osc = exc.size
     for s in range(j.size):
         jj = j[s]
         th = theta[s]
@@ -111,6 +114,11 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, sp
         for d in range(n_dof):
             delta += g[d] * z[s, d]
             ddelta += g[d] * z[s, n_dof + d]
+        eps = 0.0
+        deps = 0.0
+        for i in range(n_osc):
+            eps += exc[i] * z[s, 2 * n_dof + i]
+            deps += excR[i] * z[s, 2 * n_dof + i]
         n_tot = 0.0
         f_tot = 0.0
         k_tot = 0.0
@@ -121,7 +129,7 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, sp
             if k < 0.0:
                 k = 0.0
             mus = (1.0 - th) * musS[jj, i] + th * musE[jj, i]
-            normal = k * delta + c_damp * np.sqrt(k) * ddelta
+            normal = k * (delta + eps) + c_damp * np.sqrt(k) * (ddelta + deps)
             fric = mus * normal
             out[s, 22 + 3 * i] = normal
             out[s, 23 + 3 * i] = fric

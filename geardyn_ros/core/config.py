@@ -329,6 +329,21 @@ class TachSpec(_Frozen):
     jitter_s: _bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
 
 
+class GearErrors(_Frozen):
+    """Geometric errors of the gears: the eccentricity of each gear's pitch circle relative to
+    its shaft (once per revolution of its own gear). Along the line of action it acts as a
+    mesh displacement excitation eps(t) of Eq. 9: mesh deflection = delta + eps."""
+
+    pinion_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
+    pinion_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
+    gear_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
+    gear_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
+
+    @property
+    def any(self) -> bool:
+        return self.pinion_eccentricity_m > 0 or self.gear_eccentricity_m > 0
+
+
 class SensorsSpec(_Frozen):
     """The rig's transducers (defaults: ideal probes at 7.874 V/mm, 1.27 mm gap)."""
 
@@ -350,6 +365,7 @@ class GearboxConfig(_Frozen):
     friction: FrictionSpec
     mesh_stiffness: MeshStiffnessSpec = MeshStiffnessSpec()
     sensors: SensorsSpec = SensorsSpec()
+    gear_errors: GearErrors = GearErrors()
     operating_point: OperatingPoint
     base_dir: str = Field(default="", exclude=True, description="for relative table paths")
 

@@ -217,6 +217,28 @@ class LTVModel:
             self.mass = np.array([sysm.J_e])
             self.K_bear = self.C_bear = np.zeros(1)
             self.g = np.ones(1)
+        self._excitation()
+
+    def _excitation(self) -> None:
+        """Gear eccentricities as a mesh excitation eps(t) = exc . w, where the oscillator
+        states w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w).
+        A(s) stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
+        e = self.system.config.gear_errors
+        self.n_osc = 4 if e.any else 0
+        if not self.n_osc:
+            self.exc = np.zeros(0)
+            self.R = np.zeros((0, 0))
+            return
+        g = self.system.geometry
+        beta = math.pi / 2 - g.operating_pressure_angle  # direction of the LOA in the gear plane
+        fp = e.pinion_eccentricity_phase_rad - beta
+        fg = beta - e.gear_eccentricity_phase_rad
+        # pinion centre offset e_p at (th_p + phase): + projection compresses the mesh; the
+        # gear's offset turns the other way and compresses it with the opposite sign
+        ep, eg = e.pinion_eccentricity_m, e.gear_eccentricity_m
+        self.exc = np.array([ep * math.cos(fp), -ep * math.sin(fp), -eg * math.cos(fg), eg * math.sin(fg)])
+        w_p, w_g = self.op.speed, self.op.speed / g.gear_ratio
+        self.R = np.array([[0, -w_p, 0, 0], [w_p, 0, 0, 0], [0, 0, 0, -w_g], [0, 0, w_g, 0]], dtype=float)
 
     # ---- per-pair coefficients ----------------------------------------------------------
     @property
@@ -225,7 +247,15 @@ class LTVModel:
 
     @property
     def n_state(self) -> int:
-        return 2 * self.n_dof
+        """Elastic states (q, q') and the shaft oscillator states w, if any."""
+        return 2 * self.n_dof + self.n_osc
+
+    def oscillator(self, pinion_angle: float, gear_angle: float) -> np.ndarray:
+        """The oscillator states w at the given shaft angles [rad] (empty without gear errors)."""
+        if not self.n_osc:
+            return np.zeros(0)
+        p, g = pinion_angle, gear_angle
+        return np.array([math.cos(p), math.sin(p), math.cos(g), math.sin(g)])
 
     @cached_property
     def breakpoints(self) -> np.ndarray:
@@ -279,25 +309,32 @@ class LTVModel:
         return f
 
     def augmented(self, s) -> np.ndarray:
-        """[[A(s), b], [0, 0]]: (..., 2N+1, 2N+1)."""
+        """[[A(s), B(s) exc, b], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
         s = np.asarray(s, dtype=float)
-        N = self.n_dof
+        N, n = self.n_dof, self.n_state
         K, C = self.stiffness_damping(s)
-        out = np.zeros((*s.shape, 2 * N + 1, 2 * N + 1))
+        out = np.zeros((*s.shape, n + 1, n + 1))
         out[..., :N, N : 2 * N] = np.eye(N)
         out[..., N : 2 * N, :N] = -K / self.mass[:, None]
         out[..., N : 2 * N, N : 2 * N] = -C / self.mass[:, None]
-        out[..., N : 2 * N, 2 * N] = self.forcing / self.mass
+        out[..., N : 2 * N, n] = self.forcing / self.mass
+        if self.n_osc:  # mesh force -eK (delta + eps) - eC (delta' + eps'), eps = exc w, eps' = exc R w
+            eK, eC = self.coupling(s)
+            gen = eK[..., :, None] * self.exc + eC[..., :, None] * (self.exc @ self.R)
+            out[..., N : 2 * N, 2 * N : n] = -gen / self.mass[:, None]
+            out[..., 2 * N : n, 2 * N : n] = self.R
         return out
 
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """dz/dt at roll distance s (for reference integrators)."""
         N = self.n_dof
-        q, v = z[:N], z[N:]
+        q, v, w = z[:N], z[N : 2 * N], z[2 * N :]
         eK, eC = self.coupling(np.asarray(s, dtype=float))
-        force = self.forcing - eK * (self.g @ q) - eC * (self.g @ v) - self.K_bear * q - self.C_bear * v
+        eps, deps = (self.exc @ w, self.exc @ (self.R @ w)) if self.n_osc else (0.0, 0.0)
+        force = (self.forcing - eK * (self.g @ q + eps) - eC * (self.g @ v + deps)
+                 - self.K_bear * q - self.C_bear * v)  # fmt: skip
         acc = force / self.mass
-        return np.concatenate([v, acc])
+        return np.concatenate([v, acc, self.R @ w])
 
     # ---- modal analysis ------------------------------------------------------------------
     def averaged_matrices(self) -> tuple[np.ndarray, np.ndarray]:

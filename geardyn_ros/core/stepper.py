@@ -126,12 +126,23 @@ class DiscreteCycle:
     def intervals(self) -> int:
         return self.s_nodes.size - 1
 
-    def steady_state(self) -> np.ndarray:
-        """Augmented state at the cycle start of the periodic steady-state response."""
+    def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
+        """Augmented state at the cycle start of the steady-state response. With gear errors
+        (oscillator states w, turning by R_c per cycle) it is the forced response z = Z w + z0
+        with (I - Phi) z0 = gamma and Phi Z - Z R_c = -Gamma_w (a Sylvester equation)."""
         n = self.monodromy.shape[0] - 1
-        Phi, gam = self.monodromy[:n, :n], self.monodromy[:n, n]
-        z = np.linalg.solve(np.eye(n) - Phi, gam)
-        return np.append(z, 1.0)
+        n_osc = self.model.n_osc
+        m = n - n_osc  # elastic states
+        Phi, gam = self.monodromy[:m, :m], self.monodromy[:m, n]
+        z0 = np.linalg.solve(np.eye(m) - Phi, gam)
+        if not n_osc:
+            return np.append(z0, 1.0)
+        from scipy.linalg import solve_sylvester
+
+        Gw, Rc = self.monodromy[:m, m:n], self.monodromy[m:n, m:n]
+        Z = solve_sylvester(Phi, -Rc, -Gw)
+        w = np.asarray(w, dtype=float)
+        return np.concatenate([z0 + Z @ w, w, [1.0]])
 
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(interval index, fraction in it) of roll distances s in [0, lambda]."""
@@ -169,7 +180,7 @@ class DiscreteCycle:
         c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
         out = np.empty((j.size, len(channel_names(self.kS.shape[1]))))
         mesh_channels(z, j, theta, m.g, self.kS, self.kE, self.musS, self.musE, c_damp,
-                      m.K_bear, m.C_bear, a, b, out)  # fmt: skip
+                      m.K_bear, m.C_bear, a, b, m.exc, m.exc @ m.R if m.n_osc else m.exc, out)  # fmt: skip
         return out
 
 
@@ -215,19 +226,23 @@ class Stepper:
 
     def reset(self, initial: str = "steady") -> None:
         """Reset the state (keeps time and operating point)."""
-        d = self._disc
+        d, m = self._disc, self._model
         n = d.monodromy.shape[0]
+        # the shafts keep turning: their nominal angle at the next sample, where the cycle restarts
+        self._rot0 += self._op.speed * (self.time - self._t_cs)
+        w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
+        N, o = m.n_dof, slice(2 * m.n_dof, 2 * m.n_dof + m.n_osc)
         if initial == "steady":
-            z = d.steady_state()
+            z = d.steady_state(w)
         elif initial == "rest":
             z = np.zeros(n)
-            z[-1] = 1.0
+            z[o], z[-1] = w, 1.0
         elif initial == "static":
-            N = self._model.n_dof
-            K, _ = self._model.stiffness_damping(np.array(_EPS * self._lam))
+            K, _ = m.stiffness_damping(np.array(_EPS * self._lam))
+            eK, _ = m.coupling(np.array(_EPS * self._lam))
             z = np.zeros(n)
-            z[:N] = np.linalg.solve(K, self._model.forcing)
-            z[-1] = 1.0
+            z[:N] = np.linalg.solve(K, m.forcing - (eK * (m.exc @ w) if m.n_osc else 0.0))
+            z[o], z[-1] = w, 1.0
         else:
             raise ValueError(f"initial = {initial!r} is not one of steady, static, rest")
         # Re-anchor the cycle at the next sample time with phase 0 (a new mesh cycle begins).

@@ -14,7 +14,7 @@ from array import array
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geardyn_msgs.msg import GearboxState, GroundTruth, SignalBlock, TachPulses
+from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, SignalBlock, TachPulses
 
 from ..core.block import Block, unit_of
 
@@ -238,8 +238,18 @@ def gearbox_state(
     return msg
 
 
+def faults_in_force(errors) -> list[Fault]:
+    """The configured gear errors as Fault messages (eccentricity: whole gear, tooth -1)."""
+    out = []
+    for gear in ("pinion", "gear"):
+        e = getattr(errors, f"{gear}_eccentricity_m")
+        if e > 0:
+            out.append(Fault(kind="eccentricity", gear=gear, tooth=-1, size=float(e), size_unit="m"))
+    return out
+
+
 def ground_truth(block: Block, *, stamp_ns: int, sequence: int, teeth: tuple[np.ndarray, np.ndarray],
-                 hunting_period: int) -> GroundTruth:  # fmt: skip
+                 hunting_period: int, faults=()) -> GroundTruth:  # fmt: skip
     """What the model did at the block's first sample: the physical teeth of the pairs carrying
     load (``teeth``: pinion and gear tooth of every pair slot), their loads, k and the STE."""
     msg = GroundTruth(sequence=sequence, hunting_period=hunting_period)
@@ -254,6 +264,7 @@ def ground_truth(block: Block, *, stamp_ns: int, sequence: int, teeth: tuple[np.
     msg.pair_normal_loads = [float(loads[i]) for i in on]
     msg.mesh_stiffness = float(block["mesh_stiffness"][0])
     msg.static_transmission_error = float(block["ste"][0])
+    msg.faults = list(faults)
     return msg
 
 

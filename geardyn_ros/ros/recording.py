@@ -36,9 +36,18 @@ def run_metadata(
             "configuration": json.dumps(system.config.model_dump(mode="json")),
             "settings": json.dumps(settings),
             "operating_point": json.dumps(dataclasses.asdict(op)),
-            "faults": json.dumps([]),  # ground truth: faults in force (see the truth topic); none yet
+            "faults": json.dumps(_faults(system)),  # ground truth: faults in force (also on the truth topic)
         }
     }
+
+
+def _faults(system: GearSystem) -> list[dict]:
+    e = system.config.gear_errors
+    return [
+        {"kind": "eccentricity", "gear": gear, "tooth": -1, "size": getattr(e, f"{gear}_eccentricity_m"),
+         "size_unit": "m", "phase_rad": getattr(e, f"{gear}_eccentricity_phase_rad")}
+        for gear in ("pinion", "gear") if getattr(e, f"{gear}_eccentricity_m") > 0
+    ]  # fmt: skip
 
 
 class RunRecorder:
