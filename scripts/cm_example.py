@@ -75,7 +75,8 @@ def main() -> int:
     base = load_example("example_ii_b").model_dump(mode="json")
     runs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, errors in (("healthy", {}), ("10 um pinion eccentricity", {"pinion_eccentricity_m": 10e-6})):
+        cases = (("healthy", {}), ("10 um pinion eccentricity", {"pinion_eccentricity_m": 10e-6}))
+        for name, errors in cases:
             cfg = dict(base, gear_errors=errors)
             bag = Path(tmp) / f"{len(runs)}.mcap"
             record(cfg, bag, args.seconds)
