@@ -676,7 +676,7 @@ def main(argv: list[str] | None = None) -> int:
                 "view": cmd_view}  # fmt: skip
     try:
         res = handlers[args.command](args)
-    except (ConfigError, CliError, DivergenceError, ValueError) as err:
+    except (ConfigError, CliError, DivergenceError, ValueError, RuntimeError) as err:  # e.g. no viewer
         print(f"geardyn: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -494,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
         node.start()
         while not stop.is_set() and not node.finished.is_set():
             rclpy.spin_once(node, timeout_sec=0.05)
-    except (ConfigError, ValueError) as err:
+    except (ConfigError, ValueError, RuntimeError) as err:  # RuntimeError: e.g. no Rerun viewer to spawn
         print(f"geardyn node: error: {err}", file=sys.stderr)
         return 2
     finally:

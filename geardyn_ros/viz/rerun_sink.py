@@ -207,7 +207,12 @@ def open_recording(
     if target.endswith(".rrd"):
         rec.save(target, default_blueprint=bp)
     elif target == "spawn":
-        rec.spawn(default_blueprint=bp)
+        _viewer_on_path()
+        try:
+            rec.spawn(default_blueprint=bp)
+        except RuntimeError as err:
+            first = str(err).splitlines()[0]
+            raise ValueError(f"rerun target spawn: could not start the Rerun viewer ({first})") from None
     elif target == "connect" or target.startswith(("connect:", "rerun+http")):
         url = target.split(":", 1)[1] if target.startswith("connect:") else None
         url = url or (target if target.startswith("rerun+http") else "rerun+http://127.0.0.1:9876/proxy")
@@ -220,6 +225,18 @@ def open_recording(
             "FILE.rrd"
         )
     return rec, extra
+
+
+def _viewer_on_path() -> None:
+    """The ``rerun`` viewer installed beside this Python (the venv's bin/) is found even when
+    the venv is not activated."""
+    import os
+    import sys
+    from pathlib import Path
+
+    here = str(Path(sys.executable).parent)
+    if here not in os.environ.get("PATH", "").split(os.pathsep):
+        os.environ["PATH"] = here + os.pathsep + os.environ.get("PATH", "")
 
 
 def _serve(target: str, rec: rr.RecordingStream, bp) -> object:
