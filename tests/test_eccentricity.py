@@ -117,3 +117,29 @@ def test_truth_lists_the_eccentricity(tmp_path, capsys):
     truth = decoded(bag)["/gearbox/truth"]
     assert [(f.kind, f.gear, f.tooth, f.size) for f in truth[0].faults] == [("eccentricity", "pinion", -1, 10e-6)]
     assert Bag(bag).info().geardyn()["faults"][0]["size"] == 10e-6
+
+
+def test_eccentricity_switched_on_while_running():
+    """A run-time fault: the state carries over, the shaft phase is the current one, and the
+    once-per-rev line builds up to the new eccentricity; the block info (and so `truth`) says so."""
+    import dataclasses
+
+    from geardyn_ros.core.block import concatenate
+
+    sysm = eccentric()
+    op = op_of(sysm)
+    st = Stepper(sysm, op)
+    before = st.advance(5120)
+    st.set_operating_point(dataclasses.replace(op, pinion_eccentricity_m=10e-6))
+    after = concatenate([st.advance(512) for _ in range(60)])
+    assert before.info["pinion_eccentricity_m"] == 0.0
+    assert after.info["pinion_eccentricity_m"] == 10e-6
+    step = np.abs(np.diff(before["dte"])).max()
+    assert abs(after["dte"][0] - before["dte"][-1]) < 2 * step  # no jump at the switch
+    f_s = op.speed / (2 * math.pi)
+    n = int(51200.0 / f_s * 4)
+    f_m = after.info["mesh_frequency"]
+    a = amplitudes(after["dte"][-n:], after.times[-n:], [f_s, *(k * f_m for k in range(1, 6))])
+    assert a[f_s] == pytest.approx(10e-6, rel=0.01)
+    with pytest.raises(ValueError, match="pinion_eccentricity_m"):
+        dataclasses.replace(op, pinion_eccentricity_m=-1e-6)

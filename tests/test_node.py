@@ -268,3 +268,26 @@ def test_sim_time_publishes_clock_and_commands_ramp(ros):
     steps = np.diff(torques)
     assert steps.max() == pytest.approx(100.0 * 0.01, rel=1e-6)  # 100 N m/s in 10 ms blocks
     assert torques[-1] == pytest.approx(90.0)
+
+
+def test_fault_set_while_running(ros):
+    """Issue 7: a gear eccentricity switched on through a parameter appears in the ground truth
+    from the next block on; a bad size is rejected with its reason."""
+    from geardyn_msgs.msg import GroundTruth
+
+    node, ex = ros
+    got = collect(node, {"/gearbox/truth": GroundTruth})
+    proc = start_node("max_duration:=3.0", "wait_for_subscribers:=1")
+    assert spin_until(ex, lambda: len(got["/gearbox/truth"]) > 20, 30)
+    assert all(len(t.faults) == 0 for t in got["/gearbox/truth"])
+    res = _set(node, ex, pinion_eccentricity=5e-3)  # 5 mm: outside 0 to 1 mm
+    assert not res.successful
+    assert "pinion_eccentricity_m" in res.reason
+    res = _set(node, ex, pinion_eccentricity=10e-6)
+    assert res.successful, res.reason
+    n0 = len(got["/gearbox/truth"])
+    assert spin_until(ex, lambda: any(t.faults for t in got["/gearbox/truth"][n0:]), 10)
+    fault = next(t.faults[0] for t in got["/gearbox/truth"][n0:] if t.faults)
+    assert (fault.kind, fault.gear, fault.tooth, fault.size, fault.size_unit) == ("eccentricity", "pinion", -1, 10e-6, "m")
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=20)

@@ -154,7 +154,8 @@ class GearSystem:
 class OperatingCondition:
     """An operating point and the model choices in force.
 
-    ``friction_law``/``mu`` override the configuration's friction (None: as configured).
+    ``friction_law``/``mu`` override the configuration's friction, ``*_eccentricity_m`` its
+    gear errors (None: as configured), so they can change while running.
     """
 
     speed: float  # pinion speed [rad/s]
@@ -163,6 +164,8 @@ class OperatingCondition:
     friction_law: str | None = None
     mu: float | None = None
     kind: ModelKind = "mdof"
+    pinion_eccentricity_m: float | None = None
+    gear_eccentricity_m: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("speed", "torque", "oil_temp_c"):
@@ -183,6 +186,10 @@ class OperatingCondition:
             raise ValueError(f"mu = {self.mu!r} is outside 0 to 0.5")
         if self.kind not in ("mdof", "sdof"):
             raise ValueError(f"kind = {self.kind!r} is not one of mdof, sdof")
+        for name in ("pinion_eccentricity_m", "gear_eccentricity_m"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and 0.0 <= v <= 1e-3):
+                raise ValueError(f"{name} = {v!r} is outside 0 to 1e-3 m")
 
 
 @dataclass
@@ -224,7 +231,11 @@ class LTVModel:
         states w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w).
         A(s) stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
         e = self.system.config.gear_errors
-        self.n_osc = 4 if e.any else 0
+        op = self.op
+        ep = e.pinion_eccentricity_m if op.pinion_eccentricity_m is None else op.pinion_eccentricity_m
+        eg = e.gear_eccentricity_m if op.gear_eccentricity_m is None else op.gear_eccentricity_m
+        self.eccentricity = (ep, eg)
+        self.n_osc = 4 if ep > 0 or eg > 0 else 0
         if not self.n_osc:
             self.exc = np.zeros(0)
             self.R = np.zeros((0, 0))
@@ -235,7 +246,6 @@ class LTVModel:
         fg = beta - e.gear_eccentricity_phase_rad
         # pinion centre offset e_p at (th_p + phase): + projection compresses the mesh; the
         # gear's offset turns the other way and compresses it with the opposite sign
-        ep, eg = e.pinion_eccentricity_m, e.gear_eccentricity_m
         self.exc = np.array([ep * math.cos(fp), -ep * math.sin(fp), -eg * math.cos(fg), eg * math.sin(fg)])
         w_p, w_g = self.op.speed, self.op.speed / g.gear_ratio
         self.R = np.array([[0, -w_p, 0, 0], [w_p, 0, 0, 0], [0, 0, 0, -w_g], [0, 0, w_g, 0]], dtype=float)

@@ -309,6 +309,7 @@ class Stepper:
             "speed": self._op.speed, "torque": self._op.torque, "oil_temp_c": self._op.oil_temp_c,
             "model": self._op.kind, "friction_law": m.friction.law, "mu_mean": m.friction.mu_mean,
             "mesh_frequency": 1.0 / self._t_c,
+            "pinion_eccentricity_m": m.eccentricity[0], "gear_eccentricity_m": m.eccentricity[1],
         }  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
@@ -366,8 +367,14 @@ class Stepper:
         j_old = int(np.argmin(np.abs(old.s_nodes - self._s_switch)))
         z = old.P[j_old] @ self._z_cs
         self._rot0 += self._op.speed * (self._t_switch - self._t_cs)
+        old_model = self._model
         self._use(op)
         new = self._disc
+        m = self._model
+        if m.n_osc != old_model.n_osc:  # gear errors switched on or off: the shaft oscillators
+            N = m.n_dof
+            w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
+            z = np.concatenate([z[: 2 * N], w, [1.0]])
         j_new = int(np.argmin(np.abs(new.s_nodes - self._s_switch)))
         # Virtual cycle start that reaches z at node j_new under the new model.
         self._z_cs = np.linalg.solve(new.P[j_new], z)

@@ -238,11 +238,12 @@ def gearbox_state(
     return msg
 
 
-def faults_in_force(errors) -> list[Fault]:
-    """The configured gear errors as Fault messages (eccentricity: whole gear, tooth -1)."""
+def faults_in_force(info: dict) -> list[Fault]:
+    """The gear errors in force in a block (``Block.info``) as Fault messages (eccentricity:
+    whole gear, tooth -1)."""
     out = []
     for gear in ("pinion", "gear"):
-        e = getattr(errors, f"{gear}_eccentricity_m")
+        e = info.get(f"{gear}_eccentricity_m", 0.0)
         if e > 0:
             out.append(Fault(kind="eccentricity", gear=gear, tooth=-1, size=float(e), size_unit="m"))
     return out

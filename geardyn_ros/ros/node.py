@@ -63,7 +63,8 @@ _RECORDED_SETTINGS = (
     "tach_pulses_per_rev", "tach_duty", "time_mode", "rate_factor", "max_duration", "seed",
     "speed_ramp", "torque_ramp", "qos_depth", "qos_reliability",
 )  # fmt: skip
-_RUNTIME = ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "friction_law")
+_RUNTIME = ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "friction_law", "pinion_eccentricity",
+            "gear_eccentricity")  # fmt: skip
 _STARTUP = {
     "config_file": ("", "gearbox YAML file (empty: use `example`)"),
     "example": ("example_ii_b", f"built-in example: {', '.join(EXAMPLES)}"),
@@ -110,6 +111,8 @@ class GearboxNode(Node):
             "oil_temperature": (d.oil_temperature_c, "oil temperature [degC]"),
             "mu": (-1.0, "Coulomb coefficient; -1: from friction_law"),
             "friction_law": (cfg.friction.law, "none, constant or benedict_kelley"),
+            "pinion_eccentricity": (-1.0, "pinion eccentricity [m] (a run-time fault); -1: as configured"),
+            "gear_eccentricity": (-1.0, "gear eccentricity [m]; -1: as configured"),
         }
         for name, (default, text) in runtime.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
@@ -219,6 +222,8 @@ class GearboxNode(Node):
             friction_law=law,
             mu=mu if mu is not None and mu >= 0 else None,
             kind=self.p["model"],
+            pinion_eccentricity_m=_configured_if_negative(values["pinion_eccentricity"]),
+            gear_eccentricity_m=_configured_if_negative(values["gear_eccentricity"]),
         )
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -227,7 +232,8 @@ class GearboxNode(Node):
             if prm.name in _RUNTIME:
                 values[prm.name] = prm.value
         try:
-            for name in ("pinion_speed", "pinion_torque", "oil_temperature", "mu"):
+            for name in ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "pinion_eccentricity",
+                         "gear_eccentricity"):  # fmt: skip
                 if not isinstance(values[name], int | float) or isinstance(values[name], bool):
                     raise ValueError(f"{name} = {values[name]!r} must be a number")
             op = self._op_from(values)
@@ -439,6 +445,10 @@ class GearboxNode(Node):
         self.pub_diag.publish(data)
         if self.recorder is not None:
             self.recorder.write([(DIAGNOSTICS_TOPIC[0], stamp_ns, data)])
+
+
+def _configured_if_negative(value: float) -> float | None:
+    return None if value < 0 else float(value)
 
 
 def _rerun_target_ok(target: str) -> bool:

@@ -76,7 +76,7 @@ class BlockOutputs:
         self._sensors: SensorSuite | None = None
         g = system.geometry
         self.hunting_period = hunting_period(g.z_p, g.z_g)
-        self._faults = conv.faults_in_force(system.config.gear_errors)
+
 
     def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
         """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
@@ -136,6 +136,7 @@ class BlockOutputs:
         teeth = slot_teeth(block["mesh_cycle"][0], offsets, self.system.geometry.base_pitch,
                            self.system.geometry.z_p, self.system.geometry.z_g)  # fmt: skip
         truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=sequence, teeth=teeth,
-                                  hunting_period=self.hunting_period, faults=self._faults)  # fmt: skip
+                                  hunting_period=self.hunting_period,
+                                  faults=conv.faults_in_force(info))  # fmt: skip
         out.append(("truth", ser(truth)))
         return out
