@@ -227,9 +227,11 @@ class LTVModel:
         self._excitation()
 
     def _excitation(self) -> None:
-        """Gear eccentricities as a mesh excitation eps(t) = exc . w, where the oscillator
-        states w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w).
-        A(s) stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
+        """Gear eccentricities as a mesh excitation: the mesh deflection is g.q + c(t), with
+        c(t) = exc . w the compression added by the gears' centre offsets projected on the LOA
+        (model.md's Eq. 9 writes delta = ... - eps(t): eps = -c). The oscillator states
+        w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w), so A(s)
+        stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
         e = self.system.config.gear_errors
         op = self.op
         ep = e.pinion_eccentricity_m if op.pinion_eccentricity_m is None else op.pinion_eccentricity_m
