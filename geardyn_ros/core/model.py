@@ -192,6 +192,25 @@ class OperatingCondition:
                 raise ValueError(f"{name} = {v!r} is outside 0 to 1e-3 m")
 
 
+def eccentricities(errors, op: OperatingCondition) -> tuple[float, float]:
+    """(pinion, gear) eccentricity in force [m]: the operating point's, else the configured."""
+    return tuple(
+        getattr(errors, f"{gear}_eccentricity_m") if getattr(op, f"{gear}_eccentricity_m") is None
+        else getattr(op, f"{gear}_eccentricity_m")
+        for gear in ("pinion", "gear")
+    )  # fmt: skip
+
+
+def gear_faults(errors, op: OperatingCondition) -> list[dict]:
+    """The gear errors in force, as ground-truth fault records (the fields of
+    geardyn_msgs/Fault, plus the phase): an eccentricity is a whole-gear fault, tooth -1."""
+    return [
+        {"kind": "eccentricity", "gear": gear, "tooth": -1, "size": size, "size_unit": "m",
+         "phase_rad": getattr(errors, f"{gear}_eccentricity_phase_rad")}
+        for gear, size in zip(("pinion", "gear"), eccentricities(errors, op), strict=True) if size > 0
+    ]  # fmt: skip
+
+
 @dataclass
 class LTVModel:
     """The model at one operating point: z' = A(s) z + b, s the roll distance in the cycle.
@@ -233,10 +252,8 @@ class LTVModel:
         w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w), so A(s)
         stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
         e = self.system.config.gear_errors
-        op = self.op
-        ep = e.pinion_eccentricity_m if op.pinion_eccentricity_m is None else op.pinion_eccentricity_m
-        eg = e.gear_eccentricity_m if op.gear_eccentricity_m is None else op.gear_eccentricity_m
-        self.eccentricity = (ep, eg)
+        ep, eg = self.eccentricity = eccentricities(e, self.op)
+        self.faults = gear_faults(e, self.op)
         self.n_osc = 4 if ep > 0 or eg > 0 else 0
         if not self.n_osc:
             self.exc = np.zeros(0)

@@ -310,6 +310,7 @@ class Stepper:
             "model": self._op.kind, "friction_law": m.friction.law, "mu_mean": m.friction.mu_mean,
             "mesh_frequency": 1.0 / self._t_c,
             "pinion_eccentricity_m": m.eccentricity[0], "gear_eccentricity_m": m.eccentricity[1],
+            "faults": m.faults,
         }  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:

@@ -239,14 +239,9 @@ def gearbox_state(
 
 
 def faults_in_force(info: dict) -> list[Fault]:
-    """The gear errors in force in a block (``Block.info``) as Fault messages (eccentricity:
-    whole gear, tooth -1)."""
-    out = []
-    for gear in ("pinion", "gear"):
-        e = info.get(f"{gear}_eccentricity_m", 0.0)
-        if e > 0:
-            out.append(Fault(kind="eccentricity", gear=gear, tooth=-1, size=float(e), size_unit="m"))
-    return out
+    """The faults in force in a block (``Block.info["faults"]``, see core.model.gear_faults)."""
+    fields = Fault.get_fields_and_field_types()
+    return [Fault(**{k: v for k, v in f.items() if k in fields}) for f in info.get("faults", ())]
 
 
 def ground_truth(block: Block, *, stamp_ns: int, sequence: int, teeth: tuple[np.ndarray, np.ndarray],

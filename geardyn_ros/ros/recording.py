@@ -16,6 +16,7 @@ import json
 from .. import __version__
 from ..bag import BagWriter, QosSpec, ThreadedBagWriter
 from ..core import GearSystem, OperatingCondition
+from ..core.model import gear_faults
 from .outputs import BLOCK_TOPICS
 
 __all__ = ["MAX_HISTORY", "RunRecorder", "run_metadata"]
@@ -36,18 +37,9 @@ def run_metadata(
             "configuration": json.dumps(system.config.model_dump(mode="json")),
             "settings": json.dumps(settings),
             "operating_point": json.dumps(dataclasses.asdict(op)),
-            "faults": json.dumps(_faults(system)),  # ground truth: faults in force (also on the truth topic)
+            "faults": json.dumps(gear_faults(system.config.gear_errors, op)),  # also on the truth topic
         }
     }
-
-
-def _faults(system: GearSystem) -> list[dict]:
-    e = system.config.gear_errors
-    return [
-        {"kind": "eccentricity", "gear": gear, "tooth": -1, "size": getattr(e, f"{gear}_eccentricity_m"),
-         "size_unit": "m", "phase_rad": getattr(e, f"{gear}_eccentricity_phase_rad")}
-        for gear in ("pinion", "gear") if getattr(e, f"{gear}_eccentricity_m") > 0
-    ]  # fmt: skip
 
 
 class RunRecorder:
