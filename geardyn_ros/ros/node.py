@@ -400,7 +400,7 @@ class GearboxNode(Node):
             if self.recorder is not None:  # logged at the block's publication instant
                 self.recorder.write([(rel, end_ns, data) for rel, data in outgoing])
             if self.viz is not None:  # handed to the Rerun thread (dropped, never late, if it lags)
-                self.viz.log_block(block, stamp_ns)
+                self.viz.log_block(self.outputs.with_sensors(block), stamp_ns)
             if due is not None:
                 late = (done - due) * 1e3
                 self.latency_ms.append(late)

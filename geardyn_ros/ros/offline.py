@@ -156,7 +156,7 @@ def simulate_to_bag(
             msgs = builder.messages(block, stamp_ns=stamp_ns, sequence=k, rtf=rtf)
             recorder.write([(rel, end_ns, data) for rel, data in msgs])
             if observer is not None:
-                observer(block, stamp_ns)
+                observer(builder.with_sensors(block), stamp_ns)
             tail.append(block)
             rtf = (k + 1) * t_block / max(time.perf_counter() - wall0, 1e-9)
             if progress is not None:

@@ -11,6 +11,7 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 
+import numpy as np
 from rclpy.serialization import serialize_message
 
 from ..core import GearSystem, SensorSuite
@@ -74,9 +75,14 @@ class BlockOutputs:
         self.seed = seed
         self._tach_count: dict[str, float] = {}
         self._sensors: SensorSuite | None = None
+        self._sensed: dict[str, np.ndarray] = {}
         g = system.geometry
         self.hunting_period = hunting_period(g.z_p, g.z_g)
 
+    def with_sensors(self, block: Block) -> Block:
+        """``block`` with the transducer channels published for it by the last ``messages``
+        call (for other sinks, so the sensors run once per block)."""
+        return dataclasses.replace(block, channels={**block.channels, **self._sensed})
 
     def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
         """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
@@ -87,7 +93,7 @@ class BlockOutputs:
         if self._sensors is None:
             self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
         k0 = round(block.t0 * fs)  # the block's first sample in the run: keys the seeded noise
-        sensed = self._sensors.process(block, k0)
+        sensed = self._sensed = self._sensors.process(block, k0)
         for group, names in conv.SIGNAL_GROUPS.items():
             msg = conv.signal_block(
                 block.channels, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs

@@ -318,7 +318,7 @@ class RerunSink:
     def log_block(self, block: Block, stamp_ns: int, *, pairs_in_contact=None) -> None:
         """One block; ``stamp_ns`` is the ROS time of its first sample."""
         fs = self._fs = block.sample_rate
-        if "housing_acceleration" not in block.channels:  # the transducers, as published (same seed)
+        if "housing_acceleration" not in block.channels:  # a whole run handed over: the same transducers
             if self._sensors is None:
                 self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
             sensed = self._sensors.process(block, round(block.t0 * fs))
