@@ -218,3 +218,15 @@ def test_served_web_viewer_is_bound_to_localhost(tmp_path, capsys):
         for proc in psutil.process_iter(["cmdline"]):
             if str(port) in (proc.info["cmdline"] or []) and "--serve-web" in (proc.info["cmdline"] or []):
                 proc.kill()
+
+
+def test_target_grammar():
+    from geardyn_ros.viz.targets import parse_target
+
+    assert parse_target("run.rrd") == ("rrd", "run.rrd")
+    assert parse_target("connect") == ("connect", "rerun+http://127.0.0.1:9876/proxy")
+    assert parse_target("connect:rerun+http://host:1/proxy") == ("connect", "rerun+http://host:1/proxy")
+    assert parse_target("serve") == ("serve", ("127.0.0.1", 9090))
+    assert parse_target("serve:0.0.0.0:9091") == ("serve", ("0.0.0.0", 9091))
+    with pytest.raises(ValueError, match="serve:HOST:PORT"):
+        parse_target("serve:abc")

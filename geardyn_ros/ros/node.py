@@ -50,11 +50,10 @@ from ..core import (
     load_config,
     load_example,
 )
+from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from . import messages as conv
 from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, BlockOutputs, OutputSettings, message_class
 from .recording import RunRecorder, run_metadata
-
-DECIMATIONS = ("minmax", "stride", "none")  # as geardyn_ros.viz (not imported unless --rerun)
 
 __all__ = ["GearboxNode", "main"]
 
@@ -203,7 +202,7 @@ class GearboxNode(Node):
             ("record_split_duration", p["record_split_duration"] >= 0.0, ">= 0"),
             ("rerun_rate", p["rerun_rate"] >= 1.0, ">= 1 Hz"),
             ("rerun_decimation", p["rerun_decimation"] in DECIMATIONS, ", ".join(DECIMATIONS)),
-            ("rerun", _rerun_target_ok(p["rerun"]), "empty, spawn, connect[:URL], serve[:HOST:PORT], .rrd"),
+            ("rerun", _rerun_target_ok(p["rerun"]), f"empty, {TARGETS}"),
             ("example", p["config_file"] or p["example"] in EXAMPLES, ", ".join(EXAMPLES)),
         ]
         for name, ok, allowed in checks:
@@ -452,8 +451,13 @@ def _configured_if_negative(value: float) -> float | None:
 
 
 def _rerun_target_ok(target: str) -> bool:
-    return (not target or target in ("spawn", "connect", "serve") or target.endswith(".rrd")
-            or target.startswith(("connect:", "serve:", "rerun+http")))  # fmt: skip
+    if not target:
+        return True
+    try:
+        parse_target(target)
+    except ValueError:
+        return False
+    return True
 
 
 def _with_options(argv: list[str]) -> list[str]:

@@ -41,12 +41,12 @@ from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, unit_of
 from ..core.sensors import PROBES
 from .gear_drawing import GearDrawing
+from .targets import DECIMATIONS, parse_target
 
 __all__ = ["DECIMATIONS", "GROUPS", "RerunSettings", "RerunSink", "blueprint", "open_recording"]
 
 TIMELINE = "ros_time"
 WINDOW = 0.25  # [s] of time series shown before the time cursor in the default layout
-DECIMATIONS = ("minmax", "stride", "none")
 GROUPS: dict[str, tuple[str, ...]] = {
     "probes": ("pinion_x", "pinion_y", "gear_x", "gear_y"),
     "bearing_forces": ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy"),
@@ -203,27 +203,21 @@ def open_recording(
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     (x0, x1), (y0, y1) = GearDrawing(system).mesh_zone(scale=1e3)
     bp = blueprint(groups, mesh_zone=((x0, x1), (-y1, -y0)))
+    kind, where = parse_target(target)
     extra = None
-    if target.endswith(".rrd"):
-        rec.save(target, default_blueprint=bp)
-    elif target == "spawn":
+    if kind == "rrd":
+        rec.save(where, default_blueprint=bp)
+    elif kind == "spawn":
         _viewer_on_path()
         try:
             rec.spawn(default_blueprint=bp)
         except RuntimeError as err:
             first = str(err).splitlines()[0]
             raise ValueError(f"rerun target spawn: could not start the Rerun viewer ({first})") from None
-    elif target == "connect" or target.startswith(("connect:", "rerun+http")):
-        url = target.split(":", 1)[1] if target.startswith("connect:") else None
-        url = url or (target if target.startswith("rerun+http") else "rerun+http://127.0.0.1:9876/proxy")
-        rec.connect_grpc(url, default_blueprint=bp)
-    elif target == "serve" or target.startswith("serve:"):
-        extra = _serve(target, rec, bp)
+    elif kind == "connect":
+        rec.connect_grpc(where, default_blueprint=bp)
     else:
-        raise ValueError(
-            f"rerun target {target!r} is not allowed; allowed: spawn, connect[:URL], serve[:HOST:PORT], "
-            "FILE.rrd"
-        )
+        extra = _serve(*where, rec, bp)
     return rec, extra
 
 
@@ -239,25 +233,16 @@ def _viewer_on_path() -> None:
         os.environ["PATH"] = here + os.pathsep + os.environ.get("PATH", "")
 
 
-def _serve(target: str, rec: rr.RecordingStream, bp) -> object:
+def _serve(host: str, port: int, rec: rr.RecordingStream, bp) -> object:
     """The web viewer from the ``rerun`` executable (it binds where it is told: localhost by
     default), with this stream connected to its gRPC proxy."""
-    import shutil
     import socket
     import subprocess
     import sys
     import time
-    from pathlib import Path
 
-    host, port = "127.0.0.1", 9090
-    if target.startswith("serve:"):
-        spec = target.split(":", 1)[1]
-        host, _, p = spec.rpartition(":")
-        host = host or "127.0.0.1"
-        if not p.isdigit():
-            raise ValueError(f"rerun target {target!r}: expected serve:HOST:PORT, e.g. serve:127.0.0.1:9090")
-        port = int(p)
-    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    _viewer_on_path()
+    exe = "rerun"
     with socket.socket() as s:  # a free port for the gRPC proxy
         s.bind(("127.0.0.1", 0))
         grpc_port = s.getsockname()[1]
