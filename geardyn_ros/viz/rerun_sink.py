@@ -386,12 +386,11 @@ class RerunSink:
 
     def _model(self, info: dict):
         op = self._op(info)
-        key = dataclasses.astuple(op)
-        if key not in self._models:
+        if op not in self._models:
             if len(self._models) > 8:
                 self._models.clear()
-            self._models[key] = self.system.model(op)
-        return self._models[key]
+            self._models[op] = self.system.model(op)
+        return self._models[op]
 
     def _spectra(self, block: Block, t: np.ndarray) -> None:
         fs = block.sample_rate
