@@ -91,6 +91,7 @@ class ScanResult:
     first_ns: int | None
     last_ns: int | None
     compression: set[str]
+    log_times: dict[int, list[int]] = dataclasses.field(default_factory=dict)  # channel id -> log times
 
     @property
     def damaged(self) -> bool:
@@ -197,6 +198,7 @@ def _note(res: ScanResult, records) -> None:
             res.channels[r.id] = r
         elif isinstance(r, Message):
             res.messages += 1
+            res.log_times.setdefault(r.channel_id, []).append(r.log_time)
             res.first_ns = r.log_time if res.first_ns is None else min(res.first_ns, r.log_time)
             res.last_ns = r.log_time if res.last_ns is None else max(res.last_ns, r.log_time)
 
@@ -341,14 +343,9 @@ class Bag:
                 damage.append(scan.describe())
                 chunks += scan.chunks
                 compression |= scan.compression
-                counts: dict[int, list] = {}
-
-                def count(m: Message, _ch, counts=counts) -> None:
-                    counts.setdefault(m.channel_id, []).append(m.log_time)
-
-                self._iter_scanned(f, count)
                 channels, schemas = scan.channels, scan.schemas
-                stats = {cid: (len(ts), min(ts), max(ts), ts.count(min(ts))) for cid, ts in counts.items()}
+                stats = {cid: (len(ts), min(ts), max(ts), ts.count(min(ts)))
+                         for cid, ts in scan.log_times.items()}  # fmt: skip
                 for m in scan.metadata:
                     metadata[m.name] = dict(m.metadata)
                 header = _header(f)
