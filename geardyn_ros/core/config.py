@@ -37,10 +37,12 @@ __all__ = [
     "ShaftSpec",
     "Support",
     "TipRelief",
+    "ToothFault",
     "ViscosityPoint",
     "load_config",
     "load_example",
     "parse_config",
+    "parse_tooth_faults",
 ]
 
 EXAMPLES = ("example_i", "example_ii_a", "example_ii_b")
@@ -329,15 +331,95 @@ class TachSpec(_Frozen):
     jitter_s: _bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
 
 
+FaultKind = Literal["root_crack", "spall", "chipped", "missing"]
+_FAULT_SIZE = {"root_crack": "crack_depth_m", "spall": "length_m", "chipped": "depth_m", "missing": None}
+
+
+class ToothFault(_Frozen):
+    """A fault on one physical tooth (teeth numbered 0 ... z-1 in the order they come into
+    mesh; tooth 0 of both gears enters at the start of mesh cycle 0).
+
+    * ``root_crack``: a straight crack from the root fillet on the tension side, depth
+      ``crack_depth_m``, at ``crack_angle_rad`` to the tooth centre line; it lowers the
+      bending, shear and axial stiffness of the tooth (potential energy method).
+    * ``spall``: material lost over ``width_m`` of the face width and ``length_m`` along the
+      line of action, centred at ``profile_position`` (0: start of the active profile, 1:
+      the tip; default the pitch point): the Hertzian contact stiffness there falls in
+      proportion to the contact width lost.
+    * ``chipped``: the tip is broken off over ``width_m`` of the face width and ``depth_m``
+      along the line of action from the tip: contacts there carry on the remaining width.
+    * ``missing``: the whole tooth is gone (no contact).
+
+    ``growth_m_per_load_cycle`` grows the size (crack depth, spall length, chip depth) by
+    that much per revolution of its gear (the tooth is loaded once a revolution) up to
+    ``max_size_m``; the model follows it in steps of ``growth_step_m``.
+    """
+
+    kind: FaultKind
+    gear: Literal["pinion", "gear"]
+    tooth: Annotated[int, Field(strict=True, ge=0)]
+    crack_depth_m: _bounded(0.0, 0.05, "m", hint_above=_LENGTH_HINT) = 0.0
+    crack_angle_rad: _bounded(0.05, 1.5, "rad", hint_above=_DEG_HINT) = math.pi / 4
+    width_m: _bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT) = 0.0
+    length_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
+    depth_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
+    profile_position: _bounded(0.0, 1.0, "(fraction of the active profile)") | None = None
+    growth_m_per_load_cycle: _bounded(0.0, 1e-3, "m") = 0.0
+    max_size_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) | None = None
+    growth_step_m: _bounded(1e-9, 0.01, "m") = 1e-5
+
+    @model_validator(mode="after")
+    def _sized(self) -> ToothFault:
+        field = _FAULT_SIZE[self.kind]
+        if field is not None and getattr(self, field) <= 0 and self.growth_m_per_load_cycle <= 0:
+            raise ValueError(f"a {self.kind} needs {field} > 0 (or a growth rate)")
+        if self.kind in ("spall", "chipped") and self.width_m <= 0:
+            raise ValueError(f"a {self.kind} needs width_m > 0 (the face width it covers)")
+        if self.growth_m_per_load_cycle > 0 and field is None:
+            raise ValueError("a missing tooth cannot grow (growth_m_per_load_cycle must be 0)")
+        if self.growth_m_per_load_cycle > 0 and self.max_size_m is None:
+            raise ValueError(f"a growing {self.kind} needs max_size_m (the size at which it stops growing)")
+        return self
+
+    @property
+    def size_field(self) -> str | None:
+        return _FAULT_SIZE[self.kind]
+
+    @property
+    def size(self) -> float:
+        """The size that grows [m] (0 for a missing tooth)."""
+        return getattr(self, self.size_field) if self.size_field else 0.0
+
+    def at_load_cycles(self, load_cycles: int) -> ToothFault:
+        """This fault after ``load_cycles`` revolutions of its gear (size quantised)."""
+        if self.growth_m_per_load_cycle <= 0 or load_cycles <= 0:
+            return self
+        size = self.size + self.growth_m_per_load_cycle * load_cycles
+        if self.max_size_m is not None:
+            size = min(size, max(self.max_size_m, self.size))
+        size = self.size + math.floor((size - self.size) / self.growth_step_m + 1e-9) * self.growth_step_m
+        size = round(size, 12)
+        return self if size == self.size else self.model_copy(update={self.size_field: size})
+
+
 class GearErrors(_Frozen):
     """Geometric errors of the gears: the eccentricity of each gear's pitch circle relative to
     its shaft (once per revolution of its own gear). Along the line of action it acts as a
-    mesh displacement excitation eps(t) of Eq. 9: mesh deflection = delta + eps."""
+    mesh displacement excitation eps(t) of Eq. 9: mesh deflection = delta + eps.
+
+    ``*_profile_slope_error_m`` is a manufacturing profile (pressure angle) error of every
+    tooth of that gear: material removed normal to the profile, growing linearly from 0 at
+    the start of the active profile to the value at the tip (negative: added). It is the
+    eps_p of Eq. 9 and enters the static contact analysis as a separation, as tip relief does,
+    so the load sharing, k_i and the STE see it. ``tooth_faults`` are per-tooth faults."""
 
     pinion_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
     pinion_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
     gear_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
     gear_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
+    pinion_profile_slope_error_m: _bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
+    gear_profile_slope_error_m: _bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
+    tooth_faults: tuple[ToothFault, ...] = ()
 
     @property
     def any(self) -> bool:
@@ -368,6 +450,49 @@ class GearboxConfig(_Frozen):
     gear_errors: GearErrors = GearErrors()
     operating_point: OperatingPoint
     base_dir: str = Field(default="", exclude=True, description="for relative table paths")
+
+    @model_validator(mode="after")
+    def _fault_teeth(self) -> GearboxConfig:
+        check_tooth_faults(self, self.gear_errors.tooth_faults, "gear_errors.tooth_faults")
+        return self
+
+
+def parse_tooth_faults(text: str, cfg: GearboxConfig, where: str = "tooth_faults") -> tuple[ToothFault, ...]:
+    """Tooth faults from YAML/JSON text (a list of ToothFault mappings), checked against ``cfg``."""
+    try:
+        data = yaml.safe_load(text) if text.strip() else []
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{where} is not valid YAML: {err}") from None
+    if data is None:
+        data = []
+    if isinstance(data, Mapping):
+        data = [data]
+    if not isinstance(data, list):
+        raise ConfigError(f"{where} = {text!r}: give a list of faults, e.g. "
+                          "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")  # fmt: skip
+    faults = []
+    for i, item in enumerate(data):
+        try:
+            faults.append(ToothFault.model_validate(item))
+        except ValidationError as err:
+            raise ConfigError(_format_errors(err, f"{where}.{i}")) from None
+    try:
+        check_tooth_faults(cfg, faults, where)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    return tuple(faults)
+
+
+def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
+    """Raise ValueError if a fault names a tooth the gear does not have, or is wider than the face."""
+    for i, f in enumerate(faults):
+        spec = getattr(cfg, f.gear)
+        if f.tooth >= spec.teeth:
+            raise ValueError(f"{where}.{i}.tooth = {f.tooth}: the {f.gear} has teeth 0 to {spec.teeth - 1}")
+        if f.width_m > spec.face_width_m * (1 + 1e-9):
+            raise ValueError(
+                f"{where}.{i}.width_m = {f.width_m!r} exceeds the {f.gear}'s face width {spec.face_width_m!r} m"
+            )
 
 
 def _format_errors(err: ValidationError, origin: str) -> str:

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, GearboxConfig, GearSpec, resolve_table_path
+from .config import ConfigError, GearboxConfig, GearSpec, ToothFault, resolve_table_path
 from .geometry import GearPairGeometry
 from .tooth_stiffness import ToothCompliance, hertz_stiffness, pair_stiffness_along_path
 
@@ -146,7 +146,8 @@ class MeshStiffnessModel:
     config: GearboxConfig
     points_per_cycle: int = 256
     user_table: tuple[np.ndarray, np.ndarray] | None = None
-    _tables: dict[float, CycleTable] = field(default_factory=dict, repr=False)
+    _tables: dict[tuple, CycleTable] = field(default_factory=dict, repr=False)
+    _cracked: dict[tuple, ToothCompliance] = field(default_factory=dict, repr=False)
 
     @classmethod
     def from_config(cls, cfg: GearboxConfig, geometry: GearPairGeometry | None = None) -> MeshStiffnessModel:
@@ -172,15 +173,68 @@ class MeshStiffnessModel:
             return float(self.user_table[0][-1])
         return self.geometry.contact_length
 
-    def unloaded_pair_stiffness(self, u) -> np.ndarray:
+    def unloaded_pair_stiffness(self, u, fault: ToothFault | None = None) -> np.ndarray:
         """Stiffness [N/m] of one pair at roll distance u from A, ignoring separations
-        (beyond the path of contact: that of its nearest end)."""
+        (beyond the path of contact: that of its nearest end); with ``fault``, of a pair one of
+        whose teeth has that fault."""
         u = np.asarray(u, dtype=float)
         if self.user_table is not None:
             xs, ks = self.user_table
-            return np.interp(u, xs, ks, left=0.0, right=0.0)
+            k = np.interp(u, xs, ks, left=0.0, right=0.0)
+            return k if fault is None else k * self._width_left(u, fault)
         tp, tg, kh = self._teeth
-        return pair_stiffness_along_path(self.geometry, tp, tg, kh, np.clip(u, 0.0, self.contact_end))
+        on_path = np.clip(u, 0.0, self.contact_end)
+        if fault is None:
+            return pair_stiffness_along_path(self.geometry, tp, tg, kh, on_path)
+        if fault.kind == "missing":
+            return np.zeros_like(u)
+        if fault.kind == "root_crack":
+            cracked = self._cracked_tooth(fault.gear, fault.crack_depth_m, fault.crack_angle_rad)
+            tp, tg = (cracked, tg) if fault.gear == "pinion" else (tp, cracked)
+            return pair_stiffness_along_path(self.geometry, tp, tg, kh, on_path)
+        left = self._width_left(u, fault)
+        if fault.kind == "spall":  # the contact (Hertz) width is lost, the tooth body is whole
+            with np.errstate(divide="ignore"):
+                k_h = np.where(left > 0, kh * left, 0.0)
+                return np.where(left > 0, pair_stiffness_along_path(self.geometry, tp, tg, k_h, on_path), 0.0)
+        # chipped: the pair carries on the remaining width as a narrower pair
+        return pair_stiffness_along_path(self.geometry, tp, tg, kh, on_path) * left
+
+    def profile_position(self, u, gear: str) -> np.ndarray:
+        """Position on the active profile of the ``gear``'s tooth (0: its start, 1: its tip)
+        of the contact at roll distance u from A (outside 0 ... 1 beyond the path)."""
+        p = np.asarray(u, dtype=float) / self.contact_end
+        return p if gear == "pinion" else 1.0 - p
+
+    def _width_left(self, u, fault: ToothFault) -> np.ndarray:
+        """Fraction of the face width still in contact at u on a spalled or chipped tooth."""
+        p = self.profile_position(u, fault.gear)
+        b = self.geometry.face_width
+        lost = min(fault.width_m / b, 1.0)
+        if fault.kind == "spall":
+            centre = fault.profile_position
+            if centre is None:
+                centre = float(self.profile_position(self.geometry.L_AP, fault.gear))
+            inside = np.abs(p - centre) * self.contact_end <= fault.length_m / 2
+        elif fault.kind == "chipped":
+            inside = (1.0 - p) * self.contact_end <= fault.depth_m
+        else:
+            return np.zeros_like(p) if fault.kind == "missing" else np.ones_like(p)
+        return np.where(inside, 1.0 - lost, 1.0)
+
+    def _cracked_tooth(self, gear: str, depth: float, angle: float) -> ToothCompliance:
+        key = (gear, depth, angle)
+        tooth = self._cracked.get(key)
+        if tooth is None:
+            g = self.geometry
+            try:
+                tooth = ToothCompliance.build(getattr(self.config, gear), module=g.module,
+                                              pressure_angle=g.pressure_angle, face_width=g.face_width,
+                                              crack=(depth, angle))  # fmt: skip
+            except ValueError as err:
+                raise ConfigError(f"tooth fault on the {gear}: {err}") from None
+            self._cracked[key] = tooth
+        return tooth
 
     @cached_property
     def _corner_gaps(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
@@ -218,27 +272,33 @@ class MeshStiffnessModel:
         end = self.contact_end
         on_path = np.clip(u, 0.0, end)
         e = np.zeros_like(u)
-        for spec, roll, r_b, r_o in (
-            (self.config.pinion, g.pinion_roll_angle(on_path), g.r_bp, g.r_op),
-            (self.config.gear, g.gear_roll_angle(on_path), g.r_bg, g.r_og),
+        errors = self.config.gear_errors
+        for gear, spec, roll, r_b, r_o in (
+            ("pinion", self.config.pinion, g.pinion_roll_angle(on_path), g.r_bp, g.r_op),
+            ("gear", self.config.gear, g.gear_roll_angle(on_path), g.r_bg, g.r_og),
         ):
             e = e + _relief(spec, roll, r_b, r_o)
+            slope = getattr(errors, f"{gear}_profile_slope_error_m")
+            if slope:
+                e = e + slope * self.profile_position(on_path, gear)
         (d, gd), (_, ga) = self._corner_gaps
         e = e + np.where(u > end, np.interp(u - end, d, gd, right=np.inf), 0.0)
         return e + np.where(u < 0.0, np.interp(-u, d, ga, right=np.inf), 0.0)
 
     # ---- the loaded analysis over one cycle --------------------------------------------
-    def cycle_table(self, torque: float) -> CycleTable:
-        """Static loaded contact analysis at pinion torque ``torque`` [N*m] (cached)."""
-        key = round(float(torque), 9)
+    def cycle_table(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
+        """Static loaded contact analysis at pinion torque ``torque`` [N*m] (cached); with
+        ``slot_faults`` ((slot, fault), ...), of a cycle in which those pair slots hold a
+        faulty tooth (the load shares out again among the pairs in contact)."""
+        key = (round(float(torque), 9), slot_faults)
         table = self._tables.get(key)
         if table is None:
-            if len(self._tables) > 64:
+            if len(self._tables) > 256:
                 self._tables.clear()
-            table = self._tables[key] = self._analyse(float(torque))
+            table = self._tables[key] = self._analyse(float(torque), slot_faults)
         return table
 
-    def _analyse(self, torque: float) -> CycleTable:
+    def _analyse(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
         g = self.geometry
         lam, n = g.base_pitch, g.n
         u_end = self.contact_end
@@ -255,15 +315,36 @@ class MeshStiffnessModel:
         segment = np.concatenate([np.zeros(seg0.size, int), np.ones(seg1.size, int)])
         offsets = self.slot_offsets
         u_lo, u_hi = self.support
+        if slot_faults and self.user_table is None and self.config.mesh_stiffness.tip_corner_contact:
+            # a weak or missing tooth can leave a gap that only the neighbours' tip corners close:
+            # allow their contact as far as the corner-gap tables reach (a gap > the cap never
+            # closes in a healthy cycle, so the healthy pairs see the same analysis)
+            d_max = _EXTENSION_MAX * lam
+            u_lo, u_hi = -d_max, u_end + d_max
         u = s[:, None] + offsets[None, :]
         # In segment 0 the oldest pair is still in contact up to and including s_exit; in
         # segment 1 it has left (its u is past the end); s = lambda is the left limit
         # before the next pair enters at A.
         in_path = (u >= u_lo) & np.where(segment[:, None] == 0, u <= u_hi * (1 + 1e-12), u < u_hi)
-        k_pair = np.where(in_path, self.unloaded_pair_stiffness(u), 0.0)
+        k_pair = self.unloaded_pair_stiffness(u)
+        healthy = k_pair.copy()
+        for slot, fault in slot_faults:  # two faults in one pair: their stiffness ratios multiply
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = self.unloaded_pair_stiffness(u[:, slot], fault) / healthy[:, slot]
+            k_pair[:, slot] *= np.nan_to_num(ratio, nan=0.0)
+        k_pair = np.where(in_path, k_pair, 0.0)
         e = np.where(in_path, self.separation(u), np.inf)
         W = max(torque, 1e-9) / g.r_bp
-        delta = _compatible_deflection(W, np.where(in_path & (k_pair > 0), k_pair, 0.0), e)
+        try:
+            delta = _compatible_deflection(W, np.where(in_path & (k_pair > 0), k_pair, 0.0), e)
+        except StiffnessTableError:
+            if not slot_faults:
+                raise
+            raise StiffnessTableError(
+                f"tooth faults {[(f.kind, f.gear, f.tooth) for _, f in slot_faults]}: part of the mesh cycle "
+                "has no tooth pair that can carry load (the gears would separate, which this linear model "
+                "cannot follow)"
+            ) from None
         active = in_path & (k_pair > 0) & (delta[:, None] > e)
         load = np.where(active, (delta[:, None] - np.where(active, e, 0.0)) * k_pair, 0.0)
         k_eff = load / delta[:, None]

@@ -33,13 +33,14 @@ from typing import Literal
 
 import numpy as np
 
-from .config import GearboxConfig, GearSpec, Support
+from .config import GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
 from .mesh_stiffness import CycleTable, MeshStiffnessModel
 from .tooth_stiffness import tooth_outline
 
-__all__ = ["Bodies", "GearSystem", "LTVModel", "ModelKind", "OperatingCondition", "eq21_frequencies"]
+__all__ = ["Bodies", "GearSystem", "LTVModel", "ModelKind", "OperatingCondition", "eq21_frequencies",
+           "gear_faults", "tooth_faults"]
 
 ModelKind = Literal["mdof", "sdof"]
 DOF_NAMES = ("delta_t", "pinion_x", "gear_x", "pinion_y", "gear_y")
@@ -146,16 +147,16 @@ class GearSystem:
         return (self.bodies.J_g * self.geometry.r_bp / self.D,
                 self.bodies.J_p * self.geometry.r_bg / self.D)  # fmt: skip
 
-    def model(self, op: OperatingCondition) -> LTVModel:
-        return LTVModel(self, op)
+    def model(self, op: OperatingCondition, slot_faults: tuple = ()) -> LTVModel:
+        return LTVModel(self, op, slot_faults)
 
 
 @dataclass(frozen=True)
 class OperatingCondition:
     """An operating point and the model choices in force.
 
-    ``friction_law``/``mu`` override the configuration's friction, ``*_eccentricity_m`` its
-    gear errors (None: as configured), so they can change while running.
+    ``friction_law``/``mu`` override the configuration's friction, ``*_eccentricity_m`` and
+    ``tooth_faults`` its gear errors (None: as configured), so they can change while running.
     """
 
     speed: float  # pinion speed [rad/s]
@@ -166,6 +167,7 @@ class OperatingCondition:
     kind: ModelKind = "mdof"
     pinion_eccentricity_m: float | None = None
     gear_eccentricity_m: float | None = None
+    tooth_faults: tuple[ToothFault, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("speed", "torque", "oil_temp_c"):
@@ -201,14 +203,29 @@ def eccentricities(errors, op: OperatingCondition) -> tuple[float, float]:
     )  # fmt: skip
 
 
-def gear_faults(errors, op: OperatingCondition) -> list[dict]:
+def tooth_faults(errors, op: OperatingCondition) -> tuple[ToothFault, ...]:
+    """The tooth faults in force: the operating point's, else the configured."""
+    return errors.tooth_faults if op.tooth_faults is None else op.tooth_faults
+
+
+def gear_faults(errors, op: OperatingCondition, sized: tuple[ToothFault, ...] | None = None) -> list[dict]:
     """The gear errors in force, as ground-truth fault records (the fields of
-    geardyn_msgs/Fault, plus the phase): an eccentricity is a whole-gear fault, tooth -1."""
-    return [
+    geardyn_msgs/Fault, plus details): an eccentricity is a whole-gear fault, tooth -1; a profile
+    slope error a whole-gear fault too; then the tooth faults (at their sizes ``sized``, if
+    given: they may have grown)."""
+    from .faults import fault_record
+
+    out = [
         {"kind": "eccentricity", "gear": gear, "tooth": -1, "size": size, "size_unit": "m",
          "phase_rad": getattr(errors, f"{gear}_eccentricity_phase_rad")}
         for gear, size in zip(("pinion", "gear"), eccentricities(errors, op), strict=True) if size > 0
     ]  # fmt: skip
+    out += [
+        {"kind": "profile_slope_error", "gear": gear, "tooth": -1,
+         "size": getattr(errors, f"{gear}_profile_slope_error_m"), "size_unit": "m"}
+        for gear in ("pinion", "gear") if getattr(errors, f"{gear}_profile_slope_error_m") != 0
+    ]  # fmt: skip
+    return out + [fault_record(f) for f in (tooth_faults(errors, op) if sized is None else sized)]
 
 
 @dataclass
@@ -221,10 +238,11 @@ class LTVModel:
 
     system: GearSystem
     op: OperatingCondition
+    slot_faults: tuple[tuple[int, ToothFault], ...] = ()  # faulty teeth in these pair slots
 
     def __post_init__(self) -> None:
         sysm, g = self.system, self.system.geometry
-        self.table: CycleTable = sysm.stiffness.cycle_table(self.op.torque)
+        self.table: CycleTable = sysm.stiffness.cycle_table(self.op.torque, self.slot_faults)
         self.friction: FrictionState = sysm.friction.state(
             torque=self.op.torque, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
             law=self.op.friction_law, mu=self.op.mu,

@@ -30,7 +30,9 @@ import numpy as np
 
 from ._kernels import channel_names, cycle_starts, hermite_states, locate, mesh_channels
 from .block import Block, concatenate
-from .model import GearSystem, LTVModel, OperatingCondition
+from .config import check_tooth_faults
+from .faults import FaultSchedule
+from .model import GearSystem, LTVModel, OperatingCondition, gear_faults, tooth_faults
 
 __all__ = ["DiscreteCycle", "DivergenceError", "Stepper", "simulate"]
 
@@ -127,22 +129,8 @@ class DiscreteCycle:
         return self.s_nodes.size - 1
 
     def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
-        """Augmented state at the cycle start of the steady-state response. With gear errors
-        (oscillator states w, turning by R_c per cycle) it is the forced response z = Z w + z0
-        with (I - Phi) z0 = gamma and Phi Z - Z R_c = -Gamma_w (a Sylvester equation)."""
-        n = self.monodromy.shape[0] - 1
-        n_osc = self.model.n_osc
-        m = n - n_osc  # elastic states
-        Phi, gam = self.monodromy[:m, :m], self.monodromy[:m, n]
-        z0 = np.linalg.solve(np.eye(m) - Phi, gam)
-        if not n_osc:
-            return np.append(z0, 1.0)
-        from scipy.linalg import solve_sylvester
-
-        Gw, Rc = self.monodromy[:m, m:n], self.monodromy[m:n, m:n]
-        Z = solve_sylvester(Phi, -Rc, -Gw)
-        w = np.asarray(w, dtype=float)
-        return np.concatenate([z0 + Z @ w, w, [1.0]])
+        """Augmented state at the cycle start of the steady-state response."""
+        return periodic_state(self.monodromy, self.model.n_osc, w)
 
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(interval index, fraction in it) of roll distances s in [0, lambda]."""
@@ -184,6 +172,25 @@ class DiscreteCycle:
         return out
 
 
+def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = None) -> np.ndarray:
+    """Augmented state at the start of a period (transition ``monodromy``) of the periodic
+    response. With gear errors (oscillator states w, turning by R_c per period) it is the forced
+    response z = Z w + z0 with (I - Phi) z0 = gamma and Phi Z - Z R_c = -Gamma_w (a Sylvester
+    equation)."""
+    n = monodromy.shape[0] - 1
+    m = n - n_osc  # elastic states
+    Phi, gam = monodromy[:m, :m], monodromy[:m, n]
+    z0 = np.linalg.solve(np.eye(m) - Phi, gam)
+    if not n_osc:
+        return np.append(z0, 1.0)
+    from scipy.linalg import solve_sylvester
+
+    Gw, Rc = monodromy[:m, m:n], monodromy[m:n, m:n]
+    Z = solve_sylvester(Phi, -Rc, -Gw)
+    w = np.asarray(w, dtype=float)
+    return np.concatenate([z0 + Z @ w, w, [1.0]])
+
+
 class Stepper:
     """Streaming integrator: ``advance(n)`` returns the next n samples as a Block.
 
@@ -199,12 +206,14 @@ class Stepper:
         self.system = system
         self.sample_rate = float(sample_rate)
         self.min_points = min_points
-        self._cache: dict[OperatingCondition, DiscreteCycle] = {}
+        self._cache: dict[tuple, DiscreteCycle] = {}
         self._sequence = 0
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
         self._pending: OperatingCondition | None = None
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
+        self._faults = FaultSchedule((), np.zeros(0), 1.0, 1, 1)
+        self._check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
         self._rot0 = 0.0  # nominal pinion rotation at the cycle start [rad]
@@ -232,7 +241,13 @@ class Stepper:
         self._rot0 += self._op.speed * (self.time - self._t_cs)
         w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
         N, o = m.n_dof, slice(2 * m.n_dof, 2 * m.n_dof + m.n_osc)
-        if initial == "steady":
+        if initial == "steady" and self._faults:
+            # periodic over the faults' period: the product of the cycles' transitions
+            Phi = np.eye(n)
+            for disc in self._cycle_discs(self._cycles_done + np.arange(self._faults.period)):
+                Phi = disc.monodromy @ Phi
+            z = periodic_state(Phi, m.n_osc, w)
+        elif initial == "steady":
             z = d.steady_state(w)
         elif initial == "rest":
             z = np.zeros(n)
@@ -255,6 +270,7 @@ class Stepper:
         """Change speed/torque/friction/oil temperature from the next block on."""
         if op.kind != self._op.kind:
             raise ValueError("the model kind (mdof/sdof) cannot change while stepping; create a new Stepper")
+        self._check_faults(op)
         self._pending = op
 
     def advance(self, n_samples: int) -> Block:
@@ -262,6 +278,7 @@ class Stepper:
         if n_samples <= 0:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
         t_first = self.time
+        self._info_cycle = self._cycles_done  # the cycle of the block's first sample
         pieces: list[dict[str, np.ndarray]] = []
         k_stop = self._k + n_samples
         if self._pending is not None:
@@ -283,15 +300,41 @@ class Stepper:
         return block
 
     # ---- internals ---------------------------------------------------------------------------
-    def _discretise(self, op: OperatingCondition) -> DiscreteCycle:
-        disc = self._cache.get(op)
+    def _discretise(self, op: OperatingCondition, key: tuple = ()) -> DiscreteCycle:
+        """The discretisation at ``op`` of a cycle with the faulty teeth of ``key`` in mesh."""
+        disc = self._cache.get((op, key))
         if disc is None:
-            if len(self._cache) > 32:
+            if len(self._cache) > 128:
                 self._cache.clear()
-            disc = self._cache[op] = DiscreteCycle.build(self.system.model(op), min_points=self.min_points)
+            model = self.system.model(op, key)
+            disc = self._cache[(op, key)] = DiscreteCycle.build(model, min_points=self.min_points)
         return disc
 
+    def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
+        """The discretisation of each of the given (absolute) mesh cycles."""
+        return [self._discretise(self._op, key) for key in self._faults.keys(cycles)]
+
+    def _current_disc(self) -> DiscreteCycle:
+        """The discretisation of the mesh cycle in progress."""
+        return self._cycle_discs(np.array([self._cycles_done]))[0] if self._faults else self._disc
+
+    def _check_faults(self, op: OperatingCondition) -> tuple:
+        """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or
+        leaves part of the cycle without load-carrying contact (in any slot, at its largest)."""
+        faults = tooth_faults(self.system.config.gear_errors, op)
+        check_tooth_faults(self.system.config, faults, "tooth_faults")
+        for f in faults:
+            grown = f.at_load_cycles(10**9)
+            for slot in range(self.system.stiffness.slot_offsets.size):
+                self.system.stiffness.cycle_table(op.torque, ((slot, grown),))
+        return faults
+
     def _use(self, op: OperatingCondition) -> None:
+        faults = tooth_faults(self.system.config.gear_errors, op)  # checked by _check_faults
+        if faults != self._faults.faults:
+            g = self.system.geometry
+            self._faults = FaultSchedule(faults, self.system.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g,
+                                         since=self._cycles_done)  # fmt: skip
         disc = self._discretise(op)
         self._op, self._disc, self._model = op, disc, disc.model
         self._lam = self.system.geometry.base_pitch
@@ -310,7 +353,8 @@ class Stepper:
             "model": self._op.kind, "friction_law": m.friction.law, "mu_mean": m.friction.mu_mean,
             "mesh_frequency": 1.0 / self._t_c,
             "pinion_eccentricity_m": m.eccentricity[0], "gear_eccentricity_m": m.eccentricity[1],
-            "faults": m.faults,
+            "faults": m.faults if not self._faults else
+            gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(self._info_cycle)),
         }  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
@@ -323,16 +367,35 @@ class Stepper:
         t_next = self._t0 + k_stop / self.sample_rate
         adv = max(math.floor((t_next - self._t_cs) / self._t_c), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
-        cycle_starts(self._disc.monodromy, self._z_cs, Z0)
-        j, theta = self._disc.locate(frac * self._lam)
-        z = self._disc.states(j, theta, cyc, Z0)
+        s = frac * self._lam
+        if not self._faults:
+            cycle_starts(self._disc.monodromy, self._z_cs, Z0)
+            j, theta = self._disc.locate(s)
+            z = self._disc.states(j, theta, cyc, Z0)
+            table = self._disc.channels(j, theta, z)
+            ste = self._model.table.static_te(s)
+        else:  # each cycle with the discretisation of the faulty teeth it has in mesh
+            discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
+            Z0[0] = self._z_cs
+            for c in range(Z0.shape[0] - 1):
+                Z0[c + 1] = discs[c].monodromy @ Z0[c]
+            group = np.array([id(d) for d in discs])[cyc]
+            z = np.empty((k.size, self._z_cs.size - 1))
+            table = np.empty((k.size, len(self._names)))
+            ste = np.empty(k.size)
+            for d in {id(d): d for d in discs}.values():
+                sel = np.flatnonzero(group == id(d))
+                if sel.size:
+                    j, theta = d.locate(s[sel])
+                    z[sel] = d.states(j, theta, cyc[sel], Z0)
+                    table[sel] = d.channels(j, theta, z[sel])
+                    ste[sel] = d.model.table.static_te(s[sel])
         q = z[:, : self._model.n_dof]
         if not np.all(np.isfinite(z)) or np.abs(q).max() > self._limit:
             raise DivergenceError(
                 f"the state ran away at t = {t[0]:.6f}..{t[-1]:.6f} s "
                 f"(|q| max {np.abs(q).max():.3g} m, limit {self._limit:.3g} m)"
             )
-        table = self._disc.channels(j, theta, z)
         out = dict(zip(self._names, table.T, strict=True))
         rot = self._rot0 + self._op.speed * (t - self._t_cs)
         ratio = self.system.geometry.gear_ratio
@@ -340,7 +403,7 @@ class Stepper:
         out["gear_rotation_angle"] = rot / ratio + out["gear_angle"]
         out["mesh_phase"] = frac
         out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
-        out["ste"] = self._model.table.static_te(frac * self._lam)
+        out["ste"] = ste
         self._cycles_done += adv
         # Keep the cycle containing the next sample as the anchor.
         self._z_cs = Z0[adv]
@@ -354,8 +417,7 @@ class Stepper:
         """Index of the first sample at or after the switch node (the node is set up here)."""
         t_next = self.time
         s_next = min((t_next - self._t_cs) / self._t_c, 1.0) * self._lam
-        new = self._discretise(op)
-        stride = min(self._disc.uniform_step, new.uniform_step)
+        stride = self.min_points  # every discretisation (M = min_points 2^k) has these nodes
         j = math.ceil(s_next / self._lam * stride - 1e-12)
         self._s_switch = j * self._lam / stride
         self._t_switch = self._t_cs + self._s_switch / self._lam * self._t_c
@@ -364,13 +426,13 @@ class Stepper:
     def _apply_pending(self) -> None:
         op, self._pending = self._pending, None
         # Exact state at the switch node (from the old discretisation's node products).
-        old = self._disc
+        old = self._current_disc()
         j_old = int(np.argmin(np.abs(old.s_nodes - self._s_switch)))
         z = old.P[j_old] @ self._z_cs
         self._rot0 += self._op.speed * (self._t_switch - self._t_cs)
         old_model = self._model
         self._use(op)
-        new = self._disc
+        new = self._current_disc()
         m = self._model
         if m.n_osc != old_model.n_osc:  # gear errors switched on or off: the shaft oscillators
             N = m.n_dof

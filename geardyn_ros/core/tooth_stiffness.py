@@ -110,7 +110,11 @@ class ToothCompliance:
 
     @classmethod
     def build(cls, spec: GearSpec, *, module: float, pressure_angle: float, face_width: float,
-              samples: int = 2000) -> ToothCompliance:  # fmt: skip
+              samples: int = 2000, crack: tuple[float, float] | None = None) -> ToothCompliance:  # fmt: skip
+        """``crack``: (depth q [m], angle nu [rad] to the centre line) of a straight root crack
+        from the fillet on the tension side (Chen & Shao, Mech. Mach. Theory 46, 2011): its tip
+        lies h_q = h_root - q sin(nu) from the centre line, and every section below the height
+        where the flank's half thickness falls to h_q keeps only h_q + h of its thickness."""
         r_ref = module * spec.teeth / 2
         r_b = r_ref * math.cos(pressure_angle)
         r_f, r_o = spec.root_diameter_m / 2, spec.outside_diameter_m / 2
@@ -122,8 +126,17 @@ class ToothCompliance:
         y = r * np.cos(psi)
         h = r * np.sin(psi)
         yy = y - y[0]
-        f0 = 12.0 / (E * b * (2.0 * h) ** 3)  # 1 / (E I)
-        fa = 1.0 / (2.0 * h * b)  # 1 / A
+        thickness = 2.0 * h
+        if crack is not None and crack[0] > 0:
+            h_q = h[0] - crack[0] * math.sin(crack[1])
+            if h_q <= -0.9 * h[0]:
+                raise ValueError(
+                    f"crack_depth_m = {crack[0]!r}: at {crack[1]:.3g} rad the crack would cut through the "
+                    f"tooth (at most {1.9 * h[0] / math.sin(crack[1]):.4g} m for this tooth)"
+                )
+            thickness = np.where(h > h_q, h + h_q, thickness)
+        f0 = 12.0 / (E * b * thickness**3)  # 1 / (E I)
+        fa = 1.0 / (thickness * b)  # 1 / A
         theta_f = float(psi[0])
         return cls(
             r_b=r_b, r_ref=r_ref, r_f=r_f, r_o=r_o, half_angle_ref=psi_ref,

@@ -1,0 +1,59 @@
+"""Standard gear condition-monitoring metrics on recorded signals (numpy only), so a faulty run
+can be scored as a CM algorithm would score it.
+
+* ``tsa``: time-synchronous average over shaft revolutions, angle-resampled between the
+  keyphasor (tach) edges (McFadden 1987).
+* ``residual``: the TSA with the regular meshing components removed: the shaft orders 1 and 2
+  and each mesh harmonic with its first sidebands (Stewart 1977; Lebold et al. 2000).
+* ``fm4``: the normalised kurtosis of the residual (3 for Gaussian noise; an isolated tooth
+  fault makes it peaky); ``na4`` normalises by the mean residual variance of a baseline set of
+  revolutions instead (Zakrajsek et al. 1993), so it keeps growing with the damage.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+__all__ = ["fm4", "na4", "residual", "revolutions", "tsa"]
+
+
+def revolutions(t: np.ndarray, x: np.ndarray, edges: np.ndarray, points: int = 512) -> np.ndarray:
+    """(revolutions, points): x resampled at ``points`` equal angles of each whole revolution
+    between consecutive tach edges (one edge per revolution) inside the record."""
+    t, x, edges = (np.asarray(a, dtype=float) for a in (t, x, edges))
+    revs = [np.interp(np.linspace(a, b, points, endpoint=False), t, x)
+            for a, b in itertools.pairwise(edges) if a >= t[0] and b <= t[-1]]  # fmt: skip
+    if not revs:
+        raise ValueError(f"no whole revolution between {edges.size} tach edges in the record")
+    return np.array(revs)
+
+
+def tsa(t: np.ndarray, x: np.ndarray, edges: np.ndarray, points: int = 512) -> np.ndarray:
+    """Time-synchronous average of x over the revolutions between tach edges (angle-resampled)."""
+    return revolutions(t, x, edges, points).mean(axis=0)
+
+
+def residual(avg: np.ndarray, teeth: int, sidebands: int = 1) -> np.ndarray:
+    """The TSA (one revolution) without its regular meshing components: the mean, shaft orders
+    1 and 2, and the mesh harmonics k * teeth +- 0 ... ``sidebands``."""
+    spec = np.fft.rfft(np.asarray(avg, dtype=float), axis=-1)
+    orders = np.arange(spec.shape[-1])
+    regular = orders <= 2
+    for k in range(1, orders[-1] // teeth + 1):
+        regular |= np.abs(orders - k * teeth) <= sidebands
+    spec[..., regular] = 0.0
+    return np.fft.irfft(spec, n=np.shape(avg)[-1], axis=-1)
+
+
+def fm4(d: np.ndarray) -> float:
+    """Normalised kurtosis N sum (d - mean)^4 / (sum (d - mean)^2)^2 of a residual or difference signal."""
+    d = np.asarray(d, dtype=float) - np.mean(d)
+    return float(d.size * np.sum(d**4) / np.sum(d**2) ** 2)
+
+
+def na4(d: np.ndarray, baseline_variance: float) -> float:
+    """Kurtosis of a residual normalised by the squared mean variance of a baseline's residuals."""
+    d = np.asarray(d, dtype=float) - np.mean(d)
+    return float(np.mean(d**4) / baseline_variance**2)

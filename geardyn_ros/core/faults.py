@@ -1,0 +1,91 @@
+"""Tooth faults through the hunting-tooth cycle: which pair slot holds a faulty tooth in each
+mesh cycle, and how big the fault is by then (numpy only).
+
+A fault on tooth t of a gear with z teeth is in mesh once per revolution of that gear: the pair
+it belongs to enters at cycles t, t + z, t + 2z, ... and stays in contact for the slots it passes
+through. A cycle's *key* lists (slot, fault at its current size) for every slot holding a faulty
+tooth; cycles with equal keys share one discretisation, and a cycle with no faulty tooth in mesh
+has the key () (the healthy cycle).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import ToothFault
+from .teeth import slot_teeth
+
+__all__ = ["FaultSchedule", "fault_record"]
+
+
+def fault_record(fault: ToothFault) -> dict:
+    """The ground-truth record of a tooth fault (the fields of geardyn_msgs/Fault and its details)."""
+    rec = {"kind": fault.kind, "gear": fault.gear, "tooth": fault.tooth, "size": fault.size,
+           "size_unit": "m" if fault.size_field else ""}  # fmt: skip
+    if fault.kind == "root_crack":
+        rec["crack_angle_rad"] = fault.crack_angle_rad
+    if fault.kind in ("spall", "chipped"):
+        rec["width_m"] = fault.width_m
+    return rec
+
+
+class FaultSchedule:
+    """The tooth faults of a run, located cycle by cycle.
+
+    ``since``: the mesh cycle from which the faults' load cycles (for growth) are counted.
+    """
+
+    def __init__(self, faults: tuple[ToothFault, ...], offsets: np.ndarray, base_pitch: float,
+                 z_p: int, z_g: int, since: int = 0) -> None:  # fmt: skip
+        self.faults = tuple(faults)
+        self.offsets, self.base_pitch = offsets, base_pitch
+        self.z_p, self.z_g, self.since = z_p, z_g, since
+        self._growing = any(f.growth_m_per_load_cycle > 0 for f in self.faults)
+
+    def __bool__(self) -> bool:
+        return bool(self.faults)
+
+    def _teeth(self, gear: str) -> int:
+        return self.z_p if gear == "pinion" else self.z_g
+
+    @property
+    def period(self) -> int:
+        """Mesh cycles after which the faulty cycles repeat (growth aside)."""
+        gears = {f.gear for f in self.faults}
+        if not gears:
+            return 1
+        if gears == {"pinion", "gear"}:
+            return self.z_p * self.z_g // math.gcd(self.z_p, self.z_g)
+        return self._teeth(gears.pop())
+
+    def sized(self, cycle: int) -> tuple[ToothFault, ...]:
+        """The faults at their size in mesh cycle ``cycle``."""
+        if not self._growing:
+            return self.faults
+        out = []
+        for f in self.faults:
+            z = self._teeth(f.gear)
+            # revolutions completed since the faults were set, counted when the tooth enters mesh
+            first = self.since + (f.tooth - self.since) % z
+            out.append(f.at_load_cycles(max((cycle - first) // z, 0)))
+        return tuple(out)
+
+    def keys(self, cycles: np.ndarray) -> list[tuple]:
+        """One key per mesh cycle: ((slot, fault), ...) of the slots that hold a faulty tooth."""
+        cycles = np.asarray(cycles, dtype=np.int64)
+        tp, tg = slot_teeth(cycles, self.offsets, self.base_pitch, self.z_p, self.z_g)
+        hits = [(i, np.nonzero((tp if f.gear == "pinion" else tg) == f.tooth)) for i, f in enumerate(self.faults)]
+        keys: list[list] = [[] for _ in range(cycles.size)]
+        for i, (rows, slots) in hits:
+            for r, s in zip(rows.tolist(), slots.tolist(), strict=True):
+                keys[r].append((s, i))
+        out = []
+        for c, k in zip(cycles.tolist(), keys, strict=True):
+            if not k:
+                out.append(())
+                continue
+            sized = self.sized(c)
+            out.append(tuple(sorted((s, sized[i]) for s, i in k)))
+        return out
