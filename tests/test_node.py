@@ -289,5 +289,17 @@ def test_fault_set_while_running(ros):
     assert spin_until(ex, lambda: any(t.faults for t in got["/gearbox/truth"][n0:]), 10)
     fault = next(t.faults[0] for t in got["/gearbox/truth"][n0:] if t.faults)
     assert (fault.kind, fault.gear, fault.tooth, fault.size, fault.size_unit) == ("eccentricity", "pinion", -1, 10e-6, "m")
+    # a tooth fault through the tooth_faults parameter (YAML); a tooth the gear does not have is refused
+    res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 99, crack_depth_m: 0.001}]")
+    assert not res.successful
+    assert "tooth = 99" in res.reason and "0 to 27" in res.reason
+    res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: -0.001}]")
+    assert not res.successful and "crack_depth_m" in res.reason
+    res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")
+    assert res.successful, res.reason
+    n0 = len(got["/gearbox/truth"])
+    assert spin_until(ex, lambda: any(len(t.faults) == 2 for t in got["/gearbox/truth"][n0:]), 10)
+    crack = next(t.faults[1] for t in got["/gearbox/truth"][n0:] if len(t.faults) == 2)
+    assert (crack.kind, crack.gear, crack.tooth, crack.size, crack.size_unit) == ("root_crack", "pinion", 3, 0.001, "m")
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=20)

@@ -213,7 +213,7 @@ class Stepper:
         self._pending: OperatingCondition | None = None
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
         self._faults = FaultSchedule((), np.zeros(0), 1.0, 1, 1)
-        self._check_faults(op)
+        self.check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
         self._rot0 = 0.0  # nominal pinion rotation at the cycle start [rad]
@@ -270,7 +270,7 @@ class Stepper:
         """Change speed/torque/friction/oil temperature from the next block on."""
         if op.kind != self._op.kind:
             raise ValueError("the model kind (mdof/sdof) cannot change while stepping; create a new Stepper")
-        self._check_faults(op)
+        self.check_faults(op)
         self._pending = op
 
     def advance(self, n_samples: int) -> Block:
@@ -318,7 +318,7 @@ class Stepper:
         """The discretisation of the mesh cycle in progress."""
         return self._cycle_discs(np.array([self._cycles_done]))[0] if self._faults else self._disc
 
-    def _check_faults(self, op: OperatingCondition) -> tuple:
+    def check_faults(self, op: OperatingCondition) -> tuple:
         """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or
         leaves part of the cycle without load-carrying contact (in any slot, at its largest)."""
         faults = tooth_faults(self.system.config.gear_errors, op)
@@ -330,7 +330,7 @@ class Stepper:
         return faults
 
     def _use(self, op: OperatingCondition) -> None:
-        faults = tooth_faults(self.system.config.gear_errors, op)  # checked by _check_faults
+        faults = tooth_faults(self.system.config.gear_errors, op)  # checked by check_faults
         if faults != self._faults.faults:
             g = self.system.geometry
             self._faults = FaultSchedule(faults, self.system.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g,

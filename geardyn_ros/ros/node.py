@@ -50,6 +50,7 @@ from ..core import (
     load_config,
     load_example,
 )
+from ..core.config import parse_tooth_faults
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from . import messages as conv
 from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, BlockOutputs, OutputSettings, message_class
@@ -63,7 +64,7 @@ _RECORDED_SETTINGS = (
     "speed_ramp", "torque_ramp", "qos_depth", "qos_reliability",
 )  # fmt: skip
 _RUNTIME = ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "friction_law", "pinion_eccentricity",
-            "gear_eccentricity")  # fmt: skip
+            "gear_eccentricity", "tooth_faults")  # fmt: skip
 _STARTUP = {
     "config_file": ("", "gearbox YAML file (empty: use `example`)"),
     "example": ("example_ii_b", f"built-in example: {', '.join(EXAMPLES)}"),
@@ -112,10 +113,14 @@ class GearboxNode(Node):
             "friction_law": (cfg.friction.law, "none, constant or benedict_kelley"),
             "pinion_eccentricity": (-1.0, "pinion eccentricity [m] (a run-time fault); -1: as configured"),
             "gear_eccentricity": (-1.0, "gear eccentricity [m]; -1: as configured"),
+            "tooth_faults": ("configured", "tooth faults as a YAML list, e.g. "
+                             "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]; "
+                             "[] none; 'configured': as in the configuration"),
         }
         for name, (default, text) in runtime.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         self._lock = threading.Lock()
+        self._faults_text: tuple[str, tuple | None] = ("configured", None)
         self._target = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
         self._op = self._target
         self.stepper = Stepper(self.system, self._op, sample_rate=p["sample_rate"])
@@ -223,7 +228,17 @@ class GearboxNode(Node):
             kind=self.p["model"],
             pinion_eccentricity_m=_configured_if_negative(values["pinion_eccentricity"]),
             gear_eccentricity_m=_configured_if_negative(values["gear_eccentricity"]),
+            tooth_faults=self._tooth_faults(values["tooth_faults"]),
         )
+
+    def _tooth_faults(self, text) -> tuple | None:
+        if not isinstance(text, str):
+            raise ValueError(f"tooth_faults = {text!r} must be a string (a YAML list of faults)")
+        if text.strip() == "configured":
+            return None
+        if text != self._faults_text[0]:  # parse once per distinct text
+            self._faults_text = (text, parse_tooth_faults(text, self.system.config))
+        return self._faults_text[1]
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         values = {n: self.get_parameter(n).value for n in _RUNTIME}
@@ -236,6 +251,7 @@ class GearboxNode(Node):
                 if not isinstance(values[name], int | float) or isinstance(values[name], bool):
                     raise ValueError(f"{name} = {values[name]!r} must be a number")
             op = self._op_from(values)
+            self.stepper.check_faults(op)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         with self._lock:
