@@ -120,7 +120,8 @@ def test_spall_chip_and_missing_tooth_stiffness(ii_b):
     chip = ToothFault(kind="chipped", gear="gear", tooth=0, width_m=0.25 * b, depth_m=1e-3)
     kc = m.unloaded_pair_stiffness(u, chip)
     tip = u <= 1e-3  # the gear's tip meets the pinion root at A
-    assert np.allclose(kc[tip], 0.75 * k0[tip]) and np.array_equal(kc[~tip], k0[~tip])
+    assert np.allclose(kc[tip], 0.75 * k0[tip])
+    assert np.array_equal(kc[~tip], k0[~tip])
     assert np.all(m.unloaded_pair_stiffness(u, ToothFault(kind="missing", gear="gear", tooth=0)) == 0.0)
 
 
@@ -151,7 +152,8 @@ def test_gear_tooth_fault_recurs_once_per_gear_revolution(systems):
     assert np.all(in_mesh(s, b0, "gear", 7)[differs])
     starts = np.unique(b["mesh_cycle"][differs].astype(int))
     firsts = starts[np.concatenate([[True], np.diff(starts) > 3])]
-    assert len(firsts) >= 3 and np.all(np.diff(firsts) == 31)
+    assert len(firsts) >= 3
+    assert np.all(np.diff(firsts) == 31)
     g = s.geometry
     tp, tg = slot_teeth(firsts, s.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g)
     pinions = [int(tp[i][tg[i] == 7][0]) for i in range(len(firsts))]
@@ -183,7 +185,8 @@ def test_tsa_shows_the_crack_once_per_revolution_and_na4_rises_with_depth(ii_b):
             # tooth 3 is in mesh from its entry (3 pitches after the tach edge) for 1.6 pitches
             assert 3 * pitch <= peak <= 4.7 * pitch
     assert np.all(np.diff(na4) > 0), na4
-    assert fm4[0] < 4.0 and min(fm4[2:]) > 10.0, fm4
+    assert fm4[0] < 4.0, fm4
+    assert min(fm4[2:]) > 10.0, fm4
 
 
 def test_faulty_run_starts_in_its_periodic_steady_state(ii_b):
@@ -204,7 +207,7 @@ def test_faulty_run_starts_in_its_periodic_steady_state(ii_b):
 def test_missing_tooth_and_its_neighbours_tip_corners(ii_b, healthy):
     """A missing pinion tooth leaves a gap in the contact that only the neighbours' prolonged and
     premature (tip corner) contact bridges: the STE rises by tens of um there."""
-    st, b = run(ii_b, (ToothFault(kind="missing", gear="pinion", tooth=10),), seconds=0.4)
+    _st, b = run(ii_b, (ToothFault(kind="missing", gear="pinion", tooth=10),), seconds=0.4)
     assert np.ptp(b["ste"]) > 5 * np.ptp(healthy["ste"])
     assert np.ptp(b["dte"]) > 5 * np.ptp(healthy["dte"])
     assert np.isfinite(b["dte"]).all()
@@ -221,7 +224,8 @@ def test_growth_per_load_cycle_in_steps(ii_b):
     load_cycles = [max((c - 3) // 28, 0) for c in cycles]  # revolutions of tooth 3 completed
     expect = [min(0.2e-3 + math.floor(lc * 2e-5 / 1e-4 + 1e-9) * 1e-4, 0.6e-3) for lc in load_cycles]
     assert np.allclose(sizes, expect, rtol=0, atol=1e-15)
-    assert sizes[-1] == pytest.approx(0.6e-3) and len(set(sizes)) == 5
+    assert sizes[-1] == pytest.approx(0.6e-3)
+    assert len(set(sizes)) == 5
 
 
 def test_faults_set_while_running(ii_b, healthy):
@@ -237,7 +241,8 @@ def test_faults_set_while_running(ii_b, healthy):
     assert b.info["faults"] == [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "size": 1e-3, "size_unit": "m",
                                  "crack_angle_rad": math.pi / 4}]  # fmt: skip
     differs = np.abs(b["mesh_stiffness"] - healthy["mesh_stiffness"][6400:12800]) > 1.0
-    assert differs.any() and np.all(in_mesh(ii_b, b, "pinion", 3)[differs])
+    assert differs.any()
+    assert np.all(in_mesh(ii_b, b, "pinion", 3)[differs])
     st.set_operating_point(op_with(ii_b, ()))  # repaired
     b = st.advance(6400)
     assert b.info["faults"] == []

@@ -292,9 +292,11 @@ def test_fault_set_while_running(ros):
     # a tooth fault through the tooth_faults parameter (YAML); a tooth the gear does not have is refused
     res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 99, crack_depth_m: 0.001}]")
     assert not res.successful
-    assert "tooth = 99" in res.reason and "0 to 27" in res.reason
+    assert "tooth = 99" in res.reason
+    assert "0 to 27" in res.reason
     res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: -0.001}]")
-    assert not res.successful and "crack_depth_m" in res.reason
+    assert not res.successful
+    assert "crack_depth_m" in res.reason
     res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")
     assert res.successful, res.reason
     n0 = len(got["/gearbox/truth"])

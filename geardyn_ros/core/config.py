@@ -490,9 +490,8 @@ def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
         if f.tooth >= spec.teeth:
             raise ValueError(f"{where}.{i}.tooth = {f.tooth}: the {f.gear} has teeth 0 to {spec.teeth - 1}")
         if f.width_m > spec.face_width_m * (1 + 1e-9):
-            raise ValueError(
-                f"{where}.{i}.width_m = {f.width_m!r} exceeds the {f.gear}'s face width {spec.face_width_m!r} m"
-            )
+            raise ValueError(f"{where}.{i}.width_m = {f.width_m!r} exceeds the {f.gear}'s face width "
+                             f"{spec.face_width_m!r} m")  # fmt: skip
 
 
 def _format_errors(err: ValidationError, origin: str) -> str:

@@ -76,7 +76,8 @@ class FaultSchedule:
         """One key per mesh cycle: ((slot, fault), ...) of the slots that hold a faulty tooth."""
         cycles = np.asarray(cycles, dtype=np.int64)
         tp, tg = slot_teeth(cycles, self.offsets, self.base_pitch, self.z_p, self.z_g)
-        hits = [(i, np.nonzero((tp if f.gear == "pinion" else tg) == f.tooth)) for i, f in enumerate(self.faults)]
+        hits = [(i, np.nonzero((tp if f.gear == "pinion" else tg) == f.tooth))
+                for i, f in enumerate(self.faults)]  # fmt: skip
         keys: list[list] = [[] for _ in range(cycles.size)]
         for i, (rows, slots) in hits:
             for r, s in zip(rows.tolist(), slots.tolist(), strict=True):

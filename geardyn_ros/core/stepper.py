@@ -333,8 +333,8 @@ class Stepper:
         faults = tooth_faults(self.system.config.gear_errors, op)  # checked by check_faults
         if faults != self._faults.faults:
             g = self.system.geometry
-            self._faults = FaultSchedule(faults, self.system.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g,
-                                         since=self._cycles_done)  # fmt: skip
+            offsets = self.system.stiffness.slot_offsets
+            self._faults = FaultSchedule(faults, offsets, g.base_pitch, g.z_p, g.z_g, since=self._cycles_done)
         disc = self._discretise(op)
         self._op, self._disc, self._model = op, disc, disc.model
         self._lam = self.system.geometry.base_pitch
