@@ -1,13 +1,14 @@
-"""A condition-monitoring example: record a healthy and a faulty run, then look at them as a CM
-algorithm would (time-synchronous average of the transmission error over pinion revolutions,
-resampled from the recorded tachometer edges), and plot the difference to docs/cm_example.png.
+"""A condition-monitoring example: record healthy and faulty runs, then look at them as a CM
+algorithm would: the time-synchronous average (TSA) of the transmission error over pinion
+revolutions, resampled at the recorded tachometer edges; for a tooth fault its residual (the
+regular meshing components removed) and the FM4 / NA4 metrics. Plots to docs/cm_example.png.
 
     .venv/bin/python scripts/cm_example.py [--seconds 1.0]
 
-The faulty gearbox has a 10 um pinion eccentricity (`gear_errors:` in its YAML). Both runs are
-Example II-B at the paper's operating point, one tach pulse per pinion revolution. The signal is
-the DTE of the `mesh` topic, i.e. what shaft encoders measure as transmission error; shaft
-proximity probes face collars concentric with the shafts and do not see a gear's eccentricity.
+Runs (Example II-B at the paper's operating point, one tach pulse per pinion revolution, `gear_errors:`
+in each run's YAML): healthy; a 10 um pinion eccentricity; root cracks of 0.5, 1 and 2 mm on pinion
+tooth 3. The signal is the DTE of the `mesh` topic, i.e. what shaft encoders measure as
+transmission error, with 20 nm rms of seeded encoder noise added here.
 """
 
 from __future__ import annotations
@@ -21,13 +22,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import itertools
-
 import matplotlib.pyplot as plt
 import numpy as np
 import yaml
 from rclpy.serialization import deserialize_message
 
+from geardyn_ros import cm
 from geardyn_ros.bag import Bag
 from geardyn_ros.core import load_example
 
@@ -60,41 +60,50 @@ def signals(bag: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.concatenate(t), np.concatenate(v), np.array(edges)
 
 
-def tsa(t: np.ndarray, x: np.ndarray, edges: np.ndarray, points: int = 512) -> np.ndarray:
-    """Time-synchronous average over the revolutions between tach edges (angle-resampled)."""
-    revs = [np.interp(np.linspace(a, b, points, endpoint=False), t, x) for a, b in itertools.pairwise(edges)
-            if a >= t[0] and b <= t[-1]]  # fmt: skip
-    return np.mean(revs, axis=0)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "cm_example.png")
     args = ap.parse_args()
     base = load_example("example_ii_b").model_dump(mode="json")
+    z = base["pinion"]["teeth"]
+    cases = {"healthy": {}, "10 um pinion eccentricity": {"pinion_eccentricity_m": 10e-6}}
+    for depth in (0.5e-3, 1e-3, 2e-3):
+        fault = {"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": depth}
+        cases[f"{depth * 1e3:g} mm root crack, pinion tooth 3"] = {"tooth_faults": [fault]}
     runs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        cases = (("healthy", {}), ("10 um pinion eccentricity", {"pinion_eccentricity_m": 10e-6}))
-        for name, errors in cases:
-            cfg = dict(base, gear_errors=errors)
+        for name, errors in cases.items():
             bag = Path(tmp) / f"{len(runs)}.mcap"
-            record(cfg, bag, args.seconds)
+            record(dict(base, gear_errors=errors), bag, args.seconds)
             runs[name] = signals(bag)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    rng = np.random.default_rng(0)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
+    baseline = None
     for name, (t, v, edges) in runs.items():
-        avg = tsa(t, v, edges)
+        avg = cm.tsa(t, v + rng.normal(0.0, 20e-9, v.size), edges)
         angle = np.linspace(0, 360, avg.size, endpoint=False)
-        axes[0].plot(angle, (avg - avg.mean()) * 1e6, label=name)
+        res = cm.residual(avg, z)
+        if baseline is None:
+            baseline = float(np.var(res))
         f = np.fft.rfft(avg - avg.mean()) / avg.size * 2
-        axes[1].semilogy(np.arange(f.size)[:100], np.abs(f[:100]) * 1e6 + 1e-6, label=name)
-        print(f"{name}: {edges.size} tach edges, TSA order 1: {abs(f[1]) * 1e6:.3f} um, "
-              f"order 28 (mesh): {abs(f[28]) * 1e6:.3f} um")  # fmt: skip
+        if "crack" not in name:
+            axes[0].plot(angle, (avg - avg.mean()) * 1e6, label=name)
+            axes[1].semilogy(np.arange(f.size)[:100], np.abs(f[:100]) * 1e6 + 1e-6, label=name)
+        if "eccentricity" not in name:
+            axes[2].plot(angle, res * 1e9, label=name, lw=1)
+        print(f"{name}: {edges.size} tach edges, TSA order 1: {abs(f[1]) * 1e6:.3f} um, order {z} (mesh): "
+              f"{abs(f[z]) * 1e6:.3f} um, residual rms {np.std(res) * 1e9:.2f} nm, FM4 {cm.fm4(res):.2f}, "
+              f"NA4 {cm.na4(res, baseline):.3g}")  # fmt: skip
     axes[0].set(xlabel="pinion angle from the tach edge [deg]", ylabel="DTE TSA - mean [um]",
                 title="time-synchronous average (recorded tach)")  # fmt: skip
     axes[1].set(xlabel="order (per pinion revolution)", ylabel="amplitude [um]", title="orders of the TSA")
+    axes[2].set(xlabel="pinion angle from the tach edge [deg]", ylabel="residual [nm]",
+                title="TSA residual (regular meshing removed)")  # fmt: skip
+    for k in (3, 4):
+        axes[2].axvline(k * 360 / z, color="0.7", lw=0.8, ls=":")
     for ax in axes:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     args.out.parent.mkdir(exist_ok=True)
     fig.savefig(args.out, dpi=80)
