@@ -283,7 +283,7 @@ def _simulate_from_bag(args) -> dict:
         raise CliError(f"{args.from_bag}: the bag has no geardyn metadata (not recorded by geardyn)")
     system = GearSystem.from_config(parse_config(run["configuration"]))
     st = run["settings"]
-    op = OperatingCondition(**run["operating_point"])
+    op = OperatingCondition.from_dict(run["operating_point"])
     history = run.get("operating_points") or []
     if run.get("operating_points_truncated"):
         raise CliError(
@@ -501,6 +501,10 @@ def _print_bag(res: dict) -> None:
         )
         print(f"start:       {rpm_from_rad_per_s(op['speed']):.1f} rpm, {op['torque']:.3f} N m, "
               f"{op['oil_temp_c']:.1f} degC, friction {op['friction_law'] or 'as configured'}")  # fmt: skip
+        for f in run.get("faults") or []:
+            where = f"{f['gear']}" + (f" tooth {f['tooth']}" if f["tooth"] >= 0 else "")
+            size = f", {f['size']:.4g} {f['size_unit']}" if f["size_unit"] else ""
+            print(f"fault:       {f['kind']} on the {where}{size} (at the start)")
         changes = run.get("operating_points") or []
         if len(changes) > 1:
             print(f"changes:     {len(changes) - 1} operating-point changes recorded")

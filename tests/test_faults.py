@@ -279,3 +279,32 @@ def test_faulty_cycles_agree_with_a_reference_integrator(ii_b):
         err = max(err, np.abs(ref[:-1, 0] + ref[:-1, 1] - ref[:-1, 2] - b["dte"][sel]).max())
         z_start = ref[-1]
     assert err < 1e-4 * np.ptp(b["dte"]), err
+
+
+def test_bag_records_faults_and_a_run_time_change_re_runs(tmp_path, ii_b):
+    """The truth topic carries each block's faults; a fault switched on mid-run is in the bag's
+    operating-point history, and `simulate --from-bag` reproduces the run exactly."""
+    from bagtools import decoded
+
+    from geardyn_ros.bag import Bag
+    from geardyn_ros.cli import main
+    from geardyn_ros.ros.offline import Schedule, simulate_to_bag
+
+    op0 = op_with(ii_b)
+    faulty = op_with(ii_b, (crack(0.3e-3, growth_m_per_load_cycle=5e-5, max_size_m=1e-3, growth_step_m=5e-5),))
+    assert OperatingCondition.from_dict(faulty.as_dict()) == faulty
+    out = tmp_path / "fault.mcap"
+    simulate_to_bag(ii_b, Schedule(op0, history=[{"block": 0, **op0.as_dict()}, {"block": 5, **faulty.as_dict()}]),
+                    out=out, duration=0.2)  # fmt: skip
+    truth = decoded(out)["/gearbox/truth"]
+    assert all(not t.faults for t in truth[:5])
+    sizes = [t.faults[0].size for t in truth[5:]]
+    assert sizes[0] == pytest.approx(0.3e-3)
+    assert np.all(np.diff(sizes) >= 0)
+    assert sizes[-1] > 0.5e-3  # grown (the tooth meets ~80 load cycles a second)
+    assert {t.faults[0].kind for t in truth[5:]} == {"root_crack"}
+    hist = Bag(out).info().geardyn()["operating_points"]
+    assert hist[-1]["tooth_faults"][0]["kind"] == "root_crack"
+    rerun = tmp_path / "rerun.mcap"
+    assert main(["simulate", "--from-bag", str(out), "--out", str(rerun), "--json"]) == 0
+    assert decoded(rerun) == decoded(out)

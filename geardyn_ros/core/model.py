@@ -26,6 +26,7 @@ The SDOF model keeps delta_t only (rigid bearings): Eq. 19.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -192,6 +193,22 @@ class OperatingCondition:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and 0.0 <= v <= 1e-3):
                 raise ValueError(f"{name} = {v!r} is outside 0 to 1e-3 m")
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields (tooth faults as mappings); ``from_dict`` reads it back."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if self.tooth_faults is not None:
+            out["tooth_faults"] = [f.model_dump(mode="json") for f in self.tooth_faults]
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> OperatingCondition:
+        """From ``as_dict`` output (unknown keys ignored, e.g. a history entry's block index)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in data.items() if k in names}
+        if kw.get("tooth_faults") is not None:
+            kw["tooth_faults"] = tuple(ToothFault.model_validate(f) for f in kw["tooth_faults"])
+        return cls(**kw)
 
 
 def eccentricities(errors, op: OperatingCondition) -> tuple[float, float]:

@@ -280,7 +280,7 @@ class GearboxNode(Node):
             {
                 "software": f"geardyn_ros {__version__}",
                 "parameters": self.p,
-                "operating_point": dataclasses.asdict(self._op),
+                "operating_point": self._op.as_dict(),
                 "configuration": self.system.config.model_dump(mode="json"),
             }
         )

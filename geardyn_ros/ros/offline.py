@@ -63,11 +63,8 @@ class Schedule:
         self.initial = initial
         self.ramp = ramp
         self.changes = {}
-        fields = {f.name for f in dataclasses.fields(OperatingCondition)}
         for entry in history or []:
-            self.changes[int(entry["block"])] = OperatingCondition(
-                **{k: v for k, v in entry.items() if k in fields}
-            )
+            self.changes[int(entry["block"])] = OperatingCondition.from_dict(entry)
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
         if block in self.changes:

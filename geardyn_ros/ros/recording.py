@@ -9,7 +9,6 @@ and time) is written at the end as ``geardyn.operating_points``; the per-block
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import json
 
@@ -36,7 +35,7 @@ def run_metadata(
             "seed": str(seed),
             "configuration": json.dumps(system.config.model_dump(mode="json")),
             "settings": json.dumps(settings),
-            "operating_point": json.dumps(dataclasses.asdict(op)),
+            "operating_point": json.dumps(op.as_dict()),
             "faults": json.dumps(gear_faults(system.config.gear_errors, op)),  # also on the truth topic
         }
     }
@@ -78,7 +77,7 @@ class RunRecorder:
         if len(self.history) >= MAX_HISTORY:
             self._truncated = True
             return
-        self.history.append({"block": block, "t_s": t_s, **dataclasses.asdict(op)})
+        self.history.append({"block": block, "t_s": t_s, **op.as_dict()})
 
     def write(self, items: list[tuple[str, int, bytes]]) -> None:
         """``(topic, log time [ns], CDR bytes)``; topics relative to the namespace or extra."""
