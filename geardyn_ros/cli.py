@@ -431,6 +431,26 @@ def _write(path: Path, block, system: GearSystem, op: OperatingCondition) -> Non
         raise CliError(f"--out {path}: the file must end in .npz or .csv")
 
 
+def cmd_sweep(args) -> dict:
+    from .sweep import SweepError, load_sweep
+    from .sweep.driver import run_sweep
+
+    if args.scheduler and (args.workers or args.serial):
+        raise CliError("--scheduler runs on the given cluster: drop --workers / --serial")
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers {args.workers}: allowed >= 1")
+    try:
+        spec = load_sweep(args.spec)
+    except SweepError as err:
+        raise CliError(str(err)) from None
+    res = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
+                    progress=not args.no_progress and not args.json, limit=args.limit)  # fmt: skip
+    out = res.as_dict()
+    if res.interrupted:
+        raise KeyboardInterrupt
+    return out
+
+
 def cmd_bag(args) -> dict:
     from .bag import Bag, BagError, repair
 
@@ -518,6 +538,14 @@ def _print_bag(res: dict) -> None:
 def _print_human(name: str, res: dict) -> None:
     if name == "bag":
         _print_bag(res)
+        return
+    if name == "sweep":
+        print(f"{res['total']} runs: {res['skipped']} already done, {res['ran']} run now ({res['ok']} ok, "
+              f"{res['failed']} failed, {res['invalid']} invalid) in {res['wall_s']:.1f} s, "
+              f"{res['runs_per_minute']:.1f} runs/min on {res['executor']}; "
+              f"index: {res['index']}")  # fmt: skip
+        for e in res["errors"]:
+            print(f"  {e}")
         return
     if name == "view":
         print(f"{', '.join(res['view'])}: {res['blocks']} blocks ({res['samples']} samples) "
@@ -617,6 +645,14 @@ def build_parser() -> argparse.ArgumentParser:
     pval = sub.add_parser("validate", help="re-run the paper's studies: a report with figures and checks")
     pval.add_argument("--out", type=Path, default=Path("validation"), help="report directory (./validation)")
     pval.add_argument("--quick", action="store_true", help="a reduced set that runs in a few minutes")
+    psw = sub.add_parser("sweep", help="run a parameter sweep offline into a labelled dataset (Dask)")
+    psw.add_argument("spec", type=Path, help="the sweep description (YAML)")
+    psw.add_argument("--out", type=Path, required=True, help="dataset directory (index.parquet, runs/)")
+    psw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)")
+    psw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    psw.add_argument("--serial", action="store_true", help="a plain loop in this process, no Dask")
+    psw.add_argument("--limit", type=int, help="run at most this many of the missing runs")
+    psw.add_argument("--no-progress", action="store_true", help="no progress bar")
     pb = sub.add_parser("bag", help="inspect and repair MCAP bags")
     bsub = pb.add_subparsers(dest="bag_command", required=True)
     pbi = bsub.add_parser(
@@ -640,7 +676,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .ros.replay import build_parser as replay_parser
 
     replay_parser(sub)
-    for q in (pi, pf, ps, pbi, pbr, pv):
+    for q in (pi, pf, ps, pbi, pbr, pv, psw):
         q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p
 
@@ -677,7 +713,7 @@ def main(argv: list[str] | None = None) -> int:
             return tools.topics(args.wait)
         return tools.echo(args.topic, count=args.count, timeout=args.timeout, full=args.full)
     handlers = {"info": cmd_info, "friction": cmd_friction, "simulate": cmd_simulate, "bag": cmd_bag,
-                "view": cmd_view}  # fmt: skip
+                "view": cmd_view, "sweep": cmd_sweep}  # fmt: skip
     try:
         res = handlers[args.command](args)
     except (ConfigError, CliError, DivergenceError, ValueError, RuntimeError) as err:  # e.g. no viewer

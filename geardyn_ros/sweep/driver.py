@@ -1,0 +1,255 @@
+"""Run a sweep: skip what is done, run the rest on Dask (a local cluster by default, or the
+user's scheduler) or in a plain loop, keep one file per run and a Parquet index.
+
+Layout of ``--out DIR``::
+
+    DIR/index.parquet        one row per run: parameters, labels, features, file, status, version
+    DIR/sweep.json           the spec and its expanded axes (what produced the index)
+    DIR/runs/run_00012_<id>.npz | .mcap   the run's data
+    DIR/runs/run_00012_<id>.json          the run's row, written last: the run is done
+
+A run's id hashes everything that determines its data, so rerunning the same command finds the
+finished runs (row ``ok`` and its files present) and runs only the others, failed ones
+included. Rows are written as runs finish; an interrupt (Ctrl-C, SIGTERM) cancels what is in
+flight and keeps what finished.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .runner import run_point
+from .spec import RunPoint, SweepSpec
+
+__all__ = ["SweepResult", "read_index", "run_sweep"]
+
+INDEX = "index.parquet"
+_LEADING = ("index", "run_id", "status", "error", "file", "files", "seed", "model", "software_version")
+
+
+@dataclass
+class SweepResult:
+    out: Path
+    total: int
+    skipped: int = 0
+    ran: int = 0
+    ok: int = 0
+    failed: int = 0
+    invalid: int = 0
+    interrupted: bool = False
+    wall_s: float = 0.0
+    executor: str = ""
+    dashboard: str = ""
+    errors: list[str] = field(default_factory=list)
+
+    @property
+    def runs_per_minute(self) -> float:
+        return 60.0 * self.ran / self.wall_s if self.wall_s > 0 else 0.0
+
+    def as_dict(self) -> dict:
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()} | {
+            "runs_per_minute": self.runs_per_minute, "index": str(self.out / INDEX)}  # fmt: skip
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _done(runs: Path, p: RunPoint) -> dict | None:
+    """The finished row of a point, if it finished ``ok`` and its files are there."""
+    side = runs / f"{p.stem}.json"
+    try:
+        row = json.loads(side.read_text())
+    except (OSError, ValueError):
+        return None
+    if row.get("status") != "ok" or any(not (runs / Path(f).name).exists() for f in row.get("files", [])):
+        return None
+    return row
+
+
+def _save(out: Path, p: RunPoint, row: dict, files: dict[str, bytes]) -> dict:
+    runs = out / "runs"
+    names = []
+    for suffix, data in sorted(files.items()):
+        _write_atomic(runs / f"{p.stem}{suffix}", data)
+        names.append(f"runs/{p.stem}{suffix}")
+    row = {**{f"param.{k}": _scalar(v) for k, v in p.params.items()}, **row, "files": names,
+           "file": names[0] if names else ""}  # fmt: skip
+    _write_atomic(runs / f"{p.stem}.json", json.dumps(row, sort_keys=True).encode())
+    return row
+
+
+def _scalar(v):
+    return v if isinstance(v, bool | int | float | str) or v is None else json.dumps(v, sort_keys=True)
+
+
+def write_index(out: Path, rows: list[dict]) -> None:
+    """index.parquet from the rows (sorted by point index), atomically."""
+    import pandas as pd
+
+    df = pd.DataFrame(sorted(rows, key=lambda r: r["index"]))
+    first = [c for c in _LEADING if c in df]
+    rest = sorted(set(df.columns) - set(first),
+                  key=lambda c: (not c.startswith("param."), not c.startswith("label_"), c))  # fmt: skip
+    df = df[first + rest]
+    if "files" in df:
+        df["files"] = df["files"].map(lambda f: ",".join(f) if isinstance(f, list) else f)
+    tmp = out / (INDEX + ".part")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, out / INDEX)
+
+
+def read_index(out: str | Path):
+    """The sweep's index as a pandas DataFrame."""
+    import pandas as pd
+
+    return pd.read_parquet(Path(out) / INDEX)
+
+
+class _Interrupt(Exception):  # noqa: N818 - a signal, not an error
+    pass
+
+
+def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
+              serial: bool = False, progress: bool = True,
+              limit: int | None = None) -> SweepResult:  # fmt: skip
+    """Run every point of ``spec`` not yet done into ``out``. ``limit``: run at most that many
+    (the rest stay for a later call)."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    points = spec.points()
+    (out / "sweep.json").write_text(json.dumps({"spec": spec.model_dump(mode="json"),
+                                                "axes": spec.axis_values(), "points": len(points)},
+                                               indent=1, default=str))  # fmt: skip
+    res = SweepResult(out=out, total=len(points))
+    rows: dict[int, dict] = {}
+    pending = []
+    for p in points:
+        row = _done(out / "runs", p)
+        if row is None:
+            pending.append(p)
+        else:
+            rows[p.index] = row
+    res.skipped = len(rows)
+    if limit is not None:
+        pending = pending[: max(limit, 0)]
+    for p in points:  # earlier failures stay in the index until retried
+        if p.index not in rows:
+            with contextlib.suppress(OSError, ValueError):
+                rows[p.index] = json.loads((out / "runs" / f"{p.stem}.json").read_text())
+    bar = _progress(len(points), res.skipped, progress)
+    last_write = [time.monotonic()]
+
+    def finished(p: RunPoint, row: dict, files: dict) -> None:
+        rows[p.index] = _save(out, p, row, files)
+        res.ran += 1
+        status = row["status"]
+        setattr(res, status, getattr(res, status) + 1)
+        if status != "ok":
+            res.errors.append(f"run {p.index} ({p.stem}): {status}: {row['error']}")
+            bar.write(f"run {p.index} {status}: {row['error'].splitlines()[0][:200]}")
+        bar.update(1)
+        bar.set_postfix(failed=res.failed + res.invalid, refresh=False)
+        if time.monotonic() - last_write[0] > 2.0:
+            write_index(out, list(rows.values()))
+            last_write[0] = time.monotonic()
+
+    wall0 = time.perf_counter()
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum, frame):
+        raise _Interrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        if serial or not pending:
+            res.executor = "serial"
+            for p in pending:
+                finished(p, *run_point(p, spec.run, spec.outputs))
+        else:
+            _run_dask(spec, pending, finished, res, scheduler=scheduler, workers=workers, bar=bar)
+    except (KeyboardInterrupt, _Interrupt):
+        res.interrupted = True
+        bar.write(f"interrupted: {res.ran} run(s) finished this time, the rest run on the next call")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        res.wall_s = time.perf_counter() - wall0
+        bar.close()
+        if rows:
+            write_index(out, list(rows.values()))
+    return res
+
+
+def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResult, *, scheduler, workers,
+              bar) -> None:  # fmt: skip
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+        res.executor = f"dask scheduler {scheduler}"
+    else:
+        n = workers or os.cpu_count() or 1
+        single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR, env=single)  # fmt: skip
+        client = Client(cluster)
+        res.executor = f"dask local cluster, {n} worker(s)"
+    res.dashboard = client.dashboard_link or ""
+    bar.write(f"{res.executor}; dashboard: {res.dashboard or 'not available'}")
+    by_key = {}
+    try:
+        futures = []
+        for p in pending:
+            f = client.submit(run_point, p, spec.run, spec.outputs, key=f"geardyn-run-{p.run_id}", pure=False)
+            by_key[f.key] = p
+            futures.append(f)
+        for fut in as_completed(futures):
+            p = by_key[fut.key]
+            try:
+                row, files = fut.result()
+            except Exception as err:
+                row = {"index": p.index, "run_id": p.run_id, "status": "failed", "seed": p.seed,
+                       "model": p.model, "error": f"{type(err).__name__}: {err}", "elapsed_s": 0.0}  # fmt: skip
+                files = {}
+            finished(p, row, files)
+            fut.release()
+    finally:
+        with contextlib.suppress(Exception):
+            client.cancel(list(by_key))
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class _NoBar:
+    def update(self, n):
+        pass
+
+    def set_postfix(self, **kw):
+        pass
+
+    def write(self, text):
+        print(text, file=sys.stderr)
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, done: int, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True,
+                smoothing=0.1)  # fmt: skip

@@ -1,0 +1,139 @@
+"""One sweep point, run offline: configuration in, (index row, output files) out.
+
+This is what a Dask worker executes; it imports the physics only (and the bag writer when the
+point asks for a bag), and returns its files as bytes, so workers need no shared filesystem
+with the client. Every failure of the point is caught and returned as its row's status.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import os
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..core import ConfigError, DivergenceError, GearSystem, OperatingCondition, Stepper, parse_config
+from ..core.analysis import mesh_harmonics
+from ..core.block import concatenate
+from ..core.sensors import SensorSuite
+from .spec import Outputs, RunPoint, RunSettings
+
+__all__ = ["FEATURE_CHANNELS", "SAMPLED_CHANNELS", "run_point"]
+
+# channels summarised in the index (RMS of the alternating part, mean, mesh harmonics)
+FEATURE_CHANNELS = (
+    "dte", "pinion_x", "pinion_y", "gear_x", "gear_y", "pinion_bearing_fx", "pinion_bearing_fy",
+    "gear_bearing_fx", "gear_bearing_fy", "mesh_stiffness", "ste",
+    "pinion_x_probe", "pinion_y_probe", "gear_x_probe", "gear_y_probe", "housing_acceleration",
+)  # fmt: skip
+# ... and kept, sample by sample, in a run's .npz (with what a TSA needs)
+SAMPLED_CHANNELS = (*FEATURE_CHANNELS, "mesh_normal_force", "mesh_friction_force", "pinion_rotation_angle",
+                    "gear_rotation_angle", "mesh_cycle")  # fmt: skip
+
+
+def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict, dict[str, bytes]]:
+    """Run one point. Returns its index row and its files {suffix: bytes} (empty if it failed)."""
+    wall0 = time.perf_counter()
+    row = {"index": point.index, "run_id": point.run_id, "status": "ok", "error": "", "seed": point.seed,
+           "model": point.model, "software_version": __version__, "worker_pid": os.getpid()}  # fmt: skip
+    files: dict[str, bytes] = {}
+    try:
+        if point.error:
+            raise ConfigError(point.error)
+        cfg = parse_config(point.config, origin=f"run {point.index}")
+        system = GearSystem.from_config(cfg)
+        d = cfg.operating_point
+        op = OperatingCondition(speed=d.pinion_speed_rad_per_s, torque=d.pinion_torque_n_m,
+                                oil_temp_c=d.oil_temperature_c, kind=point.model)  # fmt: skip
+        row.update(_labels(system, op))
+        blocks = _simulate(system, op, point, run, outputs, files)
+        whole = concatenate(blocks)
+        n_skip = round(run.discard_s * run.sample_rate_hz)
+        kept = dataclasses.replace(whole, t0=whole.t0 + n_skip / whole.sample_rate,
+                                   channels={k: v[n_skip:] for k, v in whole.channels.items()})  # fmt: skip
+        if outputs.features:
+            row.update(_features(kept, outputs.harmonics))
+        if outputs.npz:
+            buf = io.BytesIO()
+            sampled = {c: kept[c] for c in SAMPLED_CHANNELS if c in kept.channels}
+            np.savez_compressed(buf, t=kept.times, **sampled)
+            files[".npz"] = buf.getvalue()
+    except (ConfigError, ValueError) as err:
+        row.update(status="invalid", error=str(err))
+        files = {}
+    except DivergenceError as err:
+        row.update(status="failed", error=f"diverged: {err}")
+        files = {}
+    except Exception as err:
+        tb = traceback.format_exception_only(type(err), err)[-1].strip()
+        row.update(status="failed", error=tb)
+        files = {}
+    row["elapsed_s"] = time.perf_counter() - wall0
+    return row, files
+
+
+def _simulate(system, op, point: RunPoint, run: RunSettings, outputs: Outputs, files: dict) -> list:
+    n = max(1, round(run.block_duration_s * run.sample_rate_hz))
+    total = max(1, math.ceil(run.duration_s * run.sample_rate_hz / n - 1e-9))
+    if outputs.bag:  # the same topics as `geardyn simulate --out`
+        from ..ros.offline import Schedule, simulate_to_bag
+
+        blocks: list = []
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "run.mcap"
+            simulate_to_bag(system, Schedule(op), out=path, duration=total * n / run.sample_rate_hz,
+                            sample_rate=run.sample_rate_hz, block_duration=run.block_duration_s,
+                            initial=run.initial, seed=point.seed,
+                            command=f"geardyn sweep (run {point.index})",
+                            settings={"sweep_run_id": point.run_id},
+                            observer=lambda b, _stamp: blocks.append(b))  # fmt: skip
+            files[".mcap"] = path.read_bytes()
+        return blocks
+    stepper = Stepper(system, op, sample_rate=run.sample_rate_hz, initial=run.initial)
+    sensors = SensorSuite(system.config.sensors, run.sample_rate_hz, seed=point.seed)
+    out = []
+    for _ in range(total):
+        block = stepper.advance(n)
+        sensed = sensors.process(block, round(block.t0 * run.sample_rate_hz))
+        out.append(dataclasses.replace(block, channels={**block.channels, **sensed}))
+    return out
+
+
+def _labels(system: GearSystem, op: OperatingCondition) -> dict:
+    """Ground-truth labels: the faults in force (the first tooth fault in columns, all as JSON)."""
+    from ..core.model import gear_faults
+
+    faults = gear_faults(system.config.gear_errors, op)
+    tooth = [f for f in faults if f["tooth"] >= 0]
+    first = tooth[0] if tooth else {"kind": "none", "gear": "", "tooth": -1, "size": 0.0}
+    e = system.config.gear_errors
+    return {
+        "label_fault": first["kind"], "label_fault_gear": first["gear"], "label_fault_tooth": first["tooth"],
+        "label_fault_size_m": first["size"], "label_faults_json": json.dumps(faults),
+        "label_pinion_eccentricity_m": e.pinion_eccentricity_m,
+        "label_gear_eccentricity_m": e.gear_eccentricity_m,
+        "mesh_frequency_hz": 1.0 / system.geometry.mesh_period(op.speed),
+    }  # fmt: skip
+
+
+def _features(block, orders: int) -> dict:
+    f_m = block.info["mesh_frequency"]
+    out = {}
+    for name in FEATURE_CHANNELS:
+        if name not in block.channels:
+            continue
+        x = block[name]
+        out[f"{name}_mean"] = float(np.mean(x))
+        out[f"{name}_rms"] = float(np.std(x))
+        if orders * f_m < block.sample_rate / 2:
+            for k, a in enumerate(mesh_harmonics(x, block.sample_rate, f_m, orders), start=1):
+                out[f"{name}_h{k}"] = float(a)
+    return out
