@@ -22,10 +22,11 @@ def mesh_harmonics(x: np.ndarray, sample_rate: float, mesh_frequency: float, ord
     """Amplitudes (same unit as x) of the mesh orders 1..orders, by least squares.
 
     The mean and all orders are fitted jointly, so the record need not hold a whole number
-    of mesh cycles (leakage-free for a periodic steady state).
+    of mesh cycles (leakage-free for a periodic steady state). ``x`` (samples,) gives
+    (orders,); several channels side by side, (samples, channels), give (orders, channels).
     """
     x = np.asarray(x, dtype=float)
-    t = np.arange(x.size) / sample_rate
+    t = np.arange(x.shape[0]) / sample_rate
     if orders * mesh_frequency >= sample_rate / 2:
         raise ValueError(
             f"mesh order {orders} at {orders * mesh_frequency:.6g} Hz is above the Nyquist frequency "

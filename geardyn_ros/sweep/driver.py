@@ -218,9 +218,10 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
             p = by_key[fut.key]
             try:
                 row, files = fut.result()
-            except Exception as err:
+            except Exception as err:  # a lost worker, an unpicklable result: the run's failure
+                error = f"{type(err).__name__}: {err}"
                 row = {"index": p.index, "run_id": p.run_id, "status": "failed", "seed": p.seed,
-                       "model": p.model, "error": f"{type(err).__name__}: {err}", "elapsed_s": 0.0}  # fmt: skip
+                       "model": p.model, "error": error, "elapsed_s": 0.0}  # fmt: skip
                 files = {}
             finished(p, row, files)
             fut.release()

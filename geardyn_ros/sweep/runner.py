@@ -15,6 +15,7 @@ import os
 import tempfile
 import time
 import traceback
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -62,10 +63,8 @@ def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict
         if outputs.features:
             row.update(_features(kept, outputs.harmonics))
         if outputs.npz:
-            buf = io.BytesIO()
             sampled = {c: kept[c] for c in SAMPLED_CHANNELS if c in kept.channels}
-            np.savez_compressed(buf, t=kept.times, **sampled)
-            files[".npz"] = buf.getvalue()
+            files[".npz"] = _npz({"t": kept.times, **sampled})
     except (ConfigError, ValueError) as err:
         row.update(status="invalid", error=str(err))
         files = {}
@@ -125,15 +124,26 @@ def _labels(system: GearSystem, op: OperatingCondition) -> dict:
 
 
 def _features(block, orders: int) -> dict:
+    """Mean, RMS of the alternating part and mesh-harmonic amplitudes of every feature channel."""
     f_m = block.info["mesh_frequency"]
+    names = [c for c in FEATURE_CHANNELS if c in block.channels]
+    X = np.column_stack([block[c] for c in names])
     out = {}
-    for name in FEATURE_CHANNELS:
-        if name not in block.channels:
-            continue
-        x = block[name]
-        out[f"{name}_mean"] = float(np.mean(x))
-        out[f"{name}_rms"] = float(np.std(x))
-        if orders * f_m < block.sample_rate / 2:
-            for k, a in enumerate(mesh_harmonics(x, block.sample_rate, f_m, orders), start=1):
-                out[f"{name}_h{k}"] = float(a)
+    for name, mean, rms in zip(names, X.mean(axis=0), X.std(axis=0), strict=True):
+        out[f"{name}_mean"], out[f"{name}_rms"] = float(mean), float(rms)
+    if orders * f_m < block.sample_rate / 2:  # one least-squares fit for all channels
+        amps = mesh_harmonics(X, block.sample_rate, f_m, orders)
+        for j, name in enumerate(names):
+            for k in range(orders):
+                out[f"{name}_h{k + 1}"] = float(amps[k, j])
     return out
+
+
+def _npz(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz (np.load reads it) deflated at level 1: ~3x faster than savez_compressed's default."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, a in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.ascontiguousarray(a), allow_pickle=False)
+    return buf.getvalue()

@@ -163,6 +163,7 @@ def _load_base(base: str, source_dir: str) -> dict:
 def _assign(cfg: dict, path: str, value) -> None:
     """Set cfg[a][b][0][c] = value for the path ``a.b.0.c`` (creating mappings on the way)."""
     parts = path.split(".")
+    value = copy.deepcopy(value)  # points never share a mutable value
     node: Any = cfg
     for i, part in enumerate(parts[:-1]):
         nxt = parts[i + 1]
