@@ -226,3 +226,56 @@ def test_cli_errors(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(tmp_path), "--scheduler", "tcp://x:1", "--workers", "2"]) == 2
     assert "--scheduler" in capsys.readouterr().err
     assert os.environ.get("DASK_SCHEDULER_ADDRESS") is None
+
+
+def test_fig18_trend_from_the_sweep_spec(tmp_path):
+    """The README's Fig. 18 sweep (coarser): II-B's y_p first mesh harmonic grows with torque."""
+    from pathlib import Path
+
+    from geardyn_ros.sweep import load_sweep
+
+    spec = load_sweep(Path(__file__).resolve().parent.parent / "scripts" / "sweeps" / "fig18.yaml")
+    assert len(spec.points()) == 34
+    coarse = parse_sweep({**spec.model_dump(), "axes": {
+        "base": ["example_ii_b"], "operating_point.pinion_torque_n_m": {"range": [56.49241451380835, 101.68634612485503],
+                                                                       "num": 3}}})  # fmt: skip
+    run_sweep(coarse, tmp_path, serial=True, progress=False)
+    df = read_index(tmp_path).sort_values("param.operating_point.pinion_torque_n_m")
+    assert np.all(np.diff(df["pinion_y_h1"]) > 0)
+
+
+@pytest.mark.slow
+def test_on_a_user_started_dask_cluster(tmp_path, serial_run):
+    """`dask scheduler` + `dask worker` started by the user; `--scheduler ADDRESS` runs there and
+    gives the same dataset."""
+    bindir = os.path.dirname(sys.executable)
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED": "error"}
+    sched = subprocess.Popen([os.path.join(bindir, "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                              "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        worker = subprocess.Popen([os.path.join(bindir, "dask"), "worker", address, "--nworkers", "2",
+                                   "--nthreads", "1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+        res = run_sweep(parse_sweep(SMALL), tmp_path / "ds", scheduler=address, progress=False)
+        assert res.executor == f"dask scheduler {address}"
+        assert res.ok == 12
+        serial = read_index(serial_run[0]).drop(columns=TIMING)
+        assert serial.equals(read_index(tmp_path / "ds").drop(columns=TIMING))
+    finally:
+        for p in (worker, sched):
+            if p is not None:
+                p.send_signal(signal.SIGINT)
+        for p in (worker, sched):
+            if p is not None:
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
