@@ -46,6 +46,7 @@ class SweepResult:
     invalid: int = 0
     interrupted: bool = False
     wall_s: float = 0.0
+    startup_s: float = 0.0  # of the Dask cluster and client, within wall_s
     executor: str = ""
     dashboard: str = ""
     errors: list[str] = field(default_factory=list)
@@ -195,6 +196,7 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
+    t0 = time.perf_counter()
     if scheduler:
         client = Client(scheduler, timeout="20s")
         res.executor = f"dask scheduler {scheduler}"
@@ -205,6 +207,9 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
                                silence_logs=logging.ERROR, env=single)  # fmt: skip
         client = Client(cluster)
         res.executor = f"dask local cluster, {n} worker(s)"
+    with contextlib.suppress(Exception):  # load the physics in every worker before the clock of the runs
+        client.run(_warm_up)
+    res.startup_s = time.perf_counter() - t0
     res.dashboard = client.dashboard_link or ""
     bar.write(f"{res.executor}; dashboard: {res.dashboard or 'not available'}")
     by_key = {}
@@ -231,6 +236,16 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _warm_up() -> None:
+    """Import the runner and load the compiled kernels in a worker process."""
+    from ..core import GearSystem, OperatingCondition, Stepper, load_example
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    d = system.config.operating_point
+    Stepper(system, OperatingCondition(d.pinion_speed_rad_per_s, d.pinion_torque_n_m)).advance(64)
+    from . import runner  # noqa: F401
 
 
 class _NoBar:
