@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_stepper.py
 	$(BIN)/python scripts/bench_node.py
 	$(BIN)/python scripts/bench_replay.py
+	$(BIN)/python scripts/bench_sweep.py
 
 validate: $(STAMP)
 	$(BIN)/geardyn validate --out docs/validation
