@@ -157,8 +157,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
         status = row["status"]
         setattr(res, status, getattr(res, status) + 1)
         if status != "ok":
-            res.errors.append(f"run {p.index} ({p.stem}): {status}: {row['error']}")
-            bar.write(f"run {p.index} {status}: {row['error'].splitlines()[0][:200]}")
+            one_line = " ".join(row["error"].split())
+            res.errors.append(f"run {p.index} ({p.stem}): {status}: {one_line}")
+            bar.write(f"run {p.index} {status}: {one_line[:300]}")
         bar.update(1)
         bar.set_postfix(failed=res.failed + res.invalid, refresh=False)
         if time.monotonic() - last_write[0] > 2.0:
