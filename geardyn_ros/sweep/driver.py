@@ -22,6 +22,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -172,7 +173,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
     def on_term(signum, frame):
         raise _Interrupt
 
-    signal.signal(signal.SIGTERM, on_term)
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main:  # signal handlers can only be set from the main thread
+        signal.signal(signal.SIGTERM, on_term)
     try:
         if serial or not pending:
             res.executor = "serial"
@@ -184,7 +187,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
         res.interrupted = True
         bar.write(f"interrupted: {res.ran} run(s) finished this time, the rest run on the next call")
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
         res.wall_s = time.perf_counter() - wall0
         bar.close()
         if rows:
