@@ -308,3 +308,23 @@ def test_bag_records_faults_and_a_run_time_change_re_runs(tmp_path, ii_b):
     rerun = tmp_path / "rerun.mcap"
     assert main(["simulate", "--from-bag", str(out), "--out", str(rerun), "--json"]) == 0
     assert decoded(rerun) == decoded(out)
+
+
+def test_profile_error_of_one_tooth_is_a_separation(ii_b, healthy):
+    """A low tooth (material removed from its flank) unloads its pair while in mesh: the others
+    carry more, the STE rises in those cycles only, once per revolution."""
+    f = ToothFault(kind="profile_error", gear="pinion", tooth=5, deviation_m=5e-6)
+    m = ii_b.stiffness
+    t0 = m.cycle_table(ii_b.config.operating_point.pinion_torque_n_m)
+    t1 = m.cycle_table(ii_b.config.operating_point.pinion_torque_n_m, ((1, f),))
+    assert np.array_equal(m.unloaded_pair_stiffness(np.linspace(0, m.contact_end, 9), f),
+                          m.unloaded_pair_stiffness(np.linspace(0, m.contact_end, 9)))  # fmt: skip
+    assert t1.ste.max() > t0.ste.max()
+    assert np.all(t1.load[:, 1] <= t0.load[:, 1] + 1e-9)
+    _, b = run(ii_b, (f,), seconds=0.4)
+    differs = np.abs(b["ste"] - healthy["ste"]) > 1e-12
+    assert differs.any()
+    assert np.all(in_mesh(ii_b, healthy, "pinion", 5)[differs])
+    assert set(np.unique(b["mesh_cycle"][differs].astype(int)) % 28) <= {4, 5, 6}
+    with pytest.raises(ConfigError, match="deviation_m"):
+        parse_tooth_faults("[{kind: profile_error, gear: pinion, tooth: 1, deviation_m: -1.0e-6}]", load_example("example_ii_b"))

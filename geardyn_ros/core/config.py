@@ -331,8 +331,9 @@ class TachSpec(_Frozen):
     jitter_s: _bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
 
 
-FaultKind = Literal["root_crack", "spall", "chipped", "missing"]
-_FAULT_SIZE = {"root_crack": "crack_depth_m", "spall": "length_m", "chipped": "depth_m", "missing": None}
+FaultKind = Literal["root_crack", "spall", "chipped", "missing", "profile_error"]
+_FAULT_SIZE = {"root_crack": "crack_depth_m", "spall": "length_m", "chipped": "depth_m", "missing": None,
+               "profile_error": "deviation_m"}  # fmt: skip
 
 
 class ToothFault(_Frozen):
@@ -349,6 +350,10 @@ class ToothFault(_Frozen):
     * ``chipped``: the tip is broken off over ``width_m`` of the face width and ``depth_m``
       along the line of action from the tip: contacts there carry on the remaining width.
     * ``missing``: the whole tooth is gone (no contact).
+    * ``profile_error``: the flank of this tooth lies ``deviation_m`` below the others, normal
+      to the profile (material removed: wear, a low tooth, a pitch error): a tooth-to-tooth part
+      of the eps_p(t) of Eq. 9, entering the contact analysis as a separation of its pair. (A
+      proud tooth is not offered: N_i = k_i delta needs a positive static deflection.)
 
     ``growth_m_per_load_cycle`` grows the size (crack depth, spall length, chip depth) by
     that much per revolution of its gear (the tooth is loaded once a revolution) up to
@@ -363,6 +368,7 @@ class ToothFault(_Frozen):
     width_m: _bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT) = 0.0
     length_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
     depth_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
+    deviation_m: _bounded(0.0, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
     profile_position: _bounded(0.0, 1.0, "(fraction of the active profile)") | None = None
     growth_m_per_load_cycle: _bounded(0.0, 1e-3, "m") = 0.0
     max_size_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) | None = None

@@ -181,13 +181,15 @@ class MeshStiffnessModel:
         if self.user_table is not None:
             xs, ks = self.user_table
             k = np.interp(u, xs, ks, left=0.0, right=0.0)
-            return k if fault is None else k * self._width_left(u, fault)
+            return k if fault is None or fault.kind == "profile_error" else k * self._width_left(u, fault)
         tp, tg, kh = self._teeth
         on_path = np.clip(u, 0.0, self.contact_end)
         if fault is None:
             return pair_stiffness_along_path(self.geometry, tp, tg, kh, on_path)
         if fault.kind == "missing":
             return np.zeros_like(u)
+        if fault.kind == "profile_error":  # a separation (see _analyse), not a stiffness change
+            return pair_stiffness_along_path(self.geometry, tp, tg, kh, on_path)
         if fault.kind == "root_crack":
             cracked = self._cracked_tooth(fault.gear, fault.crack_depth_m, fault.crack_angle_rad)
             tp, tg = (cracked, tg) if fault.gear == "pinion" else (tp, cracked)
@@ -334,6 +336,9 @@ class MeshStiffnessModel:
             k_pair[:, slot] *= np.nan_to_num(ratio, nan=0.0)
         k_pair = np.where(in_path, k_pair, 0.0)
         e = np.where(in_path, self.separation(u), np.inf)
+        for slot, fault in slot_faults:
+            if fault.kind == "profile_error":
+                e[:, slot] += fault.deviation_m
         W = max(torque, 1e-9) / g.r_bp
         try:
             delta = _compatible_deflection(W, np.where(in_path & (k_pair > 0), k_pair, 0.0), e)
