@@ -27,17 +27,22 @@ from ..core.block import concatenate
 from ..core.sensors import SensorSuite
 from .spec import Outputs, RunPoint, RunSettings
 
-__all__ = ["FEATURE_CHANNELS", "SAMPLED_CHANNELS", "run_point"]
+__all__ = ["SAMPLED_CHANNELS", "feature_channels", "run_point"]
 
-# channels summarised in the index (RMS of the alternating part, mean, mesh harmonics)
-FEATURE_CHANNELS = (
+# kept, sample by sample, in a run's .npz (with what a TSA needs)
+SAMPLED_CHANNELS = (
     "dte", "pinion_x", "pinion_y", "gear_x", "gear_y", "pinion_bearing_fx", "pinion_bearing_fy",
-    "gear_bearing_fx", "gear_bearing_fy", "mesh_stiffness", "ste",
+    "gear_bearing_fx", "gear_bearing_fy", "mesh_normal_force", "mesh_friction_force", "mesh_stiffness", "ste",
     "pinion_x_probe", "pinion_y_probe", "gear_x_probe", "gear_y_probe", "housing_acceleration",
+    "pinion_rotation_angle", "gear_rotation_angle", "mesh_cycle",
 )  # fmt: skip
-# ... and kept, sample by sample, in a run's .npz (with what a TSA needs)
-SAMPLED_CHANNELS = (*FEATURE_CHANNELS, "mesh_normal_force", "mesh_friction_force", "pinion_rotation_angle",
-                    "gear_rotation_angle", "mesh_cycle")  # fmt: skip
+_BOOKKEEPING = ("pinion_rotation_angle", "gear_rotation_angle", "mesh_phase", "mesh_cycle")
+
+
+def feature_channels(block) -> list[str]:
+    """The channels summarised in the index: every physical channel of the block (the per-slot
+    pair channels and the bookkeeping of angles and cycles aside)."""
+    return [c for c in block.channels if c not in _BOOKKEEPING and not c.startswith("pair")]
 
 
 def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict, dict[str, bytes]]:
@@ -126,7 +131,7 @@ def _labels(system: GearSystem, op: OperatingCondition) -> dict:
 def _features(block, orders: int) -> dict:
     """Mean, RMS of the alternating part and mesh-harmonic amplitudes of every feature channel."""
     f_m = block.info["mesh_frequency"]
-    names = [c for c in FEATURE_CHANNELS if c in block.channels]
+    names = feature_channels(block)
     X = np.column_stack([block[c] for c in names])
     out = {}
     for name, mean, rms in zip(names, X.mean(axis=0), X.std(axis=0), strict=True):
