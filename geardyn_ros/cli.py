@@ -32,6 +32,7 @@ from .core import (
     simulate,
     ste_harmonics,
 )
+from .core.faults import describe_fault
 from .core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 
 __all__ = ["main"]
@@ -522,9 +523,7 @@ def _print_bag(res: dict) -> None:
         print(f"start:       {rpm_from_rad_per_s(op['speed']):.1f} rpm, {op['torque']:.3f} N m, "
               f"{op['oil_temp_c']:.1f} degC, friction {op['friction_law'] or 'as configured'}")  # fmt: skip
         for f in run.get("faults") or []:
-            where = f"{f['gear']}" + (f" tooth {f['tooth']}" if f["tooth"] >= 0 else "")
-            size = f", {f['size']:.4g} {f['size_unit']}" if f["size_unit"] else ""
-            print(f"fault:       {f['kind']} on the {where}{size} (at the start)")
+            print(f"fault:       {describe_fault(f)} (at the start)")
         changes = run.get("operating_points") or []
         if len(changes) > 1:
             print(f"changes:     {len(changes) - 1} operating-point changes recorded")

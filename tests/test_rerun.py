@@ -230,3 +230,29 @@ def test_target_grammar():
     assert parse_target("serve:0.0.0.0:9091") == ("serve", ("0.0.0.0", 9091))
     with pytest.raises(ValueError, match="serve:HOST:PORT"):
         parse_target("serve:abc")
+
+
+def test_state_and_contacts_name_the_physical_teeth_and_the_fault(tmp_path, capsys):
+    """With a cracked pinion tooth, the state panel lists the fault and the teeth in contact,
+    and the contact points in the gear view say which pairs hold the faulty tooth."""
+    import yaml
+
+    cfg = load_example("example_ii_b").model_dump(mode="json")
+    cfg["gear_errors"] = {"tooth_faults": [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 1e-3}]}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    rrd = tmp_path / "run.rrd"
+    assert main(["simulate", "--config", str(tmp_path / "c.yaml"), "--duration", "0.6", "--rerun", str(rrd),
+                 "--json"]) == 0  # fmt: skip
+    capsys.readouterr()
+    with _Dataset(rrd) as d:
+        state = d.ds.filter_contents("/state").reader(index="ros_time").to_arrow_table()
+        texts = [x for row in state.column("/state:TextDocument:text").to_pylist() if row for x in row]
+        contacts = d.ds.filter_contents("/gears/contacts").reader(index="ros_time").to_arrow_table()
+        labels = [x for row in contacts.column("/gears/contacts:Points2D:labels").to_pylist() if row for x in row]
+    assert texts
+    assert all("fault: root_crack on the pinion tooth 3, 0.001 m" in t for t in texts)
+    assert all("teeth in contact (pinion/gear): " in t for t in texts)
+    faulty = [x for x in labels if "(fault)" in x]
+    assert faulty
+    assert all(x.startswith("pinion 3 / gear ") for x in faulty)
+    assert any(x.startswith("pinion 10 / gear ") and "(fault)" not in x for x in labels)

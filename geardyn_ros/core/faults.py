@@ -17,7 +17,7 @@ import numpy as np
 from .config import ToothFault
 from .teeth import slot_teeth
 
-__all__ = ["FaultSchedule", "fault_record"]
+__all__ = ["FaultSchedule", "describe_fault", "fault_record"]
 
 
 def fault_record(fault: ToothFault) -> dict:
@@ -29,6 +29,13 @@ def fault_record(fault: ToothFault) -> dict:
     if fault.kind in ("spall", "chipped"):
         rec["width_m"] = fault.width_m
     return rec
+
+
+def describe_fault(rec: dict) -> str:
+    """One line for a fault record: 'root_crack on the pinion tooth 3, 0.001 m'."""
+    where = rec["gear"] + (f" tooth {rec['tooth']}" if rec.get("tooth", -1) >= 0 else "")
+    size = f", {rec['size']:.4g} {rec['size_unit']}" if rec.get("size_unit") else ""
+    return f"{rec['kind']} on the {where}{size}"
 
 
 class FaultSchedule:

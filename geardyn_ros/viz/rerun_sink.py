@@ -39,7 +39,9 @@ from ..background import Background
 from ..core import GearSystem, OperatingCondition, SensorSuite
 from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, unit_of
+from ..core.faults import describe_fault
 from ..core.sensors import PROBES
+from ..core.teeth import slot_teeth
 from .gear_drawing import GearDrawing
 from .targets import DECIMATIONS, parse_target
 
@@ -466,8 +468,12 @@ class RerunSink:
             log("gears/gear", rr.LineStrips2D([gear * mm], colors=[(255, 127, 14)], radii=[0.06]))
             on = loads > 0
             pts = d.point(g.L_XA + u[on]) * mm
-            labels = [f"pair {i}: {w:.0f} N" for i, w in zip(np.flatnonzero(on), loads[on], strict=True)]
-            log("gears/contacts", rr.Points2D(pts, radii=[0.5], colors=[(214, 39, 40)], labels=labels))
+            tp, tg = self._teeth(block, k)
+            faulty = self._faulty_slots(block.info, tp, tg)
+            labels = [f"pinion {tp[i]} / gear {tg[i]}{' (fault)' if faulty[i] else ''}: {w:.0f} N"
+                      for i, w in zip(np.flatnonzero(on), loads[on], strict=True)]  # fmt: skip
+            colors = [(148, 0, 211) if faulty[i] else (214, 39, 40) for i in np.flatnonzero(on)]
+            log("gears/contacts", rr.Points2D(pts, radii=[0.5], colors=colors, labels=labels))
             scale = 0.35 * (g.L_XD - g.L_XA) * 1e3 / max(table.total_load, 1e-9)  # mm per N
             normal = np.outer(loads[on], d.e * SCREEN / 1e3) * scale
             log("gears/normal_forces", rr.Arrows2D(origins=pts, vectors=normal, colors=[(214, 39, 40)],
@@ -475,6 +481,23 @@ class RerunSink:
             friction = np.outer(frictions[on], d.n * SCREEN / 1e3) * scale * FRICTION_ARROW_GAIN
             log("gears/friction_forces", rr.Arrows2D(origins=pts, vectors=friction, colors=[(44, 160, 44)],
                                                      radii=[0.1]))  # fmt: skip
+
+    def _teeth(self, block: Block, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Physical pinion and gear tooth of every pair slot at sample k (-1: not known)."""
+        n = self.system.stiffness.slot_offsets.size
+        if "mesh_cycle" not in block.channels:
+            return np.full(n, -1), np.full(n, -1)
+        g = self.system.geometry
+        return slot_teeth(int(block["mesh_cycle"][k]), self.system.stiffness.slot_offsets, g.base_pitch,
+                          g.z_p, g.z_g)  # fmt: skip
+
+    @staticmethod
+    def _faulty_slots(info: dict, tp: np.ndarray, tg: np.ndarray) -> np.ndarray:
+        out = np.zeros(tp.size, dtype=bool)
+        for f in info.get("faults", ()):
+            if f.get("tooth", -1) >= 0:
+                out |= (tp if f["gear"] == "pinion" else tg) == f["tooth"]
+        return out
 
     @staticmethod
     def _pair_forces(block: Block, k: int, table, u: np.ndarray, pairs_in_contact):
@@ -515,6 +538,12 @@ class RerunSink:
             f"- mesh frequency {info['mesh_frequency']:.1f} Hz",
             f"- pairs in contact: {sum(map(bool, pairs))} ({', '.join(str(int(p)) for p in pairs)})",
         ])  # fmt: skip
+        tp, tg = self._teeth(block, 0)
+        if tp[0] >= 0:
+            teeth = [f"{a}/{b}" for a, b, on in zip(tp, tg, pairs, strict=False) if on]
+            text += f"\n- teeth in contact (pinion/gear): {', '.join(teeth)}"
+        for f in info.get("faults", ()):
+            text += f"\n- fault: {describe_fault(f)}"
         self._set_time(int(t0))
         self.rec.log("state", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
