@@ -279,3 +279,21 @@ def test_on_a_user_started_dask_cluster(tmp_path, serial_run):
                     p.wait(timeout=20)
                 except subprocess.TimeoutExpired:
                     p.kill()
+
+
+def test_zip_combines_axes_value_by_value():
+    """combine: zip takes the i-th value of every axis together: a Monte Carlo sample of random
+    draws, or paired lists; unequal lengths are refused."""
+    spec = parse_sweep({
+        "combine": "zip",
+        "axes": {"operating_point.pinion_torque_n_m": {"uniform": [30.0, 90.0], "count": 6},
+                 "operating_point.pinion_speed_rad_per_s": {"log_uniform": [100.0, 600.0], "count": 6},
+                 "seed": {"integers": [0, 10**6], "count": 6}},
+    })  # fmt: skip
+    points = spec.points()
+    assert len(points) == 6
+    axes = spec.axis_values()
+    assert [p.config["operating_point"]["pinion_torque_n_m"] for p in points] == axes["operating_point.pinion_torque_n_m"]
+    assert [p.seed for p in points] == axes["seed"]
+    with pytest.raises(SweepError, match="one length"):
+        parse_sweep({"combine": "zip", "axes": {"seed": [0, 1], "model": ["mdof"]}})

@@ -9,6 +9,7 @@
       operating_point.oil_temperature_c: {range: [40.0, 80.0], num: 3}
       gear_errors.tooth_faults.0.crack_depth_m: {uniform: [0.2e-3, 2.0e-3], count: 4}
       seed: [0, 1]
+    combine: grid                 # grid: every combination; zip: the i-th value of every axis together
     random_seed: 0                # seeds the random draws (each axis its own stream)
     run: {duration_s: 0.2, sample_rate_hz: 51200, block_duration_s: 0.01, discard_s: 0.0, model: mdof}
     outputs: {bag: false, npz: true, features: true}
@@ -85,6 +86,7 @@ class SweepSpec(_Strict):
     base: str = "example_ii_b"
     set: dict[str, Any] = {}
     axes: dict[str, Any] = Field(min_length=1)
+    combine: Literal["grid", "zip"] = "grid"
     random_seed: int = 0
     run: RunSettings = RunSettings()
     outputs: Outputs = Outputs()
@@ -95,11 +97,19 @@ class SweepSpec(_Strict):
         return {name: _expand(name, v, self.random_seed) for name, v in self.axes.items()}
 
     def points(self) -> list[RunPoint]:
-        """The grid, in axis order (the last axis varies fastest)."""
+        """The grid, in axis order (the last axis varies fastest); with ``combine: zip`` the
+        axes' values taken together, the i-th of each (a Monte Carlo sample when they are draws)."""
         axes = self.axis_values()
+        if self.combine == "zip":
+            sizes = {name: len(v) for name, v in axes.items()}
+            if len(set(sizes.values())) > 1:
+                raise SweepError(f"combine: zip needs axes of one length; they have {sizes}")
+            combos = zip(*axes.values(), strict=True)
+        else:
+            combos = itertools.product(*axes.values())
         base_cache: dict[str, dict] = {}
         out = []
-        for index, combo in enumerate(itertools.product(*axes.values())):
+        for index, combo in enumerate(combos):
             params = dict(zip(axes, combo, strict=True))
             out.append(self._point(index, params, base_cache))
         return out
@@ -264,6 +274,8 @@ def parse_sweep(data, *, origin: str = "<dict>", source_dir: str = "") -> SweepS
             shown = "" if hidden else f" = {e.get('input')!r}"
             lines.append(f"  {loc}{shown}: {msg}")
         raise SweepError("\n".join(lines)) from None
+    if spec.combine == "zip":
+        spec.points()  # unequal axes fail here, before anything runs
     spec.axis_values()  # malformed axes fail here, before anything runs
     if spec.base not in EXAMPLES:
         _load_base(spec.base, source_dir)
