@@ -213,6 +213,7 @@ class Stepper:
         self._pending: OperatingCondition | None = None
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
         self._faults = FaultSchedule((), np.zeros(0), 1.0, 1, 1)
+        self._checked: set[tuple] = set()  # tooth-fault sets found usable
         self.check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
@@ -322,11 +323,15 @@ class Stepper:
         """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or
         leaves part of the cycle without load-carrying contact (in any slot, at its largest)."""
         faults = tooth_faults(self.system.config.gear_errors, op)
+        if faults in self._checked:
+            return faults
         check_tooth_faults(self.system.config, faults, "tooth_faults")
+        # whether some pair can carry load everywhere does not depend on the torque
         for f in faults:
             grown = f.at_load_cycles(10**9)
             for slot in range(self.system.stiffness.slot_offsets.size):
                 self.system.stiffness.cycle_table(op.torque, ((slot, grown),))
+        self._checked.add(faults)
         return faults
 
     def _use(self, op: OperatingCondition) -> None:
