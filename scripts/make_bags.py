@@ -40,11 +40,34 @@ SAMPLES = [
         ["--example", "example_ii_b", "--duration", "0.6", "--torque-nm", f"{100 * LBF_IN:.6f}",
          "--ramp-torque-to", f"{900 * LBF_IN:.6f}", "--ramp-start", "0.05", "--ramp-end", "0.55"],
     ),
+    (
+        "example_ii_b_cracked_pinion.mcap",
+        "Example II-B as `example_ii_b_500lbin.mcap`, with a 1 mm root crack (45 deg) on pinion tooth 3 "
+        "(`example_ii_b_cracked_pinion.yaml`): the fault recurs once per pinion revolution (28 mesh "
+        "cycles); `/gearbox/truth` names it and the teeth in contact every block; 0.5 s.",
+        ["--config", "bags/example_ii_b_cracked_pinion.yaml", "--duration", "0.5"],
+    ),
 ]
+CRACKED = {"tooth_faults": [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 1.0e-3,
+                             "crack_angle_rad": 0.7853981633974483}]}  # fmt: skip
+
+
+def write_cracked_config() -> None:
+    """The configuration of the cracked-tooth bag: built-in Example II-B plus the fault."""
+    import yaml
+
+    from geardyn_ros.core import load_example
+
+    cfg = load_example("example_ii_b").model_dump(mode="json")
+    cfg["gear_errors"] = {**cfg["gear_errors"], **CRACKED}
+    text = ("# Example II-B with a 1 mm root crack at 45 deg on pinion tooth 3 (scripts/make_bags.py)\n"
+            + yaml.safe_dump(cfg, sort_keys=False))  # fmt: skip
+    (BAGS / "example_ii_b_cracked_pinion.yaml").write_text(text)
 
 
 def main() -> int:
     BAGS.mkdir(exist_ok=True)
+    write_cracked_config()
     geardyn = [sys.executable, "-m", "geardyn_ros"]
     lines = [
         "# Sample bags",
