@@ -53,7 +53,8 @@ from ..core import (
 from ..core.config import parse_tooth_faults
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from . import messages as conv
-from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, BlockOutputs, OutputSettings, message_class
+from .engine import RunEngine
+from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, OutputSettings, message_class
 from .recording import RunRecorder, run_metadata
 
 __all__ = ["GearboxNode", "main"]
@@ -123,7 +124,6 @@ class GearboxNode(Node):
         self._faults_text: tuple[str, tuple | None] = ("configured", None)
         self._target = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
         self._op = self._target
-        self.stepper = Stepper(self.system, self._op, sample_rate=p["sample_rate"])
         self.block_samples = max(1, round(p["block_duration"] * p["sample_rate"]))
         # Load the compiled kernels now, not in the first real-time block.
         Stepper(self.system, self._op, sample_rate=p["sample_rate"]).advance(self.block_samples)
@@ -141,21 +141,15 @@ class GearboxNode(Node):
         }
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC[0], 10)
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC[0], 10) if p["time_mode"] == "sim" else None
-        self.outputs = BlockOutputs(
-            self.system,
-            OutputSettings(
-                frame_id=p["frame_id"],
-                decimated_rate=p["decimated_rate"],
-                tach_pulses_per_rev=p["tach_pulses_per_rev"],
-                tach_duty=p["tach_duty"],
-            ),
-            seed=p["seed"],
-        )
-        self.recorder = (
-            self._make_recorder(QosSpec(reliability=reliability, depth=p["qos_depth"]))
-            if p["record"]
-            else None
-        )
+        settings = OutputSettings(frame_id=p["frame_id"], decimated_rate=p["decimated_rate"],
+                                  tach_pulses_per_rev=p["tach_pulses_per_rev"],
+                                  tach_duty=p["tach_duty"])  # fmt: skip
+        bag_qos = QosSpec(reliability=reliability, depth=p["qos_depth"])
+        recorder = self._make_recorder(bag_qos) if p["record"] else None
+        self.engine = RunEngine(self.system, self._op, sample_rate=p["sample_rate"],
+                                block_samples=self.block_samples, outputs=settings, seed=p["seed"],
+                                recorder=recorder)  # fmt: skip
+        self.stepper = self.engine.stepper
         self.viz, self._viz_server = self._make_viz() if p["rerun"] else (None, None)
         self.create_subscription(Float64, "cmd/speed", lambda m: self._command("pinion_speed", m.data), 10)
         self.create_subscription(Float64, "cmd/torque", lambda m: self._command("pinion_torque", m.data), 10)
@@ -286,6 +280,10 @@ class GearboxNode(Node):
         )
         return response
 
+    @property
+    def recorder(self) -> RunRecorder | None:
+        return self.engine.recorder
+
     def _make_recorder(self, qos: QosSpec) -> RunRecorder:
         p = self.p
         settings = {k: v for k, v in p.items() if k in _RECORDED_SETTINGS}
@@ -331,7 +329,7 @@ class GearboxNode(Node):
         if self.recorder is not None:
             self.recorder.close()
             self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
-            self.recorder = None
+            self.engine.recorder = None
         if self.viz is not None:
             self.viz.close()
             self.viz = None
@@ -389,16 +387,10 @@ class GearboxNode(Node):
             if self._reset_requested:
                 self._reset_requested = False
                 self.stepper.reset("steady")
-            op = self._next_op(t_block)
-            if op != self._op:
-                self.stepper.set_operating_point(op)
-                self._op = op
-            if self.recorder is not None:
-                self.recorder.operating_point(k, t_sim, op)
-            c0 = time.perf_counter()
-            block = self.stepper.advance(n)
+            self._op = self._next_op(t_block)
             stamp_ns, end_ns = self._stamp_ns(k), self._stamp_ns(k + 1)
-            outgoing = self.outputs.messages(block, stamp_ns=stamp_ns, sequence=k, rtf=self.rtf)
+            c0 = time.perf_counter()
+            block, outgoing = self.engine.step(k, self._op, stamp_ns=stamp_ns, rtf=self.rtf)
             compute = time.perf_counter() - c0
             if sim:
                 clock = serialize_message(Clock(clock=conv.time_msg(stamp_ns)))
@@ -412,10 +404,9 @@ class GearboxNode(Node):
             for rel, data in outgoing:
                 self.pubs[rel].publish(data)
             done = time.monotonic()
-            if self.recorder is not None:  # logged at the block's publication instant
-                self.recorder.write([(rel, end_ns, data) for rel, data in outgoing])
+            self.engine.record(outgoing, end_ns)  # logged at the block's publication instant
             if self.viz is not None:  # handed to the Rerun thread (dropped, never late, if it lags)
-                self.viz.log_block(self.outputs.with_sensors(block), stamp_ns)
+                self.viz.log_block(self.engine.with_sensors(block), stamp_ns)
             if due is not None:
                 late = (done - due) * 1e3
                 self.latency_ms.append(late)

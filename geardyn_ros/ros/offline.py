@@ -16,9 +16,10 @@ from collections import deque
 from collections.abc import Callable
 
 from ..bag import BagWriter, QosSpec
-from ..core import GearSystem, OperatingCondition, Stepper
+from ..core import GearSystem, OperatingCondition
 from ..core.block import Block, concatenate
-from .outputs import BlockOutputs, OutputSettings
+from .engine import RunEngine
+from .outputs import OutputSettings
 from .recording import RunRecorder, run_metadata
 
 __all__ = ["OfflineRun", "Ramp", "Schedule", "simulate_to_bag"]
@@ -131,8 +132,8 @@ def simulate_to_bag(
         ),
     )
     recorder = RunRecorder(writer, namespace=NAMESPACE, qos=QosSpec())
-    builder = BlockOutputs(system, outputs, seed=seed)
-    stepper = Stepper(system, schedule.initial, sample_rate=sample_rate, initial=initial)
+    engine = RunEngine(system, schedule.initial, sample_rate=sample_rate, block_samples=n, outputs=outputs,
+                       seed=seed, initial=initial, recorder=recorder)  # fmt: skip
     window = max(1, round(keep / t_block))
     if initial != "steady":
         window = min(window, max(1, blocks_total // 2))
@@ -142,18 +143,12 @@ def simulate_to_bag(
     wall0 = time.perf_counter()
     try:
         for k in range(blocks_total):
-            new = schedule.at(k, k * t_block, op)
-            if new != op:
-                stepper.set_operating_point(new)
-                op = new
-            recorder.operating_point(k, k * t_block, op)
-            block = stepper.advance(n)
+            op = schedule.at(k, k * t_block, op)
             stamp_ns = round(k * n * 1e9 / sample_rate)
-            end_ns = round((k + 1) * n * 1e9 / sample_rate)
-            msgs = builder.messages(block, stamp_ns=stamp_ns, sequence=k, rtf=rtf)
-            recorder.write([(rel, end_ns, data) for rel, data in msgs])
+            block, msgs = engine.step(k, op, stamp_ns=stamp_ns, rtf=rtf)
+            engine.record(msgs, round((k + 1) * n * 1e9 / sample_rate))  # logged at the block's end
             if observer is not None:
-                observer(builder.with_sensors(block), stamp_ns)
+                observer(engine.with_sensors(block), stamp_ns)
             tail.append(block)
             rtf = (k + 1) * t_block / max(time.perf_counter() - wall0, 1e-9)
             if progress is not None:
