@@ -215,6 +215,9 @@ def test_bag_output_and_fault_labels(tmp_path):
     npz = np.load(tmp_path / df["files"][1].split(",")[1])
     assert npz["t"][0] == pytest.approx(0.01)  # discard_s left out of the features and samples
     assert df["dte_rms"][1] > df["dte_rms"][0]
+    # the TSA metrics over whole pinion revolutions (0.04 s kept: 3 revolutions)
+    assert df["dte_tsa_residual_rms"][1] > 3 * df["dte_tsa_residual_rms"][0]
+    assert np.all(df["dte_tsa_fm4"] > 3.0)
 
 
 def test_cli_errors(tmp_path, capsys):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, cm
 from ..core import ConfigError, DivergenceError, GearSystem, OperatingCondition, Stepper, parse_config
 from ..core.analysis import mesh_harmonics
 from ..core.block import concatenate
@@ -67,6 +67,7 @@ def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict
                                    channels={k: v[n_skip:] for k, v in whole.channels.items()})  # fmt: skip
         if outputs.features:
             row.update(_features(kept, outputs.harmonics))
+            row.update(_tsa_features(kept, system.geometry.z_p))
         if outputs.npz:
             sampled = {c: kept[c] for c in SAMPLED_CHANNELS if c in kept.channels}
             files[".npz"] = _npz({"t": kept.times, **sampled})
@@ -141,6 +142,24 @@ def _features(block, orders: int) -> dict:
         for j, name in enumerate(names):
             for k in range(orders):
                 out[f"{name}_h{k + 1}"] = float(amps[k, j])
+    return out
+
+
+def _tsa_features(block, teeth: int) -> dict:
+    """CM metrics of the time-synchronous average over whole pinion revolutions (edges at the
+    nominal shaft angle, as a once-per-rev keyphasor gives them): the residual's RMS and FM4,
+    for the DTE and the housing acceleration (NaN with fewer than two revolutions)."""
+    out = {}
+    rot = block["pinion_rotation_angle"]
+    revs = np.arange(math.ceil(rot[0] / (2 * math.pi)), math.floor(rot[-1] / (2 * math.pi)) + 1)
+    for name in ("dte", "housing_acceleration"):
+        rms = fm4 = float("nan")
+        if name in block.channels and revs.size >= 3:
+            t = block.times
+            edges = np.interp(revs * 2 * math.pi, rot, t)
+            res = cm.residual(cm.tsa(t, block[name], edges), teeth)
+            rms, fm4 = float(np.std(res)), cm.fm4(res)
+        out[f"{name}_tsa_residual_rms"], out[f"{name}_tsa_fm4"] = rms, fm4
     return out
 
 
