@@ -8,9 +8,9 @@ from geardyn_ros.bag import Bag
 from geardyn_ros.ros.outputs import message_class
 
 
-def decoded(paths, *, allow_damaged=False, exclude=()) -> dict[str, list]:
+def decoded(paths, *, allow_damaged=False, exclude=(), zero_rtf=True) -> dict[str, list]:
     """topic -> decoded messages in log-time order (the real-time factor in GearboxState,
-    which depends on the machine, is zeroed)."""
+    which depends on the machine, is zeroed unless ``zero_rtf`` is false)."""
     out: dict[str, list] = {}
     classes: dict[str, type] = {}
     for m in Bag(paths, allow_damaged=allow_damaged).messages():
@@ -18,7 +18,7 @@ def decoded(paths, *, allow_damaged=False, exclude=()) -> dict[str, list]:
             continue
         cls = classes.setdefault(m.type_name, message_class(m.type_name))
         msg = deserialize_message(m.data, cls)
-        if m.type_name == "geardyn_msgs/msg/GearboxState":
+        if zero_rtf and m.type_name == "geardyn_msgs/msg/GearboxState":
             msg.real_time_factor = 0.0
         out.setdefault(m.topic, []).append(msg)
     return out

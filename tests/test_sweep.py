@@ -212,6 +212,10 @@ def test_bag_output_and_fault_labels(tmp_path):
     assert all(f.endswith(".mcap") for f in df["file"])  # the bag first, then the .npz
     bag = decoded(tmp_path / df["file"][1])
     assert [f.size for f in bag["/gearbox/truth"][0].faults] == [1.5e-3]
+    again = run_sweep(parse_sweep(data), tmp_path / "again", serial=True, progress=False)
+    assert again.ok == 2
+    for f in df["file"]:  # the same messages (rclpy's CDR leaves alignment padding unset: not the same bytes)
+        assert decoded(tmp_path / f, zero_rtf=False) == decoded(tmp_path / "again" / f, zero_rtf=False)
     npz = np.load(tmp_path / df["files"][1].split(",")[1])
     assert npz["t"][0] == pytest.approx(0.01)  # discard_s left out of the features and samples
     assert df["dte_rms"][1] > df["dte_rms"][0]

@@ -99,10 +99,13 @@ def simulate_to_bag(
     keep: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
     observer: Callable[[Block, int], None] | None = None,
+    created: str | None = None,
 ) -> OfflineRun:
     """Run ``duration`` seconds (rounded up to whole blocks) into the bag ``out``; the
     returned tail is the last ``keep`` seconds (at most half the run after a non-steady
-    start). ``observer(block, stamp_ns)`` sees every block (e.g. the Rerun sink)."""
+    start). ``observer(block, stamp_ns)`` sees every block (e.g. the Rerun sink). ``created``:
+    a fixed text for the metadata's creation time; such a run writes 0 as the real-time factor
+    of its state messages, so the bag depends on its inputs only."""
     outputs = outputs or OutputSettings()
     n = max(1, round(block_duration * sample_rate))
     t_block = n / sample_rate
@@ -129,6 +132,7 @@ def simulate_to_bag(
             op=schedule.initial,
             seed=seed,
             command=command,
+            created=created,
         ),
     )
     recorder = RunRecorder(writer, namespace=NAMESPACE, qos=QosSpec())
@@ -150,7 +154,8 @@ def simulate_to_bag(
             if observer is not None:
                 observer(engine.with_sensors(block), stamp_ns)
             tail.append(block)
-            rtf = (k + 1) * t_block / max(time.perf_counter() - wall0, 1e-9)
+            if created is None:  # a time-stamped run also reports its real-time factor
+                rtf = (k + 1) * t_block / max(time.perf_counter() - wall0, 1e-9)
             if progress is not None:
                 progress((k + 1) * n, blocks_total * n)
     finally:

@@ -24,13 +24,16 @@ MAX_HISTORY = 10_000  # operating-point changes kept in the metadata (the state 
 
 
 def run_metadata(
-    *, source: str, system: GearSystem, settings: dict, op: OperatingCondition, seed: int, command: str
+    *, source: str, system: GearSystem, settings: dict, op: OperatingCondition, seed: int, command: str,
+    created: str | None = None,
 ) -> dict[str, dict[str, str]]:
+    """The ``geardyn`` metadata record of a bag. ``created``: default the current UTC time
+    (a sweep passes a fixed text, so its bags are byte for byte the same on every run)."""
     return {
         "geardyn": {
             "software": f"geardyn_ros {__version__}",
             "source": source,
-            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "created": created or datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "command": command,
             "seed": str(seed),
             "configuration": json.dumps(system.config.model_dump(mode="json")),

@@ -99,6 +99,7 @@ def _simulate(system, op, point: RunPoint, run: RunSettings, outputs: Outputs, f
                             initial=run.initial, seed=point.seed,
                             command=f"geardyn sweep (run {point.index})",
                             settings={"sweep_run_id": point.run_id},
+                            created=f"sweep run {point.run_id} (not time-stamped: deterministic)",
                             observer=lambda b, _stamp: blocks.append(b))  # fmt: skip
             files[".mcap"] = path.read_bytes()
         return blocks
