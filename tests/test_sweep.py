@@ -232,7 +232,9 @@ def test_cli_errors(tmp_path, capsys):
     assert "cannot read the sweep" in capsys.readouterr().err
     assert main(["sweep", str(spec), "--out", str(tmp_path), "--scheduler", "tcp://x:1", "--workers", "2"]) == 2
     assert "--scheduler" in capsys.readouterr().err
-    assert os.environ.get("DASK_SCHEDULER_ADDRESS") is None
+    good = write_spec(tmp_path, {"axes": {"seed": [0]}, "run": {"duration_s": 0.01}}, "good.yaml")
+    assert main(["sweep", str(good), "--out", str(tmp_path / "y"), "--scheduler", "nonsense", "--no-progress"]) == 2
+    assert "cannot reach a Dask scheduler" in capsys.readouterr().err
 
 
 def test_fig18_trend_from_the_sweep_spec(tmp_path):

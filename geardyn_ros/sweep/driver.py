@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .runner import run_point
-from .spec import RunPoint, SweepSpec
+from .spec import RunPoint, SweepError, SweepSpec
 
 __all__ = ["SweepResult", "read_index", "run_sweep"]
 
@@ -203,7 +203,10 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
     cluster = None
     t0 = time.perf_counter()
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, ValueError, TypeError) as err:  # unreachable, or not an address
+            raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({err})") from None
         res.executor = f"dask scheduler {scheduler}"
     else:
         n = workers or os.cpu_count() or 1
