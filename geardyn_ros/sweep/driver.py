@@ -206,7 +206,8 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
         try:
             client = Client(scheduler, timeout="20s")
         except (OSError, ValueError, TypeError) as err:  # unreachable, or not an address
-            raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({err})") from None
+            raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({err})") \
+                from None
         res.executor = f"dask scheduler {scheduler}"
     else:
         n = workers or os.cpu_count() or 1
