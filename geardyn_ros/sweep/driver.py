@@ -62,9 +62,14 @@ class SweepResult:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
+    """Write through a .part file renamed into place: a reader never sees half a file."""
     tmp = path.with_name(path.name + ".part")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt mid-write leaves no partial file behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _done(runs: Path, p: RunPoint) -> dict | None:
@@ -129,6 +134,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
     (the rest stay for a later call)."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    for stale in (out / "runs").glob("*.part"):  # from a process that was killed outright
+        stale.unlink()
     points = spec.points()
     (out / "sweep.json").write_text(json.dumps({"spec": spec.model_dump(mode="json"),
                                                 "axes": spec.axis_values(), "points": len(points)},
