@@ -132,6 +132,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
               limit: int | None = None) -> SweepResult:  # fmt: skip
     """Run every point of ``spec`` not yet done into ``out``. ``limit``: run at most that many
     (the rest stay for a later call)."""
+    import pandas  # noqa: F401 - the index's writer, loaded before the clock of the runs starts
+
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     for stale in (out / "runs").glob("*.part"):  # from a process that was killed outright
@@ -255,13 +257,12 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
 
 
 def _warm_up() -> None:
-    """Import the runner and load the compiled kernels in a worker process."""
-    from ..core import GearSystem, OperatingCondition, Stepper, load_example
+    """One tiny run in a worker process: imports, compiled kernels and first-call costs are paid
+    before the sweep's runs (and their clock) start."""
+    from .spec import parse_sweep
 
-    system = GearSystem.from_config(load_example("example_ii_b"))
-    d = system.config.operating_point
-    Stepper(system, OperatingCondition(d.pinion_speed_rad_per_s, d.pinion_torque_n_m)).advance(64)
-    from . import runner  # noqa: F401
+    tiny = parse_sweep({"axes": {"seed": [0]}, "run": {"duration_s": 0.02}, "outputs": {"npz": True}})
+    run_point(tiny.points()[0], tiny.run, tiny.outputs)
 
 
 class _NoBar:
