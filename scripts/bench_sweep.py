@@ -59,8 +59,7 @@ def main() -> int:
     loop, one, two = results["plain loop"], results["dask, 1 worker"], results["dask, 2 workers"]
     print(f"speed-up 1 -> 2 workers: {one / two:.2f}x (ideal 2.00 on 2 cores)")
     print(f"Dask overhead per run (1 worker against the plain loop): {(one - loop) / n * 1e3:+.1f} ms "
-          f"({(one / loop - 1) * 100:+.1f} %), of which the first run in a fresh worker process (imports, "
-          f"model set-up) is part")  # fmt: skip
+          f"({(one / loop - 1) * 100:+.1f} %; workers are warmed up during the start-up)")  # fmt: skip
     print("time per run outside the run itself (scheduling, transfer, files, index): "
           + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in outside.items()))  # fmt: skip
     return 0
