@@ -440,12 +440,15 @@ def cmd_sweep(args) -> dict:
         raise CliError("--scheduler runs on the given cluster: drop --workers / --serial")
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers {args.workers}: allowed >= 1")
+    if args.batch is not None and args.batch < 1:
+        raise CliError(f"--batch {args.batch}: allowed >= 1")
     try:
         spec = load_sweep(args.spec)
     except SweepError as err:
         raise CliError(str(err)) from None
     res = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
-                    progress=not args.no_progress and not args.json, limit=args.limit)  # fmt: skip
+                    progress=not args.no_progress and not args.json, limit=args.limit,
+                    batch=args.batch)  # fmt: skip
     out = res.as_dict()
     if res.interrupted:
         raise KeyboardInterrupt
@@ -651,6 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
     psw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
     psw.add_argument("--serial", action="store_true", help="a plain loop in this process, no Dask")
     psw.add_argument("--limit", type=int, help="run at most this many of the missing runs")
+    psw.add_argument("--batch", type=int, help="runs per Dask task (default: ~0.5 s of work per task)")
     psw.add_argument("--no-progress", action="store_true", help="no progress bar")
     pb = sub.add_parser("bag", help="inspect and repair MCAP bags")
     bsub = pb.add_subparsers(dest="bag_command", required=True)

@@ -36,6 +36,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=24)
     ap.add_argument("--duration", type=float, default=0.25, help="simulated seconds per run")
     ap.add_argument("--npz", action="store_true", help="also write the per-run sample files")
+    ap.add_argument("--short-runs", type=int, default=120, help="runs in the short-run sweep")
     args = ap.parse_args()
     s = spec(args.runs, args.duration, args.npz)
     n = len(s.points())
@@ -55,7 +56,19 @@ def main() -> int:
             outside[name] = (work * int(kw.get("workers", 1)) - inside) / n
             print(f"  {name:<16} {work:7.2f} s for the runs ({60 * n / work:6.1f} runs/min, "
                   f"{args.duration * n / work:5.2f} simulated s per s)"
-                  + (f", cluster start-up {r.startup_s:.2f} s" if r.startup_s else ""))  # fmt: skip
+                  + (f", cluster start-up {r.startup_s:.2f} s, {r.batch} run(s) per task"
+                     if r.startup_s else ""))  # fmt: skip
+        short = spec(args.short_runs, 0.03, False)
+        m = len(short.points())
+        print(f"{m} short runs of 0.03 s simulated (the scheduling cost per task matters):")
+        cases = (("plain loop", {"serial": True}), ("2 workers, 1 run per task", {"workers": 2, "batch": 1}),
+                 ("2 workers, batched", {"workers": 2}))  # fmt: skip
+        for i, (name, kw) in enumerate(cases):
+            r = run_sweep(short, os.path.join(tmp, f"short_{i}"), progress=False, **kw)
+            assert r.ok == m, r.errors
+            work = r.wall_s - r.startup_s
+            batch = f" ({r.batch} runs per task)" if "batched" in name else ""
+            print(f"  {name:<26} {60 * m / work:7.0f} runs/min{batch}")
     loop, one, two = results["plain loop"], results["dask, 1 worker"], results["dask, 2 workers"]
     print(f"speed-up 1 -> 2 workers: {one / two:.2f}x (ideal 2.00 on 2 cores)")
     print(f"Dask overhead per run (1 worker against the plain loop): {(one - loop) / n * 1e3:+.1f} ms "

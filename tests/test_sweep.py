@@ -131,6 +131,13 @@ def test_local_cluster_of_two_workers_equals_the_serial_run(serial_run, tmp_path
         assert all(np.array_equal(a[k], b[k]) for k in a.files)
 
 
+def test_batched_tasks_give_the_same_dataset(serial_run, tmp_path):
+    """Several runs per Dask task (short runs): the same index and files as the plain loop."""
+    res = run_sweep(parse_sweep(SMALL), tmp_path, workers=2, progress=False, batch=5)
+    assert (res.batch, res.ok) == (5, 12)
+    assert read_index(serial_run[0]).drop(columns=TIMING).equals(read_index(tmp_path).drop(columns=TIMING))
+
+
 def test_rerun_skips_finished_runs_and_limit_leaves_the_rest(tmp_path):
     spec = parse_sweep(SMALL)
     first = run_sweep(spec, tmp_path, serial=True, progress=False, limit=5)

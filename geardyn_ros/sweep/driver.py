@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -48,6 +49,7 @@ class SweepResult:
     interrupted: bool = False
     wall_s: float = 0.0
     startup_s: float = 0.0  # of the Dask cluster and client, within wall_s
+    batch: int = 1  # runs per Dask task
     executor: str = ""
     dashboard: str = ""
     errors: list[str] = field(default_factory=list)
@@ -128,10 +130,11 @@ class _Interrupt(Exception):  # noqa: N818 - a signal, not an error
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
-              serial: bool = False, progress: bool = True,
-              limit: int | None = None) -> SweepResult:  # fmt: skip
+              serial: bool = False, progress: bool = True, limit: int | None = None,
+              batch: int | None = None) -> SweepResult:  # fmt: skip
     """Run every point of ``spec`` not yet done into ``out``. ``limit``: run at most that many
-    (the rest stay for a later call)."""
+    (the rest stay for a later call). ``batch``: runs per Dask task (default: about 0.5 s of
+    work per task, at least 4 tasks per worker)."""
     import pandas  # noqa: F401 - the index's writer, loaded before the clock of the runs starts
 
     out = Path(out)
@@ -191,7 +194,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
             for p in pending:
                 finished(p, *run_point(p, spec.run, spec.outputs))
         else:
-            _run_dask(spec, pending, finished, res, scheduler=scheduler, workers=workers, bar=bar)
+            _run_dask(spec, pending, finished, res, scheduler=scheduler, workers=workers, bar=bar,
+                      batch=batch)  # fmt: skip
     except (KeyboardInterrupt, _Interrupt):
         res.interrupted = True
         bar.write(f"interrupted: {res.ran} run(s) finished this time, the rest run on the next call")
@@ -206,7 +210,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
 
 
 def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResult, *, scheduler, workers,
-              bar) -> None:  # fmt: skip
+              bar, batch: int | None) -> None:  # fmt: skip
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -233,20 +237,26 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
     by_key = {}
     try:
         futures = []
-        for p in pending:
-            f = client.submit(run_point, p, spec.run, spec.outputs, key=f"geardyn-run-{p.run_id}", pure=False)
-            by_key[f.key] = p
+        n_workers = len(client.scheduler_info().get("workers", {})) or 1
+        size = batch or _batch_size(spec, len(pending), n_workers)
+        res.batch = size
+        for i in range(0, len(pending), size):
+            group = pending[i : i + size]
+            key = f"geardyn-runs-{group[0].run_id}-{len(group)}"
+            f = client.submit(run_points, group, spec.run, spec.outputs, key=key, pure=False)
+            by_key[f.key] = group
             futures.append(f)
         for fut in as_completed(futures):
-            p = by_key[fut.key]
+            group = by_key[fut.key]
             try:
-                row, files = fut.result()
-            except Exception as err:  # a lost worker, an unpicklable result: the run's failure
+                results = fut.result()
+            except Exception as err:  # a lost worker, an unpicklable result: the runs' failure
                 error = f"{type(err).__name__}: {err}"
-                row = {"index": p.index, "run_id": p.run_id, "status": "failed", "seed": p.seed,
-                       "model": p.model, "error": error, "elapsed_s": 0.0}  # fmt: skip
-                files = {}
-            finished(p, row, files)
+                results = [({"index": p.index, "run_id": p.run_id, "status": "failed", "seed": p.seed,
+                             "model": p.model, "error": error, "elapsed_s": 0.0}, {})
+                           for p in group]  # fmt: skip
+            for p, (row, files) in zip(group, results, strict=True):
+                finished(p, row, files)
             fut.release()
     finally:
         with contextlib.suppress(Exception):
@@ -254,6 +264,18 @@ def _run_dask(spec: SweepSpec, pending: list[RunPoint], finished, res: SweepResu
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def run_points(points: list[RunPoint], run, outputs) -> list[tuple[dict, dict[str, bytes]]]:
+    """Several points in one task (short runs: the scheduling cost is paid once per task)."""
+    return [run_point(p, run, outputs) for p in points]
+
+
+def _batch_size(spec: SweepSpec, pending: int, workers: int) -> int:
+    """Runs per task: about 0.5 s of work each (a run takes ~1/4 of its simulated duration),
+    but at least 4 tasks per worker, so the end of the sweep stays balanced."""
+    per_run = max(spec.run.duration_s / 4.0, 1e-3)
+    return max(1, min(math.ceil(0.5 / per_run), pending // (4 * workers)))
 
 
 def _warm_up() -> None:
