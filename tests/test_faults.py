@@ -10,7 +10,6 @@ from geardyn_ros import cm
 from geardyn_ros.core import ConfigError, GearSystem, OperatingCondition, Stepper, load_example, parse_config
 from geardyn_ros.core.config import ToothFault, parse_tooth_faults
 from geardyn_ros.core.reference import reference_solution
-from geardyn_ros.core.teeth import slot_teeth
 
 FS = 51200.0
 
@@ -42,9 +41,7 @@ def healthy(ii_b):
 
 def in_mesh(system, block, gear, tooth):
     """Per sample: the faulty tooth's pair slot carries load, in that block."""
-    g = system.geometry
-    tp, tg = slot_teeth(block["mesh_cycle"].astype(np.int64), system.stiffness.slot_offsets, g.base_pitch,
-                        g.z_p, g.z_g)  # fmt: skip
+    tp, tg = system.slot_teeth(block["mesh_cycle"].astype(np.int64))
     teeth = tp if gear == "pinion" else tg
     loads = np.stack([block[f"pair{i}_normal_load"] for i in range(teeth.shape[1])], axis=1)
     return ((teeth == tooth) & (loads > 0)).any(axis=1)
@@ -154,8 +151,7 @@ def test_gear_tooth_fault_recurs_once_per_gear_revolution(systems):
     firsts = starts[np.concatenate([[True], np.diff(starts) > 3])]
     assert len(firsts) >= 3
     assert np.all(np.diff(firsts) == 31)
-    g = s.geometry
-    tp, tg = slot_teeth(firsts, s.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g)
+    tp, tg = s.slot_teeth(firsts)
     pinions = [int(tp[i][tg[i] == 7][0]) for i in range(len(firsts))]
     assert len(set(pinions)) == len(pinions)  # a different pinion tooth each revolution
 

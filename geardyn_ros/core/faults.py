@@ -15,7 +15,6 @@ import math
 import numpy as np
 
 from .config import ToothFault
-from .teeth import slot_teeth
 
 __all__ = ["FaultSchedule", "describe_fault", "fault_record"]
 
@@ -41,14 +40,14 @@ def describe_fault(rec: dict) -> str:
 class FaultSchedule:
     """The tooth faults of a run, located cycle by cycle.
 
-    ``since``: the mesh cycle from which the faults' load cycles (for growth) are counted.
+    ``system``: the GearSystem (its pair slots and tooth counts); ``since``: the mesh cycle from
+    which the faults' load cycles (for growth) are counted.
     """
 
-    def __init__(self, faults: tuple[ToothFault, ...], offsets: np.ndarray, base_pitch: float,
-                 z_p: int, z_g: int, since: int = 0) -> None:  # fmt: skip
+    def __init__(self, faults: tuple[ToothFault, ...], system, since: int = 0) -> None:
         self.faults = tuple(faults)
-        self.offsets, self.base_pitch = offsets, base_pitch
-        self.z_p, self.z_g, self.since = z_p, z_g, since
+        self.system = system
+        self.z_p, self.z_g, self.since = system.geometry.z_p, system.geometry.z_g, since
         self._growing = any(f.growth_m_per_load_cycle > 0 for f in self.faults)
 
     def __bool__(self) -> bool:
@@ -82,7 +81,7 @@ class FaultSchedule:
     def keys(self, cycles: np.ndarray) -> list[tuple]:
         """One key per mesh cycle: ((slot, fault), ...) of the slots that hold a faulty tooth."""
         cycles = np.asarray(cycles, dtype=np.int64)
-        tp, tg = slot_teeth(cycles, self.offsets, self.base_pitch, self.z_p, self.z_g)
+        tp, tg = self.system.slot_teeth(cycles)
         hits = [(i, np.nonzero((tp if f.gear == "pinion" else tg) == f.tooth))
                 for i, f in enumerate(self.faults)]  # fmt: skip
         keys: list[list] = [[] for _ in range(cycles.size)]

@@ -38,6 +38,7 @@ from .config import GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
 from .mesh_stiffness import CycleTable, MeshStiffnessModel
+from .teeth import slot_teeth
 from .tooth_stiffness import tooth_outline
 
 __all__ = ["Bodies", "GearSystem", "LTVModel", "ModelKind", "OperatingCondition", "eq21_frequencies",
@@ -147,6 +148,12 @@ class GearSystem:
         """(a, b): theta_p = psi + a delta_t, theta_g = (r_bp/r_bg) psi - b delta_t."""
         return (self.bodies.J_g * self.geometry.r_bp / self.D,
                 self.bodies.J_p * self.geometry.r_bg / self.D)  # fmt: skip
+
+    def slot_teeth(self, cycle) -> tuple[np.ndarray, np.ndarray]:
+        """(pinion teeth, gear teeth), shaped cycle.shape + (slots,), of the pairs in the pair
+        slots during mesh cycle(s) ``cycle`` (core.teeth)."""
+        g = self.geometry
+        return slot_teeth(cycle, self.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g)
 
     def model(self, op: OperatingCondition, slot_faults: tuple = ()) -> LTVModel:
         return LTVModel(self, op, slot_faults)

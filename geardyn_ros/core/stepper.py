@@ -212,7 +212,7 @@ class Stepper:
         self._t0 = float(t0)
         self._pending: OperatingCondition | None = None
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
-        self._faults = FaultSchedule((), np.zeros(0), 1.0, 1, 1)
+        self._faults = FaultSchedule((), system)
         self._checked: set[tuple] = set()  # tooth-fault sets found usable
         self.check_faults(op)
         self._use(op)
@@ -337,9 +337,7 @@ class Stepper:
     def _use(self, op: OperatingCondition) -> None:
         faults = tooth_faults(self.system.config.gear_errors, op)  # checked by check_faults
         if faults != self._faults.faults:
-            g = self.system.geometry
-            offsets = self.system.stiffness.slot_offsets
-            self._faults = FaultSchedule(faults, offsets, g.base_pitch, g.z_p, g.z_g, since=self._cycles_done)
+            self._faults = FaultSchedule(faults, self.system, since=self._cycles_done)
         disc = self._discretise(op)
         self._op, self._disc, self._model = op, disc, disc.model
         self._lam = self.system.geometry.base_pitch

@@ -17,7 +17,7 @@ from rclpy.serialization import serialize_message
 from ..core import GearSystem, SensorSuite
 from ..core.block import Block
 from ..core.sensors import PROBES
-from ..core.teeth import hunting_period, slot_teeth
+from ..core.teeth import hunting_period
 from . import messages as conv
 
 __all__ = [
@@ -138,9 +138,7 @@ class BlockOutputs:
             block, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, ratio=ratio, rtf=rtf
         )
         out.append(("state", ser(state)))
-        offsets = self.system.stiffness.slot_offsets
-        teeth = slot_teeth(block["mesh_cycle"][0], offsets, self.system.geometry.base_pitch,
-                           self.system.geometry.z_p, self.system.geometry.z_g)  # fmt: skip
+        teeth = self.system.slot_teeth(block["mesh_cycle"][0])
         truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=sequence, teeth=teeth,
                                   hunting_period=self.hunting_period,
                                   faults=conv.faults_in_force(info))  # fmt: skip

@@ -74,16 +74,18 @@ def _write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def _done(runs: Path, p: RunPoint) -> dict | None:
-    """The finished row of a point, if it finished ``ok`` and its files are there."""
-    side = runs / f"{p.stem}.json"
+def _recorded(runs: Path, p: RunPoint) -> dict | None:
+    """The row a point's last attempt left (its sidecar), if any."""
     try:
-        row = json.loads(side.read_text())
+        return json.loads((runs / f"{p.stem}.json").read_text())
     except (OSError, ValueError):
         return None
-    if row.get("status") != "ok" or any(not (runs / Path(f).name).exists() for f in row.get("files", [])):
-        return None
-    return row
+
+
+def _is_done(runs: Path, row: dict | None) -> bool:
+    """The recorded attempt finished ``ok`` and its files are there."""
+    return row is not None and row.get("status") == "ok" and all(
+        (runs / Path(f).name).exists() for f in row.get("files", []))  # fmt: skip
 
 
 def _save(out: Path, p: RunPoint, row: dict, files: dict[str, bytes]) -> dict:
@@ -146,21 +148,17 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
                                                 "axes": spec.axis_values(), "points": len(points)},
                                                indent=1, default=str))  # fmt: skip
     res = SweepResult(out=out, total=len(points))
-    rows: dict[int, dict] = {}
+    rows: dict[int, dict] = {}  # earlier failures stay in the index until retried
     pending = []
     for p in points:
-        row = _done(out / "runs", p)
-        if row is None:
-            pending.append(p)
-        else:
+        row = _recorded(out / "runs", p)
+        if row is not None:
             rows[p.index] = row
-    res.skipped = len(rows)
+        if not _is_done(out / "runs", row):
+            pending.append(p)
+    res.skipped = len(points) - len(pending)
     if limit is not None:
         pending = pending[: max(limit, 0)]
-    for p in points:  # earlier failures stay in the index until retried
-        if p.index not in rows:
-            with contextlib.suppress(OSError, ValueError):
-                rows[p.index] = json.loads((out / "runs" / f"{p.stem}.json").read_text())
     bar = _progress(len(points), res.skipped, progress)
     last_write = [time.monotonic()]
 

@@ -41,7 +41,6 @@ from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, unit_of
 from ..core.faults import describe_fault
 from ..core.sensors import PROBES
-from ..core.teeth import slot_teeth
 from .gear_drawing import GearDrawing
 from .targets import DECIMATIONS, parse_target
 
@@ -487,9 +486,7 @@ class RerunSink:
         n = self.system.stiffness.slot_offsets.size
         if "mesh_cycle" not in block.channels:
             return np.full(n, -1), np.full(n, -1)
-        g = self.system.geometry
-        return slot_teeth(int(block["mesh_cycle"][k]), self.system.stiffness.slot_offsets, g.base_pitch,
-                          g.z_p, g.z_g)  # fmt: skip
+        return self.system.slot_teeth(int(block["mesh_cycle"][k]))
 
     @staticmethod
     def _faulty_slots(info: dict, tp: np.ndarray, tg: np.ndarray) -> np.ndarray:
