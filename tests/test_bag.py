@@ -12,10 +12,11 @@ from mcap.reader import make_reader
 
 from geardyn_ros.bag import Bag, BagError, BagWriter, QosSpec, message_definition, scan_file, type_hash
 from geardyn_ros.cli import main
-from geardyn_ros.core import GearSystem, OperatingCondition, load_example, simulate
-from geardyn_ros.ros.outputs import BLOCK_TOPICS
+from geardyn_ros.core import GearSystem, OperatingCondition, load_example
+from geardyn_ros.engine import simulate
+from geardyn_ros.ros.outputs import block_topics
 
-TOPICS = {f"/gearbox/{t}" for t in BLOCK_TOPICS}
+TOPICS = {f"/gearbox/{t}" for t in block_topics()}
 
 
 def run_cli(capsys, *args) -> dict:
@@ -60,7 +61,7 @@ def test_bag_layout_is_rosbag2s(sim_bag):
         schema = summary.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr"
         assert schema.encoding == "ros2msg"
-        assert schema.name == BLOCK_TOPICS[ch.topic.removeprefix("/gearbox/")]
+        assert schema.name == block_topics()[ch.topic.removeprefix("/gearbox/")]
         assert QosSpec.from_yaml(ch.metadata["offered_qos_profiles"]) == QosSpec()
         assert ch.metadata["topic_type_hash"] == type_hash(schema.name)
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
@@ -99,7 +100,9 @@ def test_independent_readers_decode_every_message(sim_bag):
     assert got == counts
     got2: dict[str, int] = {}
     with open(sim_bag, "rb") as f:
-        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        for _, channel, _, msg in make_reader(
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
             got2[channel.topic] = got2.get(channel.topic, 0) + 1
             if channel.topic == "/gearbox/state":
                 assert msg.model == "mdof"
@@ -121,7 +124,9 @@ def test_bag_samples_equal_the_offline_model(sim_bag):
                               ("/gearbox/mesh", ("dte", "mesh_normal_force", "mesh_friction_force"), 1e-7)):  # fmt: skip
         blocks = msgs[topic]
         assert [b.sequence for b in blocks] == list(range(30))
-        data = np.concatenate([np.asarray(b.samples).reshape(len(names), b.n_samples) for b in blocks], axis=1)
+        data = np.concatenate(
+            [np.asarray(b.samples).reshape(len(names), b.n_samples) for b in blocks], axis=1
+        )
         for i, name in enumerate(names):
             np.testing.assert_allclose(data[i], ref[name], rtol=0, atol=tol * np.abs(ref[name]).max())
         stamps = [b.header.stamp.sec * 10**9 + b.header.stamp.nanosec for b in blocks]
@@ -134,14 +139,19 @@ def test_bag_samples_equal_the_offline_model(sim_bag):
 @pytest.mark.parametrize("compression", ["lz4", "none"])
 def test_compression_choice(tmp_path, compression, sim_bag):
     out = tmp_path / "c.mcap"
-    assert main(["simulate", "--duration", "0.3", "--compression", compression, "--out", str(out), "--json"]) == 0
+    assert (
+        main(["simulate", "--duration", "0.3", "--compression", compression, "--out", str(out), "--json"])
+        == 0
+    )
     assert Bag(out).info().compression == [compression]
     assert decoded(out) == decoded(sim_bag)
 
 
 def test_split_by_duration_and_size(tmp_path, sim_bag):
     out = tmp_path / "d.mcap"
-    assert main(["simulate", "--duration", "0.3", "--split-duration", "0.1", "--out", str(out), "--json"]) == 0
+    assert (
+        main(["simulate", "--duration", "0.3", "--split-duration", "0.1", "--out", str(out), "--json"]) == 0
+    )
     parts = sorted(tmp_path.glob("d_*.mcap"))
     assert [p.name for p in parts] == ["d_0.mcap", "d_1.mcap", "d_2.mcap"]
     for p in parts:  # every part is a complete bag with the run's description
@@ -153,7 +163,9 @@ def test_split_by_duration_and_size(tmp_path, sim_bag):
     assert main(["simulate", "--duration", "0.3", "--split-size", "0.25", "--out", str(out), "--json"]) == 0
     parts = sorted(out.parent.glob("s_*.mcap"))
     assert len(parts) >= 2
-    assert all(p.stat().st_size < 0.25e6 + 1.1 * 2**20 for p in parts)  # a part ends after the chunk that fills it
+    assert all(
+        p.stat().st_size < 0.25e6 + 1.1 * 2**20 for p in parts
+    )  # a part ends after the chunk that fills it
     assert decoded(parts) == decoded(sim_bag)
 
 

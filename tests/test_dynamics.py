@@ -1,4 +1,4 @@
-"""The 6-DOF and SDOF LTV models against the paper's checks (model.md, Sections 4-5)."""
+"""The 6-DOF and SDOF LTV models against the paper's checks (docs/model.md; paper Sections 4-5)."""
 
 import math
 
@@ -13,9 +13,9 @@ from geardyn_ros.core import (
     load_example,
     mesh_harmonics,
     parse_config,
-    simulate,
 )
 from geardyn_ros.core.units import LBF_IN
+from geardyn_ros.engine import simulate
 
 
 def _stiff_bearings(name: str, k: float = 1e13) -> GearSystem:
@@ -60,7 +60,9 @@ def test_very_low_speed_follows_the_ste():
     speed = g.base_pitch / (1.0 * g.r_bp)  # t_c = 1 s (2.4 rpm)
     res = {}
     for mu in (0.0, 0.1):
-        op = OperatingCondition(speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof")
+        op = OperatingCondition(
+            speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof"
+        )
         b = simulate(sysm, op, duration=1.0, sample_rate=4000.0)
         ste = sysm.model(op).table.static_te(b["mesh_phase"] * g.base_pitch)
         res[mu] = (b["dte"], ste, b["mesh_phase"])
@@ -109,7 +111,9 @@ def test_eq21_tends_to_sdof_with_rigid_bearings():
     sysm = _stiff_bearings("example_i")
     m = sysm.model(default_op(sysm, friction_law="none"))
     b = sysm.bodies
-    f21 = eq21_frequencies(k_m=m.table.mean_stiffness, m_e=sysm.J_e, m_p=b.m_p, m_g=b.m_g, K_px=b.K_px, K_gx=b.K_gx)
+    f21 = eq21_frequencies(
+        k_m=m.table.mean_stiffness, m_e=sysm.J_e, m_p=b.m_p, m_g=b.m_g, K_px=b.K_px, K_gx=b.K_gx
+    )
     f_sdof = math.sqrt(m.table.mean_stiffness / sysm.J_e) / (2 * math.pi)
     assert f21[0] == pytest.approx(f_sdof, rel=1e-3)
     assert m.__class__(sysm, default_op(sysm, kind="sdof", friction_law="none")).natural_frequencies()[0] == (
@@ -126,7 +130,6 @@ def test_newton_third_law_in_the_mesh(systems):
     assert np.max(np.abs(b["pinion_y"] + b["gear_y"])) < 1e-10 * np.max(np.abs(b["pinion_y"]))
 
 
-
 def test_friction_sign_convention(systems):
     """Approach (A..P): friction helps the pinion, so the normal load there rises (Section 5.2)."""
     sysm = systems["example_i"]
@@ -134,7 +137,9 @@ def test_friction_sign_convention(systems):
     speed = g.base_pitch / (1.0 * g.r_bp)
     loads = {}
     for mu in (0.0, 0.1):
-        op = OperatingCondition(speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof")
+        op = OperatingCondition(
+            speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof"
+        )
         b = simulate(sysm, op, duration=1.0, sample_rate=2000.0)
         loads[mu] = (b["mesh_normal_force"], b["mesh_phase"])
     n0, phase = loads[0.0]

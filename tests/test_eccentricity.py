@@ -32,8 +32,13 @@ def amplitudes(x, t, freqs) -> dict[float, float]:
 
 
 def spectrum_lines(block, f_s):
-    f_m = block.info["mesh_frequency"]
-    freqs = [f_s, 2 * f_s, *(k * f_m for k in range(1, 6)), *(k * f_m + j * f_s for k in (1, 2, 3) for j in (-1, 1))]
+    f_m = block.record.mesh_frequency
+    freqs = [
+        f_s,
+        2 * f_s,
+        *(k * f_m for k in range(1, 6)),
+        *(k * f_m + j * f_s for k in (1, 2, 3) for j in (-1, 1)),
+    ]
     return amplitudes(block["dte"], block.times, freqs), f_m
 
 
@@ -62,7 +67,7 @@ def test_gear_eccentricity_turns_at_the_gear_speed():
     f_g = op.speed / sysm.geometry.gear_ratio / (2 * math.pi)
     f_p = op.speed / (2 * math.pi)
     b = Stepper(sysm, op).advance(int(51200.0 / f_g * 2))
-    a = amplitudes(b["dte"], b.times, [f_g, f_p, *(k * b.info["mesh_frequency"] for k in range(1, 6))])
+    a = amplitudes(b["dte"], b.times, [f_g, f_p, *(k * b.record.mesh_frequency for k in range(1, 6))])
     assert a[f_g] == pytest.approx(5e-6, rel=5e-3)
     assert a[f_p] < 1e-3 * 5e-6
 
@@ -93,7 +98,7 @@ def test_sidebands_are_those_of_an_independent_integration():
     z0 = st.discretisation.steady_state(m.oscillator(0.0, 0.0))[:-1]
     ref = reference_solution(m, z0, b.times, rtol=1e-7)
     dte_ref = ref[:, : m.n_dof] @ m.g
-    f_m = b.info["mesh_frequency"]
+    f_m = b.record.mesh_frequency
     freqs = [f_s, *(k * f_m for k in range(1, 6)), f_m - f_s, f_m + f_s]
     fast, slow = amplitudes(b["dte"], b.times, freqs), amplitudes(dte_ref, b.times, freqs)
     for f in (f_s, f_m - f_s, f_m + f_s):
@@ -115,7 +120,9 @@ def test_truth_lists_the_eccentricity(tmp_path, capsys):
     assert main(["simulate", "--config", str(path), "--duration", "0.02", "--out", str(bag), "--json"]) == 0
     capsys.readouterr()
     truth = decoded(bag)["/gearbox/truth"]
-    assert [(f.kind, f.gear, f.tooth, f.size) for f in truth[0].faults] == [("eccentricity", "pinion", -1, 10e-6)]
+    assert [(f.kind, f.gear, f.tooth, f.size) for f in truth[0].faults] == [
+        ("eccentricity", "pinion", -1, 10e-6)
+    ]
     assert Bag(bag).info().geardyn()["faults"][0]["size"] == 10e-6
 
 
@@ -132,13 +139,13 @@ def test_eccentricity_switched_on_while_running():
     before = st.advance(5120)
     st.set_operating_point(dataclasses.replace(op, pinion_eccentricity_m=10e-6))
     after = concatenate([st.advance(512) for _ in range(60)])
-    assert before.info["pinion_eccentricity_m"] == 0.0
-    assert after.info["pinion_eccentricity_m"] == 10e-6
+    assert before.record.pinion_eccentricity_m == 0.0
+    assert after.record.pinion_eccentricity_m == 10e-6
     step = np.abs(np.diff(before["dte"])).max()
     assert abs(after["dte"][0] - before["dte"][-1]) < 2 * step  # no jump at the switch
     f_s = op.speed / (2 * math.pi)
     n = int(51200.0 / f_s * 4)
-    f_m = after.info["mesh_frequency"]
+    f_m = after.record.mesh_frequency
     a = amplitudes(after["dte"][-n:], after.times[-n:], [f_s, *(k * f_m for k in range(1, 6))])
     assert a[f_s] == pytest.approx(10e-6, rel=0.01)
     with pytest.raises(ValueError, match="pinion_eccentricity_m"):

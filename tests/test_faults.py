@@ -168,7 +168,9 @@ def test_tsa_shows_the_crack_once_per_revolution_and_na4_rises_with_depth(ii_b):
         _, b = run(ii_b, (crack(depth),) if depth else (), seconds=0.5)
         t = b.times
         rot = b["pinion_rotation_angle"]
-        edges = np.interp(np.arange(np.ceil(rot[0] / (2 * np.pi)), rot[-1] // (2 * np.pi) + 1) * 2 * np.pi, rot, t)
+        edges = np.interp(
+            np.arange(np.ceil(rot[0] / (2 * np.pi)), rot[-1] // (2 * np.pi) + 1) * 2 * np.pi, rot, t
+        )
         x = b["dte"] + rng.normal(0.0, 20e-9, t.size)  # 20 nm rms measurement noise
         r = cm.residual(cm.tsa(t, x, edges), z)
         if base_var is None:
@@ -215,7 +217,7 @@ def test_growth_per_load_cycle_in_steps(ii_b):
     sizes, cycles = [], []
     for _ in range(12):
         b = st.advance(2560)
-        sizes.append(b.info["faults"][0]["size"])
+        sizes.append(b.record.faults[0]["size"])
         cycles.append(int(b["mesh_cycle"][0]))
     load_cycles = [max((c - 3) // 28, 0) for c in cycles]  # revolutions of tooth 3 completed
     expect = [min(0.2e-3 + math.floor(lc * 2e-5 / 1e-4 + 1e-9) * 1e-4, 0.6e-3) for lc in load_cycles]
@@ -234,14 +236,14 @@ def test_faults_set_while_running(ii_b, healthy):
         st.set_operating_point(op_with(ii_b, (crack(1e-3, tooth=30),)))
     st.set_operating_point(op_with(ii_b, (crack(1e-3),)))
     b = st.advance(6400)
-    assert b.info["faults"] == [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "size": 1e-3, "size_unit": "m",
+    assert list(b.record.faults) == [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "size": 1e-3, "size_unit": "m",
                                  "crack_angle_rad": math.pi / 4}]  # fmt: skip
     differs = np.abs(b["mesh_stiffness"] - healthy["mesh_stiffness"][6400:12800]) > 1.0
     assert differs.any()
     assert np.all(in_mesh(ii_b, b, "pinion", 3)[differs])
     st.set_operating_point(op_with(ii_b, ()))  # repaired
     b = st.advance(6400)
-    assert b.info["faults"] == []
+    assert b.record.faults == ()
     assert np.abs(b["mesh_stiffness"] - healthy["mesh_stiffness"][12800:19200]).max() < 1.0
 
 
@@ -256,7 +258,9 @@ def test_profile_slope_error_changes_the_static_te(ii_b):
     from geardyn_ros.core.model import gear_faults
 
     recs = gear_faults(s.config.gear_errors, op_with(s))
-    assert recs == [{"kind": "profile_slope_error", "gear": "pinion", "tooth": -1, "size": 5e-6, "size_unit": "m"}]
+    assert recs == [
+        {"kind": "profile_slope_error", "gear": "pinion", "tooth": -1, "size": 5e-6, "size_unit": "m"}
+    ]
 
 
 @pytest.mark.slow
@@ -269,7 +273,7 @@ def test_faulty_cycles_agree_with_a_reference_integrator(ii_b):
     z_start = Stepper(ii_b, op_with(ii_b, (crack(1.5e-3),)), sample_rate=FS)._z_cs[:-1]
     err = 0.0
     for c, disc in enumerate(st._cycle_discs(np.arange(7))):
-        sel = (b["mesh_cycle"] == c)
+        sel = b["mesh_cycle"] == c
         t_eval = np.concatenate([b.times[sel], [(c + 1) * t_c]])
         ref = reference_solution(disc.model, z_start, t_eval, t_start=c * t_c)
         err = max(err, np.abs(ref[:-1, 0] + ref[:-1, 1] - ref[:-1, 2] - b["dte"][sel]).max())
@@ -284,14 +288,19 @@ def test_bag_records_faults_and_a_run_time_change_re_runs(tmp_path, ii_b):
 
     from geardyn_ros.bag import Bag
     from geardyn_ros.cli import main
-    from geardyn_ros.ros.offline import Schedule, simulate_to_bag
+    from geardyn_ros.engine import Engine, RunSettings, Schedule
+    from geardyn_ros.ros.offline import bag_sink
 
     op0 = op_with(ii_b)
-    faulty = op_with(ii_b, (crack(0.3e-3, growth_m_per_load_cycle=5e-5, max_size_m=1e-3, growth_step_m=5e-5),))
+    faulty = op_with(
+        ii_b, (crack(0.3e-3, growth_m_per_load_cycle=5e-5, max_size_m=1e-3, growth_step_m=5e-5),)
+    )
     assert OperatingCondition.from_dict(faulty.as_dict()) == faulty
     out = tmp_path / "fault.mcap"
-    simulate_to_bag(ii_b, Schedule(op0, history=[{"block": 0, **op0.as_dict()}, {"block": 5, **faulty.as_dict()}]),
-                    out=out, duration=0.2)  # fmt: skip
+    settings = RunSettings()
+    source = Schedule(op0, history=[{"block": 0, **op0.as_dict()}, {"block": 5, **faulty.as_dict()}])
+    Engine(ii_b, settings, source).run([bag_sink(ii_b, settings, out, initial=op0, extra={"duration": 0.2})],
+                                       samples=20 * settings.block_samples)  # fmt: skip
     truth = decoded(out)["/gearbox/truth"]
     assert all(not t.faults for t in truth[:5])
     sizes = [t.faults[0].size for t in truth[5:]]
@@ -323,4 +332,7 @@ def test_profile_error_of_one_tooth_is_a_separation(ii_b, healthy):
     assert np.all(in_mesh(ii_b, healthy, "pinion", 5)[differs])
     assert set(np.unique(b["mesh_cycle"][differs].astype(int)) % 28) <= {4, 5, 6}
     with pytest.raises(ConfigError, match="deviation_m"):
-        parse_tooth_faults("[{kind: profile_error, gear: pinion, tooth: 1, deviation_m: -1.0e-6}]", load_example("example_ii_b"))
+        parse_tooth_faults(
+            "[{kind: profile_error, gear: pinion, tooth: 1, deviation_m: -1.0e-6}]",
+            load_example("example_ii_b"),
+        )

@@ -20,8 +20,9 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example, simulate  # noqa: E402
+from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example  # noqa: E402
 from geardyn_ros.core.units import LBF_IN  # noqa: E402
+from geardyn_ros.engine import simulate  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -83,7 +84,9 @@ def test_every_block_of_every_topic_in_order(ros):
     topics = {f"/gearbox/{t}": SignalBlock for t in ("probes", "bearing_forces", "mesh", "tach")}
     topics |= {"/gearbox/state": GearboxState, "/gearbox/tach/pinion_pulses": TachPulses}
     got = collect(node, topics)
-    decimated = collect(node, {"/gearbox/joint_states": JointState, "/gearbox/gear_bearing/wrench": WrenchStamped})
+    decimated = collect(
+        node, {"/gearbox/joint_states": JointState, "/gearbox/gear_bearing/wrench": WrenchStamped}
+    )
     proc = start_node("max_duration:=1.5", f"wait_for_subscribers:={len(topics) + len(decimated)}")
     spin_until(ex, lambda: proc.poll() is not None, 40)
     spin_until(ex, lambda: False, 0.5)
@@ -288,7 +291,13 @@ def test_fault_set_while_running(ros):
     n0 = len(got["/gearbox/truth"])
     assert spin_until(ex, lambda: any(t.faults for t in got["/gearbox/truth"][n0:]), 10)
     fault = next(t.faults[0] for t in got["/gearbox/truth"][n0:] if t.faults)
-    assert (fault.kind, fault.gear, fault.tooth, fault.size, fault.size_unit) == ("eccentricity", "pinion", -1, 10e-6, "m")
+    assert (fault.kind, fault.gear, fault.tooth, fault.size, fault.size_unit) == (
+        "eccentricity",
+        "pinion",
+        -1,
+        10e-6,
+        "m",
+    )
     # a tooth fault through the tooth_faults parameter (YAML); a tooth the gear does not have is refused
     res = _set(node, ex, tooth_faults="[{kind: root_crack, gear: pinion, tooth: 99, crack_depth_m: 0.001}]")
     assert not res.successful
@@ -302,6 +311,12 @@ def test_fault_set_while_running(ros):
     n0 = len(got["/gearbox/truth"])
     assert spin_until(ex, lambda: any(len(t.faults) == 2 for t in got["/gearbox/truth"][n0:]), 10)
     crack = next(t.faults[1] for t in got["/gearbox/truth"][n0:] if len(t.faults) == 2)
-    assert (crack.kind, crack.gear, crack.tooth, crack.size, crack.size_unit) == ("root_crack", "pinion", 3, 0.001, "m")
+    assert (crack.kind, crack.gear, crack.tooth, crack.size, crack.size_unit) == (
+        "root_crack",
+        "pinion",
+        3,
+        0.001,
+        "m",
+    )
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=20)

@@ -12,6 +12,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from geardyn_ros.core import OperatingCondition, Stepper
+from geardyn_ros.core.sensors import tach_signals
 from geardyn_ros.ros import messages as conv
 
 
@@ -23,7 +24,9 @@ def block(systems):
 
 def test_signal_block_is_channel_major(block):
     names = ("dte", "pinion_y")
-    msg = conv.signal_block(block.channels, names, stamp_ns=3_250_000_000, frame_id="f", sequence=9, sample_rate=51200.0)
+    msg = conv.signal_block(
+        block.channels, names, stamp_ns=3_250_000_000, frame_id="f", sequence=9, sample_rate=51200.0
+    )
     s = np.asarray(msg.samples)
     assert msg.n_samples == 5120
     assert np.array_equal(s[:5120], block["dte"])
@@ -37,7 +40,9 @@ def test_fixed_layout_cdr_decodes_with_rclpy(block, frame_id):
     idx = conv.decimation_indices(block, 1000.0)
     assert idx.size == 100
     stamps = 7.5 + idx / block.sample_rate
-    joints = conv.joint_states(block, idx, stamp0_ns=7_500_000_000, speeds=(510.5, 510.5), torques=(56.5, 56.5))
+    joints = conv.joint_states(
+        block, idx, stamp0_ns=7_500_000_000, speeds=(510.5, 510.5), torques=(56.5, 56.5)
+    )
     wr = conv.wrenches(block, idx, stamp0_ns=7_500_000_000, frame_id=frame_id)
     for k in (0, 17, 99):
         j = deserialize_message(joints[k], JointState)
@@ -55,7 +60,7 @@ def test_fixed_layout_cdr_decodes_with_rclpy(block, frame_id):
 
 def test_tach_pulses_once_per_revolution(block):
     count = {}
-    waves, edges = conv.tach_signals(block, 1, 0.1, count)
+    waves, edges = tach_signals(block, 1, 0.1, count)
     revs = (block["pinion_rotation_angle"][-1] - block["pinion_rotation_angle"][0]) / (2 * math.pi)
     assert abs(edges["pinion"].size - revs) <= 1
     assert set(np.unique(waves["pinion_tach"])) <= {0.0, 5.0}

@@ -7,7 +7,8 @@ import pytest
 
 from geardyn_ros.core import ConfigError, SensorSuite, parse_config
 from geardyn_ros.core.block import Block
-from geardyn_ros.core.config import SensorsSpec, load_example
+from geardyn_ros.core.config import SensorsSpec
+from geardyn_ros.core.loading import load_example
 from geardyn_ros.core.sensors import PROBES
 
 FS = 51200.0
@@ -21,7 +22,10 @@ def spec(**probes) -> SensorsSpec:
 def synthetic(n=5120, t0=0.0, *, x=None, forces=None, speed=500.0):
     """A block with given probe displacements [m] and bearing forces [N]."""
     t = t0 + np.arange(n) / FS
-    ch = {p: (x[p](t) if x and p in x else 1e-7 * np.sin(2 * np.pi * 2275 * t + i)) for i, p in enumerate(PROBES)}
+    ch = {
+        p: (x[p](t) if x and p in x else 1e-7 * np.sin(2 * np.pi * 2275 * t + i))
+        for i, p in enumerate(PROBES)
+    }
     ch["pinion_rotation_angle"] = speed * t
     ch["gear_rotation_angle"] = speed * t * 25 / 31
     for f in ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy"):

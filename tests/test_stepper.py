@@ -26,7 +26,8 @@ def _rel_rms(a, ref):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("name", "law"), [("example_i", None), ("example_ii_a", None), ("example_ii_b", None), ("example_ii_b", "local")]
+    ("name", "law"),
+    [("example_i", None), ("example_ii_a", None), ("example_ii_b", None), ("example_ii_b", "local")],
 )
 def test_matches_tight_solve_ivp(systems, name, law):
     """Issue 2: delta(t) agrees with a tight-tolerance solve_ivp reference to < 1e-3 relative RMS.
@@ -103,7 +104,7 @@ def test_torque_step_gives_transient_and_new_steady_state(systems):
     after = concatenate([st.advance(512) for _ in range(20)])
     step = np.abs(np.diff(before["dte"])).max()
     assert abs(after["dte"][0] - before["dte"][-1]) < 2 * step  # no jump at the switch
-    assert after.info["torque"] == op2.torque
+    assert after.record.torque == op2.torque
     # The new steady state: compare the last mesh cycles with a stepper started at op2.
     ref = Stepper(sysm, op2, t0=after.t0)
     ref_b = concatenate([ref.advance(512) for _ in range(20)])
@@ -111,7 +112,7 @@ def test_torque_step_gives_transient_and_new_steady_state(systems):
     # so compare harmonic content instead of samples.
     from geardyn_ros.core import mesh_harmonics
 
-    f_m = after.info["mesh_frequency"]
+    f_m = after.record.mesh_frequency
     tail = slice(-4096, None)
     h_new = mesh_harmonics(after["dte"][tail], 51200.0, f_m)
     h_ref = mesh_harmonics(ref_b["dte"][tail], 51200.0, f_m)
@@ -138,7 +139,7 @@ def test_speed_change_keeps_mesh_phase_continuous(systems):
     assert d[:500].mean() == pytest.approx(op1.speed, rel=1e-3)
     assert d[-500:].mean() == pytest.approx(op2.speed, rel=1e-3)
     assert np.all(d > 0.9 * op1.speed)  # no jump back or forward of the shaft angle
-    assert b.info["mesh_frequency"] == pytest.approx(a.info["mesh_frequency"] * 1.2)
+    assert b.record.mesh_frequency == pytest.approx(a.record.mesh_frequency * 1.2)
 
 
 def test_divergence_is_detected(systems):

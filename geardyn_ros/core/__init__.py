@@ -1,4 +1,5 @@
-"""The physics core: configuration, geometry, mesh stiffness, friction, LTV models, stepper.
+"""The physics core: configuration, geometry, mesh stiffness, friction, LTV models, stepper,
+virtual sensors and the channel registry.
 
 Pure numerics (numpy, scipy, and numba for the stepper's compiled inner loops); it never
 imports ROS, MCAP or Rerun. Typical use::
@@ -18,25 +19,22 @@ from .analysis import (
     ste_harmonics,
     ste_harmonics_vs_torque,
 )
-from .block import Block, concatenate
-from .config import (
-    EXAMPLES,
-    ConfigError,
-    GearboxConfig,
-    load_config,
-    load_example,
-    parse_config,
-)
+from .block import Block, BlockRecord, concatenate
+from .channels import CHANNELS, Channel
+from .config import EXAMPLES, ConfigError, GearboxConfig
 from .geometry import GearPairGeometry, GeometryError
+from .loading import load_config, load_example, parse_config
 from .mesh_stiffness import CycleTable, MeshStiffnessModel, StiffnessTableError
 from .model import GearSystem, LTVModel, OperatingCondition, eq21_frequencies
-from .sensors import SENSOR_CHANNELS, SensorSuite
-from .stepper import DiscreteCycle, DivergenceError, Stepper, simulate
+from .sensors import SensorSuite
+from .stepper import DiscreteCycle, DivergenceError, Stepper
 
 __all__ = [
+    "CHANNELS",
     "EXAMPLES",
-    "SENSOR_CHANNELS",
     "Block",
+    "BlockRecord",
+    "Channel",
     "ConfigError",
     "CycleTable",
     "DiscreteCycle",
@@ -59,7 +57,6 @@ __all__ = [
     "load_example",
     "mesh_harmonics",
     "parse_config",
-    "simulate",
     "ste_harmonics",
     "ste_harmonics_vs_torque",
 ]

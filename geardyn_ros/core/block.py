@@ -1,36 +1,71 @@
-"""A block of output samples: the one thing every consumer (ROS, MCAP, Rerun, files) takes."""
+"""A block of output samples and the typed record of what was in force: the one thing every
+consumer (ROS, MCAP, Rerun, files, sweep features) takes."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["CHANNEL_UNITS", "Block", "concatenate", "unit_of"]
+from .channels import unit_of
 
-CHANNEL_UNITS = {
-    "dte": "m", "dte_velocity": "m/s",
-    "pinion_x": "m", "pinion_y": "m", "gear_x": "m", "gear_y": "m",
-    "pinion_x_velocity": "m/s", "pinion_y_velocity": "m/s",
-    "gear_x_velocity": "m/s", "gear_y_velocity": "m/s",
-    "pinion_bearing_fx": "N", "pinion_bearing_fy": "N", "gear_bearing_fx": "N", "gear_bearing_fy": "N",
-    "mesh_normal_force": "N", "mesh_friction_force": "N", "mesh_stiffness": "N/m", "mu_in_force": "1",
-    "pinion_angle": "rad", "gear_angle": "rad", "pinion_speed": "rad/s", "gear_speed": "rad/s",
-    "pinion_rotation_angle": "rad", "gear_rotation_angle": "rad", "mesh_phase": "1",
-    "pinion_x_probe": "V", "pinion_y_probe": "V", "gear_x_probe": "V", "gear_y_probe": "V",
-    "housing_acceleration": "m/s^2", "mesh_cycle": "1", "ste": "m",
-}  # fmt: skip
+if TYPE_CHECKING:
+    from .model import OperatingCondition
+
+__all__ = ["Block", "BlockRecord", "concatenate", "unit_of"]
 
 
-def unit_of(name: str) -> str:
-    """SI unit of a channel (per-pair channels follow their kind)."""
-    if name in CHANNEL_UNITS:
-        return CHANNEL_UNITS[name]
-    if name.endswith("_stiffness"):
-        return "N/m"
-    if name.endswith(("_normal_load", "_friction_force")):
-        return "N"
-    raise KeyError(f"no unit known for channel {name!r}")
+@dataclass(frozen=True)
+class BlockRecord:
+    """What was in force during a block (the stepper writes it; sinks only read it).
+
+    ``op`` is the operating point in force at the block's end (a change enters at a grid node
+    inside the block); friction, mesh frequency and eccentricities are the model's at ``op``.
+    ``mesh_cycle`` and the teeth are those of the block's first sample: ``pinion_teeth`` /
+    ``gear_teeth`` name the physical tooth (0 ... z-1) of every pair slot, ``pairs_in_contact``
+    which slots carry load. ``faults`` are ground-truth fault records (the fields of
+    geardyn_msgs/Fault plus ``details``) at their current sizes. ``natural_frequencies`` are
+    those of the averaged model at ``op`` [Hz].
+    """
+
+    op: OperatingCondition
+    friction_law: str
+    mu_mean: float
+    mesh_frequency: float  # [Hz]
+    pinion_eccentricity_m: float
+    gear_eccentricity_m: float
+    faults: tuple[dict, ...] = ()
+    mesh_cycle: int = -1  # -1: not known (a recorded block)
+    pinion_teeth: tuple[int, ...] = ()
+    gear_teeth: tuple[int, ...] = ()
+    pairs_in_contact: tuple[bool, ...] = ()
+    natural_frequencies: tuple[float, ...] = ()
+    static_mesh_load: float = 0.0  # total static normal load of the mesh [N]
+
+    @property
+    def speed(self) -> float:
+        """Pinion speed [rad/s]."""
+        return self.op.speed
+
+    @property
+    def torque(self) -> float:
+        """Pinion input torque [N m]."""
+        return self.op.torque
+
+    @property
+    def oil_temp_c(self) -> float:
+        return self.op.oil_temp_c
+
+    @property
+    def model(self) -> str:
+        """``mdof`` or ``sdof``."""
+        return self.op.kind
+
+    def teeth_in_contact(self) -> list[tuple[int, int]]:
+        """(pinion tooth, gear tooth) of every pair carrying load at the block's first sample."""
+        return [(p, g) for p, g, on in zip(self.pinion_teeth, self.gear_teeth, self.pairs_in_contact,
+                                           strict=False) if on]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -40,14 +75,15 @@ class Block:
     Angles and speeds named ``pinion_angle``/``gear_angle``/``*_speed`` are the vibratory
     parts (rad, rad/s) about the nominal rotation; ``*_rotation_angle`` are the total shaft
     angles. Displacements and forces are in the model frame (x along the LOA from the pinion
-    base circle towards the gear's, y towards the pinion centre).
+    base circle towards the gear's, y towards the pinion centre). Every channel is named in
+    ``core.channels``.
     """
 
     t0: float
     sample_rate: float
     channels: dict[str, np.ndarray]
     sequence: int = 0
-    info: dict = field(default_factory=dict)
+    record: BlockRecord | None = field(default=None, compare=False)
 
     @property
     def n(self) -> int:
@@ -63,16 +99,24 @@ class Block:
     def units(self) -> dict[str, str]:
         return {k: unit_of(k) for k in self.channels}
 
+    def tail(self, start: int) -> Block:
+        """The samples from index ``start`` on."""
+        return Block(t0=self.t0 + start / self.sample_rate, sample_rate=self.sample_rate,
+                     channels={k: v[start:] for k, v in self.channels.items()}, sequence=self.sequence,
+                     record=self.record)  # fmt: skip
+
 
 def concatenate(blocks: list[Block]) -> Block:
-    """Join consecutive blocks of one run into one."""
+    """Join consecutive blocks of one run into one (the record is the last block's)."""
     if not blocks:
         raise ValueError("no blocks to join")
+    if len(blocks) == 1:
+        return blocks[0]
     names = blocks[0].channels.keys()
     return Block(
         t0=blocks[0].t0,
         sample_rate=blocks[0].sample_rate,
         channels={k: np.concatenate([b.channels[k] for b in blocks]) for k in names},
         sequence=blocks[0].sequence,
-        info=dict(blocks[-1].info),
+        record=blocks[-1].record,
     )

@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -39,9 +38,8 @@ __all__ = [
     "TipRelief",
     "ToothFault",
     "ViscosityPoint",
-    "load_config",
-    "load_example",
-    "parse_config",
+    "bounded",
+    "format_errors",
     "parse_tooth_faults",
 ]
 
@@ -52,7 +50,7 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, malformed or out of its allowed range."""
 
 
-def _bounded(lo: float, hi: float, unit: str, *, hint_above: str = "", hint_below: str = ""):
+def bounded(lo: float, hi: float, unit: str, *, hint_above: str = "", hint_below: str = ""):
     """A finite float type restricted to [lo, hi], whose error says the range and unit."""
 
     def check(value: float) -> float:
@@ -71,25 +69,25 @@ def _bounded(lo: float, hi: float, unit: str, *, hint_above: str = "", hint_belo
 _LENGTH_HINT = "the value looks like millimetres or inches: lengths are in metres"
 _DEG_HINT = "the value looks like degrees: angles are in radians"
 
-Length = _bounded(1e-4, 5.0, "m", hint_above=_LENGTH_HINT)
-SmallLength = _bounded(0.0, 5e-3, "m", hint_above=_LENGTH_HINT)
-Stiffness = _bounded(1e4, 1e13, "N/m")
-DampingRatio = _bounded(0.0, 1.0, "(dimensionless)")
+Length = bounded(1e-4, 5.0, "m", hint_above=_LENGTH_HINT)
+SmallLength = bounded(0.0, 5e-3, "m", hint_above=_LENGTH_HINT)
+Stiffness = bounded(1e4, 1e13, "N/m")
+DampingRatio = bounded(0.0, 1.0, "(dimensionless)")
 
 
-class _Frozen(BaseModel):
+class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-class Material(_Frozen):
+class Material(Frozen):
     """Isotropic elastic material."""
 
-    youngs_modulus_pa: _bounded(1e9, 1e12, "Pa", hint_below="the value looks like psi or MPa")
-    poisson_ratio: _bounded(0.0, 0.49, "(dimensionless)")
-    density_kg_per_m3: _bounded(500.0, 25000.0, "kg/m^3")
+    youngs_modulus_pa: bounded(1e9, 1e12, "Pa", hint_below="the value looks like psi or MPa")
+    poisson_ratio: bounded(0.0, 0.49, "(dimensionless)")
+    density_kg_per_m3: bounded(500.0, 25000.0, "kg/m^3")
 
 
-class TipRelief(_Frozen):
+class TipRelief(Frozen):
     """Tip relief of one gear: starts at a roll angle and grows to ``amount_m`` at the tip.
 
     The relief is measured normal to the profile (along the line of action); ``linear``
@@ -97,11 +95,11 @@ class TipRelief(_Frozen):
     """
 
     shape: Literal["linear", "parabolic"]
-    start_roll_angle_rad: _bounded(0.0, 1.5, "rad", hint_above=_DEG_HINT)
-    amount_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT)
+    start_roll_angle_rad: bounded(0.0, 1.5, "rad", hint_above=_DEG_HINT)
+    amount_m: bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT)
 
 
-class ShaftSpec(_Frozen):
+class ShaftSpec(Frozen):
     """Solid shaft between two bearings (paper Eq. 5, gear at distances a and b)."""
 
     diameter_m: Length
@@ -109,7 +107,7 @@ class ShaftSpec(_Frozen):
     bearing_distance_b_m: Length
 
 
-class Support(_Frozen):
+class Support(Frozen):
     """Shaft-bearing support of one gear body, in the LOA (x) and OLOA (y) directions.
 
     Without ``shaft`` the bearing stiffnesses are the combined shaft-bearing values (as
@@ -124,7 +122,7 @@ class Support(_Frozen):
     shaft: ShaftSpec | None = None
 
 
-class GearSpec(_Frozen):
+class GearSpec(Frozen):
     """One gear of the pair (the pinion or the gear)."""
 
     teeth: Annotated[int, Field(strict=True)]
@@ -135,16 +133,16 @@ class GearSpec(_Frozen):
         Length, Field(description="circular tooth thickness on the reference pitch circle")
     ]
     bore_diameter_m: Annotated[
-        _bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT),
+        bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT),
         Field(description="inner diameter of the gear body (fillet-foundation model)"),
     ]
     material: Material
-    mass_kg: _bounded(1e-3, 1e5, "kg") | None = None
-    polar_inertia_kg_m2: _bounded(1e-9, 1e5, "kg*m^2") | None = None
+    mass_kg: bounded(1e-3, 1e5, "kg") | None = None
+    polar_inertia_kg_m2: bounded(1e-9, 1e5, "kg*m^2") | None = None
     tip_relief: TipRelief | None = None
     support: Support
     probe_axial_offset_m: Annotated[
-        _bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT),
+        bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT),
         Field(description="axial distance from the gear mid-plane to the proximity probes"),
     ] = 0.0
 
@@ -165,14 +163,12 @@ class GearSpec(_Frozen):
         return self
 
 
-class PairSpec(_Frozen):
+class PairSpec(Frozen):
     """Basic rack and mounting of the pair. Give exactly one of module or diametral pitch."""
 
-    module_m: _bounded(1e-4, 0.1, "m", hint_above="the value looks like millimetres") | None = None
-    diametral_pitch_per_m: (
-        _bounded(10.0, 1e4, "1/m", hint_below="the value looks like 1/inch") | None
-    ) = None
-    pressure_angle_rad: _bounded(0.17, 0.62, "rad (10 to 35 deg)", hint_above=_DEG_HINT)
+    module_m: bounded(1e-4, 0.1, "m", hint_above="the value looks like millimetres") | None = None
+    diametral_pitch_per_m: bounded(10.0, 1e4, "1/m", hint_below="the value looks like 1/inch") | None = None
+    pressure_angle_rad: bounded(0.17, 0.62, "rad (10 to 35 deg)", hint_above=_DEG_HINT)
     centre_distance_m: Length
     mesh_damping_ratio: DampingRatio
 
@@ -188,21 +184,21 @@ class PairSpec(_Frozen):
         return self.module_m if self.module_m is not None else 1.0 / self.diametral_pitch_per_m
 
 
-class ViscosityPoint(_Frozen):
-    temperature_c: _bounded(-50.0, 300.0, "degC")
-    kinematic_viscosity_m2_per_s: _bounded(
+class ViscosityPoint(Frozen):
+    temperature_c: bounded(-50.0, 300.0, "degC")
+    kinematic_viscosity_m2_per_s: bounded(
         1e-7, 1e-2, "m^2/s", hint_above="the value looks like centistokes (1 cSt = 1e-6 m^2/s)"
     )
 
 
-class Lubricant(_Frozen):
+class Lubricant(Frozen):
     """Oil: Walther (ASTM D341) viscosity-temperature law through two catalogue points."""
 
     name: str
     source: str = ""
     viscosity_points: tuple[ViscosityPoint, ViscosityPoint]
-    density_kg_per_m3_at_15c: _bounded(500.0, 2000.0, "kg/m^3")
-    density_temperature_coefficient_per_k: _bounded(0.0, 2e-3, "1/K") = 6.5e-4
+    density_kg_per_m3_at_15c: bounded(500.0, 2000.0, "kg/m^3")
+    density_temperature_coefficient_per_k: bounded(0.0, 2e-3, "1/K") = 6.5e-4
 
     @model_validator(mode="after")
     def _distinct(self) -> Lubricant:
@@ -219,7 +215,7 @@ class Lubricant(_Frozen):
 FrictionLaw = Literal["none", "constant", "benedict_kelley"]
 
 
-class FrictionSpec(_Frozen):
+class FrictionSpec(Frozen):
     """Sliding friction at the mesh.
 
     ``constant``: Coulomb with ``mu``. ``benedict_kelley``: Eq. 22; with
@@ -228,13 +224,13 @@ class FrictionSpec(_Frozen):
     """
 
     law: FrictionLaw = "benedict_kelley"
-    mu: _bounded(0.0, 0.5, "(dimensionless)") = 0.0
+    mu: bounded(0.0, 0.5, "(dimensionless)") = 0.0
     evaluation: Literal["mean", "local"] = "mean"
-    surface_roughness_m: _bounded(0.0, 5e-6, "m", hint_above="the value looks like micrometres")
-    mu_local_max: _bounded(0.0, 1.0, "(dimensionless)") = 0.15
+    surface_roughness_m: bounded(0.0, 5e-6, "m", hint_above="the value looks like micrometres")
+    mu_local_max: bounded(0.0, 1.0, "(dimensionless)") = 0.15
 
 
-class MeshStiffnessSpec(_Frozen):
+class MeshStiffnessSpec(Frozen):
     """Where k(tau) comes from: the built-in analysis, or a user's CSV table.
 
     The table has a header line and two columns: the abscissa (``roll_distance_m`` along
@@ -257,42 +253,42 @@ class MeshStiffnessSpec(_Frozen):
         return self
 
 
-class OperatingPoint(_Frozen):
+class OperatingPoint(Frozen):
     """Operating point: pinion speed and input torque, oil temperature."""
 
-    pinion_speed_rad_per_s: _bounded(
+    pinion_speed_rad_per_s: bounded(
         1e-3, 2.0e4, "rad/s", hint_above="the value looks like rpm: speeds are in rad/s"
     )
-    pinion_torque_n_m: _bounded(0.0, 1e6, "N*m")
-    oil_temperature_c: _bounded(-40.0, 250.0, "degC")
+    pinion_torque_n_m: bounded(0.0, 1e6, "N*m")
+    oil_temperature_c: bounded(-40.0, 250.0, "degC")
 
 
-class RunoutHarmonic(_Frozen):
+class RunoutHarmonic(Frozen):
     """One order of a target collar's runout: amplitude * cos(order * shaft angle + phase)."""
 
     order: Annotated[int, Field(strict=True, ge=1, le=50)]
-    amplitude_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT)
-    phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT, hint_below=_DEG_HINT) = 0.0
+    amplitude_m: bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT)
+    phase_rad: bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT, hint_below=_DEG_HINT) = 0.0
 
 
-class ProbeSpec(_Frozen):
+class ProbeSpec(Frozen):
     """Eddy-current proximity probes facing a collar on each shaft, one per axis (x along
     the LOA, y across it), on the positive side of their axis: the gap shrinks as the shaft
     moves towards the probe. Output (API 670 sense): V = -sensitivity * gap, plus runout of
     the collar (mechanical: the surface; electrical: its material, seen as an apparent gap),
     noise, a low-pass of the probe driver and the ADC."""
 
-    sensitivity_v_per_m: _bounded(100.0, 1e5, "V/m", hint_below="the value looks like V/mm or mV/mil") = (
+    sensitivity_v_per_m: bounded(100.0, 1e5, "V/m", hint_below="the value looks like V/mm or mV/mil") = (
         7874.0  # 200 mV/mil
     )
-    gap_m: _bounded(1e-5, 5e-3, "m", hint_above=_LENGTH_HINT) = 1.27e-3
+    gap_m: bounded(1e-5, 5e-3, "m", hint_above=_LENGTH_HINT) = 1.27e-3
     mechanical_runout: tuple[RunoutHarmonic, ...] = ()
     electrical_runout: tuple[RunoutHarmonic, ...] = ()
-    noise_rms_v: _bounded(0.0, 1.0, "V") = 0.0
-    bandwidth_hz: _bounded(0.0, 1e6, "Hz") = 0.0  # 2nd-order Butterworth -3 dB point; 0: none
+    noise_rms_v: bounded(0.0, 1.0, "V") = 0.0
+    bandwidth_hz: bounded(0.0, 1e6, "Hz") = 0.0  # 2nd-order Butterworth -3 dB point; 0: none
     adc_bits: Annotated[int, Field(strict=True, ge=0, le=32)] = 0  # 0: no quantisation
-    adc_min_v: _bounded(-100.0, 100.0, "V") = -24.0
-    adc_max_v: _bounded(-100.0, 100.0, "V") = 0.0
+    adc_min_v: bounded(-100.0, 100.0, "V") = -24.0
+    adc_max_v: bounded(-100.0, 100.0, "V") = 0.0
 
     @model_validator(mode="after")
     def _range(self):
@@ -301,20 +297,20 @@ class ProbeSpec(_Frozen):
         return self
 
 
-class HousingMode(_Frozen):
+class HousingMode(Frozen):
     """One structural mode of the transfer path from the bearing forces to the housing
     accelerometer: a'' of H(s) = s^2 sum_i g_i F_i / (s^2 + 2 zeta w s + w^2)."""
 
-    frequency_hz: _bounded(1.0, 1e5, "Hz")
-    damping_ratio: _bounded(1e-4, 1.0, "(dimensionless)") = 0.03
+    frequency_hz: bounded(1.0, 1e5, "Hz")
+    damping_ratio: bounded(1e-4, 1.0, "(dimensionless)") = 0.03
     # acceleration per bearing force well above the mode [m/s^2 per N = 1/kg]
-    gain_pinion_fx: _bounded(-10.0, 10.0, "1/kg") = 0.0
-    gain_pinion_fy: _bounded(-10.0, 10.0, "1/kg") = 0.0
-    gain_gear_fx: _bounded(-10.0, 10.0, "1/kg") = 0.0
-    gain_gear_fy: _bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_pinion_fx: bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_pinion_fy: bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_gear_fx: bounded(-10.0, 10.0, "1/kg") = 0.0
+    gain_gear_fy: bounded(-10.0, 10.0, "1/kg") = 0.0
 
 
-class AccelerometerSpec(_Frozen):
+class AccelerometerSpec(Frozen):
     """A housing accelerometer driven by the bearing forces through a few structural modes."""
 
     modes: tuple[HousingMode, ...] = (
@@ -322,13 +318,13 @@ class AccelerometerSpec(_Frozen):
         HousingMode(frequency_hz=3900.0, damping_ratio=0.03, gain_pinion_fx=0.03, gain_gear_fx=-0.03),
         HousingMode(frequency_hz=7300.0, damping_ratio=0.02, gain_pinion_fx=0.015, gain_pinion_fy=0.01),
     )
-    noise_rms_m_per_s2: _bounded(0.0, 1e3, "m/s^2") = 0.0
+    noise_rms_m_per_s2: bounded(0.0, 1e3, "m/s^2") = 0.0
 
 
-class TachSpec(_Frozen):
+class TachSpec(Frozen):
     """Keyphasor / tachometer edges: Gaussian jitter of each rising edge [s rms]."""
 
-    jitter_s: _bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
+    jitter_s: bounded(0.0, 1e-3, "s", hint_above="the value looks like microseconds: times are in s") = 0.0
 
 
 FaultKind = Literal["root_crack", "spall", "chipped", "missing", "profile_error"]
@@ -336,7 +332,7 @@ _FAULT_SIZE = {"root_crack": "crack_depth_m", "spall": "length_m", "chipped": "d
                "profile_error": "deviation_m"}  # fmt: skip
 
 
-class ToothFault(_Frozen):
+class ToothFault(Frozen):
     """A fault on one physical tooth (teeth numbered 0 ... z-1 in the order they come into
     mesh; tooth 0 of both gears enters at the start of mesh cycle 0).
 
@@ -363,16 +359,16 @@ class ToothFault(_Frozen):
     kind: FaultKind
     gear: Literal["pinion", "gear"]
     tooth: Annotated[int, Field(strict=True, ge=0)]
-    crack_depth_m: _bounded(0.0, 0.05, "m", hint_above=_LENGTH_HINT) = 0.0
-    crack_angle_rad: _bounded(0.05, 1.5, "rad", hint_above=_DEG_HINT) = math.pi / 4
-    width_m: _bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT) = 0.0
-    length_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
-    depth_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
-    deviation_m: _bounded(0.0, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
-    profile_position: _bounded(0.0, 1.0, "(fraction of the active profile)") | None = None
-    growth_m_per_load_cycle: _bounded(0.0, 1e-3, "m") = 0.0
-    max_size_m: _bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) | None = None
-    growth_step_m: _bounded(1e-9, 0.01, "m") = 1e-5
+    crack_depth_m: bounded(0.0, 0.05, "m", hint_above=_LENGTH_HINT) = 0.0
+    crack_angle_rad: bounded(0.05, 1.5, "rad", hint_above=_DEG_HINT) = math.pi / 4
+    width_m: bounded(0.0, 5.0, "m", hint_above=_LENGTH_HINT) = 0.0
+    length_m: bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
+    depth_m: bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) = 0.0
+    deviation_m: bounded(0.0, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
+    profile_position: bounded(0.0, 1.0, "(fraction of the active profile)") | None = None
+    growth_m_per_load_cycle: bounded(0.0, 1e-3, "m") = 0.0
+    max_size_m: bounded(0.0, 0.1, "m", hint_above=_LENGTH_HINT) | None = None
+    growth_step_m: bounded(1e-9, 0.01, "m") = 1e-5
 
     @model_validator(mode="after")
     def _sized(self) -> ToothFault:
@@ -408,7 +404,7 @@ class ToothFault(_Frozen):
         return self if size == self.size else self.model_copy(update={self.size_field: size})
 
 
-class GearErrors(_Frozen):
+class GearErrors(Frozen):
     """Geometric errors of the gears: the eccentricity of each gear's pitch circle relative to
     its shaft (once per revolution of its own gear). Along the line of action it acts as a
     mesh displacement excitation eps(t) of Eq. 9: mesh deflection = delta + eps.
@@ -419,12 +415,12 @@ class GearErrors(_Frozen):
     eps_p of Eq. 9 and enters the static contact analysis as a separation, as tip relief does,
     so the load sharing, k_i and the STE see it. ``tooth_faults`` are per-tooth faults."""
 
-    pinion_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
-    pinion_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
-    gear_eccentricity_m: _bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
-    gear_eccentricity_phase_rad: _bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
-    pinion_profile_slope_error_m: _bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
-    gear_profile_slope_error_m: _bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
+    pinion_eccentricity_m: bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
+    pinion_eccentricity_phase_rad: bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
+    gear_eccentricity_m: bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
+    gear_eccentricity_phase_rad: bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT) = 0.0
+    pinion_profile_slope_error_m: bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
+    gear_profile_slope_error_m: bounded(-1e-4, 1e-4, "m", hint_above=_LENGTH_HINT) = 0.0
     tooth_faults: tuple[ToothFault, ...] = ()
 
     @property
@@ -432,7 +428,7 @@ class GearErrors(_Frozen):
         return self.pinion_eccentricity_m > 0 or self.gear_eccentricity_m > 0
 
 
-class SensorsSpec(_Frozen):
+class SensorsSpec(Frozen):
     """The rig's transducers (defaults: ideal probes at 7.874 V/mm, 1.27 mm gap)."""
 
     probes: ProbeSpec = ProbeSpec()
@@ -440,7 +436,7 @@ class SensorsSpec(_Frozen):
     tach: TachSpec = TachSpec()
 
 
-class GearboxConfig(_Frozen):
+class GearboxConfig(Frozen):
     """A complete gear pair with its rig, lubricant and default operating point."""
 
     name: str
@@ -481,7 +477,7 @@ def parse_tooth_faults(text: str, cfg: GearboxConfig, where: str = "tooth_faults
         try:
             faults.append(ToothFault.model_validate(item))
         except ValidationError as err:
-            raise ConfigError(_format_errors(err, f"{where}.{i}")) from None
+            raise ConfigError(format_errors(err, f"{where}.{i}")) from None
     try:
         check_tooth_faults(cfg, faults, where)
     except ValueError as err:
@@ -500,8 +496,9 @@ def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
                              f"{spec.face_width_m!r} m")  # fmt: skip
 
 
-def _format_errors(err: ValidationError, origin: str) -> str:
-    lines = [f"invalid gearbox configuration ({origin}):"]
+def format_errors(err: ValidationError, origin: str, what: str = "gearbox configuration") -> str:
+    """A pydantic error as lines that name every bad field, its value and what is allowed."""
+    lines = [f"invalid {what} ({origin}):"]
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
         msg = e["msg"].removeprefix("Value error, ")
@@ -513,44 +510,6 @@ def _format_errors(err: ValidationError, origin: str) -> str:
         shown = "" if isinstance(value, dict) or e["type"] == "missing" else f" = {value!r}"
         lines.append(f"  {loc}{shown}: {msg}")
     return "\n".join(lines)
-
-
-def parse_config(data: Mapping[str, Any], *, origin: str = "<dict>", base_dir: str = "") -> GearboxConfig:
-    """Validate a configuration mapping; raise ConfigError naming every bad field."""
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"invalid gearbox configuration ({origin}): the top level must be a mapping")
-    try:
-        cfg = GearboxConfig.model_validate({**data, "base_dir": base_dir})
-    except ValidationError as err:
-        raise ConfigError(_format_errors(err, origin)) from None
-    # Geometric consistency (contact ratio, interference, relief length ...) needs the
-    # geometry; importing here keeps this module free of the physics at import time.
-    from .geometry import GearPairGeometry
-
-    GearPairGeometry.from_config(cfg)
-    return cfg
-
-
-def load_config(path: str | Path) -> GearboxConfig:
-    """Load and validate a YAML configuration file."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"cannot read configuration {p}: {err.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{p} is not valid YAML: {err}") from None
-    return parse_config(data, origin=str(p), base_dir=str(p.parent.resolve()))
-
-
-def load_example(name: str) -> GearboxConfig:
-    """One of the paper's built-in examples: ``example_i``, ``example_ii_a``, ``example_ii_b``."""
-    if name not in EXAMPLES:
-        raise ConfigError(f"unknown example {name!r}; the built-in examples are {', '.join(EXAMPLES)}")
-    text = resources.files(__package__).joinpath("examples", f"{name}.yaml").read_text("utf-8")
-    return parse_config(yaml.safe_load(text), origin=f"built-in {name}")
 
 
 def resolve_table_path(cfg: GearboxConfig) -> Path:

@@ -1,6 +1,6 @@
 """The linear time-varying gear-pair model: 6-DOF (Eqs. 9-18) and SDOF (Eqs. 19-20).
 
-Frame (``model.md``): x along the line of action from X towards Y (the direction the
+Frame (docs/model.md): x along the line of action from X towards Y (the direction the
 contact point travels), y perpendicular to it from the LOA towards the pinion centre,
 z = x cross y (the pinion's sense of rotation); theta_p about +z, theta_g about -z.
 N_i > 0 is compression: it pushes the pinion towards -x and the gear towards +x.
@@ -41,8 +41,16 @@ from .mesh_stiffness import CycleTable, MeshStiffnessModel
 from .teeth import slot_teeth
 from .tooth_stiffness import tooth_outline
 
-__all__ = ["Bodies", "GearSystem", "LTVModel", "ModelKind", "OperatingCondition", "eq21_frequencies",
-           "gear_faults", "tooth_faults"]
+__all__ = [
+    "Bodies",
+    "GearSystem",
+    "LTVModel",
+    "ModelKind",
+    "OperatingCondition",
+    "eq21_frequencies",
+    "gear_faults",
+    "tooth_faults",
+]
 
 ModelKind = Literal["mdof", "sdof"]
 DOF_NAMES = ("delta_t", "pinion_x", "gear_x", "pinion_y", "gear_y")
@@ -201,6 +209,15 @@ class OperatingCondition:
             if v is not None and not (math.isfinite(v) and 0.0 <= v <= 1e-3):
                 raise ValueError(f"{name} = {v!r} is outside 0 to 1e-3 m")
 
+    @classmethod
+    def from_config(cls, cfg: GearboxConfig, **overrides) -> OperatingCondition:
+        """The configuration's default operating point (``operating_point``), with any field
+        replaced by ``overrides`` (e.g. ``kind="sdof"``, ``torque=...``)."""
+        d = cfg.operating_point
+        fields = {"speed": d.pinion_speed_rad_per_s, "torque": d.pinion_torque_n_m,
+                  "oil_temp_c": d.oil_temperature_c}  # fmt: skip
+        return cls(**{**fields, **overrides})
+
     def as_dict(self) -> dict:
         """JSON-ready fields (tooth faults as mappings); ``from_dict`` reads it back."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -290,7 +307,7 @@ class LTVModel:
     def _excitation(self) -> None:
         """Gear eccentricities as a mesh excitation: the mesh deflection is g.q + c(t), with
         c(t) = exc . w the compression added by the gears' centre offsets projected on the LOA
-        (model.md's Eq. 9 writes delta = ... - eps(t): eps = -c). The oscillator states
+        (docs/model.md, Eq. 9, writes delta = ... - eps(t): eps = -c). The oscillator states
         w = (cos th_p, sin th_p, cos th_g, sin th_g) turn with the shafts (w' = R w), so A(s)
         stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
         e = self.system.config.gear_errors

@@ -12,7 +12,9 @@ instrument would read:
 * ``housing_acceleration`` [m/s^2]: the bearing forces through a few structural modes,
   H_m(s) = s^2 sum_i g_mi F_i / (s^2 + 2 zeta_m w_m s + w_m^2), discretised with a
   first-order hold, plus white noise;
-* tachometer edges: each rising edge moved by Gaussian jitter (``jitter_s`` rms).
+* tachometers ``<shaft>_tach`` [V]: a TTL waveform, pulse k starting when the shaft's rotation
+  angle passes 2 pi k / pulses_per_rev and high (5 V) for ``duty`` of each pulse period, and the
+  rising-edge times, each moved by Gaussian jitter (``jitter_s`` rms).
 
 Filter states carry across blocks, and start in the steady state of the first sample, so
 block boundaries leave no trace and a run has no start transient of its own. Noise is
@@ -23,16 +25,18 @@ noise only.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import signal
 
 from .block import Block
 from .config import SensorsSpec
 
-__all__ = ["PROBES", "SENSOR_CHANNELS", "SensorSuite"]
+__all__ = ["PROBES", "TTL_HIGH_V", "SensorSuite", "tach_signals"]
 
 PROBES = ("pinion_x", "pinion_y", "gear_x", "gear_y")
-SENSOR_CHANNELS = (*(f"{p}_probe" for p in PROBES), "housing_acceleration")
+TTL_HIGH_V = 5.0
 _FORCES = ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy")
 _STREAM_ACCEL, _STREAM_TACH = 100, 200
 
@@ -40,10 +44,13 @@ _STREAM_ACCEL, _STREAM_TACH = 100, 200
 class SensorSuite:
     """The transducers of one run (state across blocks)."""
 
-    def __init__(self, spec: SensorsSpec, sample_rate: float, seed: int = 0) -> None:
+    def __init__(self, spec: SensorsSpec, sample_rate: float, seed: int = 0, *, tach_pulses_per_rev: int = 1,
+                 tach_duty: float = 0.1) -> None:  # fmt: skip
         self.spec = spec
         self.fs = float(sample_rate)
         self.seed = int(seed)
+        self.tach_pulses_per_rev = int(tach_pulses_per_rev)
+        self.tach_duty = float(tach_duty)
         bw = spec.probes.bandwidth_hz
         self._sos = signal.butter(2, bw, fs=self.fs, output="sos") if 0 < bw < 0.5 * self.fs else None
         self._modes = []
@@ -57,6 +64,7 @@ class SensorSuite:
 
     def reset(self) -> None:
         self._probe_zi: dict[str, np.ndarray] = {}
+        self._tach_count: dict[str, float] = {}
         self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
 
     def _rng(self, k0: int, stream: int) -> np.random.Generator:
@@ -110,3 +118,38 @@ class SensorSuite:
         if sd <= 0 or edge_times.size == 0:
             return edge_times
         return np.sort(edge_times + self._rng(k0, _STREAM_TACH + shaft).normal(0.0, sd, edge_times.size))
+
+    def tach(self, block: Block, k0: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The tachometers of ``block`` (first sample ``k0``): TTL waveform channels and each
+        shaft's rising-edge times [s of run time], jitter applied."""
+        waves, edges = tach_signals(block, self.tach_pulses_per_rev, self.tach_duty, self._tach_count)
+        return waves, {shaft: self.jitter(t, k0, i) for i, (shaft, t) in enumerate(edges.items())}
+
+
+def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dict[str, float]):
+    """TTL waveform channels and rising-edge times [s] of both shafts' tachometers (no jitter).
+
+    A shaft's pulse k starts when its rotation angle passes 2 pi k / pulses_per_rev; the
+    signal is high (5 V) for ``duty`` of each pulse period. ``last_count`` carries the
+    pulse count across blocks (updated in place).
+    """
+    waves: dict[str, np.ndarray] = {}
+    edges: dict[str, np.ndarray] = {}
+    t = block.times
+    for shaft in ("pinion", "gear"):
+        phase = block[f"{shaft}_rotation_angle"] * pulses_per_rev / (2 * math.pi)
+        count = np.floor(phase)
+        waves[f"{shaft}_tach"] = np.where(phase - count < duty, TTL_HIGH_V, 0.0)
+        prev = np.concatenate([[last_count.get(shaft, count[0])], count[:-1]])
+        rise = np.flatnonzero(count > prev)
+        times = []
+        for k in rise:  # interpolate the crossing between samples k-1 and k
+            if k == 0:
+                times.append(t[0])
+                continue
+            p0, p1 = phase[k - 1], phase[k]
+            frac = (count[k] - p0) / (p1 - p0) if p1 != p0 else 1.0
+            times.append(t[k - 1] + frac * (t[k] - t[k - 1]))
+        edges[shaft] = np.asarray(times)
+        last_count[shaft] = float(count[-1])
+    return waves, edges

@@ -22,23 +22,23 @@ phase continuous, so run-ups and load steps give real transients.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from ._kernels import channel_names, cycle_starts, hermite_states, locate, mesh_channels
-from .block import Block, concatenate
+from .block import Block, BlockRecord
 from .config import check_tooth_faults
 from .faults import FaultSchedule
 from .model import GearSystem, LTVModel, OperatingCondition, gear_faults, tooth_faults
 
-__all__ = ["DiscreteCycle", "DivergenceError", "Stepper", "simulate"]
+__all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_faults"]
 
 _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
 _HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
 _EPS = 1e-9  # relative nudge to take one-sided limits at nodes
+SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings' bound too)
 
 
 class DivergenceError(RuntimeError):
@@ -201,12 +201,14 @@ class Stepper:
 
     def __init__(self, system: GearSystem, op: OperatingCondition, *, sample_rate: float = 51200.0,
                  t0: float = 0.0, initial: str = "steady", min_points: int = 256) -> None:  # fmt: skip
-        if not (math.isfinite(sample_rate) and 1.0 <= sample_rate <= 1e7):
-            raise ValueError(f"sample_rate = {sample_rate!r} Hz is outside 1 Hz to 10 MHz")
+        lo, hi = SAMPLE_RATE_RANGE_HZ
+        if not (math.isfinite(sample_rate) and lo <= sample_rate <= hi):
+            raise ValueError(f"sample_rate = {sample_rate!r} Hz is outside {lo:g} Hz to {hi:g} Hz")
         self.system = system
         self.sample_rate = float(sample_rate)
         self.min_points = min_points
         self._cache: dict[tuple, DiscreteCycle] = {}
+        self._natural: dict[OperatingCondition, tuple[float, ...]] = {}
         self._sequence = 0
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
@@ -296,7 +298,7 @@ class Stepper:
         if len(pieces) > 1:
             channels = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
         block = Block(t0=t_first, sample_rate=self.sample_rate, channels=channels, sequence=self._sequence,
-                      info=self._info())  # fmt: skip
+                      record=self._record(channels))  # fmt: skip
         self._sequence += 1
         return block
 
@@ -320,18 +322,11 @@ class Stepper:
         return self._cycle_discs(np.array([self._cycles_done]))[0] if self._faults else self._disc
 
     def check_faults(self, op: OperatingCondition) -> tuple:
-        """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or
-        leaves part of the cycle without load-carrying contact (in any slot, at its largest)."""
+        """The tooth faults of ``op``, checked once per distinct set (see :func:`check_faults`)."""
         faults = tooth_faults(self.system.config.gear_errors, op)
-        if faults in self._checked:
-            return faults
-        check_tooth_faults(self.system.config, faults, "tooth_faults")
-        # whether some pair can carry load everywhere does not depend on the torque
-        for f in faults:
-            grown = f.at_load_cycles(10**9)
-            for slot in range(self.system.stiffness.slot_offsets.size):
-                self.system.stiffness.cycle_table(op.torque, ((slot, grown),))
-        self._checked.add(faults)
+        if faults not in self._checked:
+            check_faults(self.system, op)
+            self._checked.add(faults)
         return faults
 
     def _use(self, op: OperatingCondition) -> None:
@@ -349,16 +344,29 @@ class Stepper:
         self._t_anchor = self._t_cs = t_cycle_start
         self._cycles = 0
 
-    def _info(self) -> dict:
+    def _record(self, channels: dict[str, np.ndarray]) -> BlockRecord:
         m = self._model
-        return {
-            "speed": self._op.speed, "torque": self._op.torque, "oil_temp_c": self._op.oil_temp_c,
-            "model": self._op.kind, "friction_law": m.friction.law, "mu_mean": m.friction.mu_mean,
-            "mesh_frequency": 1.0 / self._t_c,
-            "pinion_eccentricity_m": m.eccentricity[0], "gear_eccentricity_m": m.eccentricity[1],
-            "faults": m.faults if not self._faults else
-            gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(self._info_cycle)),
-        }  # fmt: skip
+        faults = (
+            m.faults
+            if not self._faults
+            else gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(self._info_cycle))
+        )
+        pinion, gear = self.system.slot_teeth(int(channels["mesh_cycle"][0]))
+        slots = len(pinion)
+        on = tuple(bool(channels[f"pair{i}_normal_load"][0] > 0) for i in range(slots))
+        nat = self._natural.get(self._op)
+        if nat is None:
+            if len(self._natural) > 128:
+                self._natural.clear()
+            nat = self._natural[self._op] = tuple(float(f) for f in m.natural_frequencies())
+        return BlockRecord(
+            op=self._op, friction_law=m.friction.law, mu_mean=m.friction.mu_mean,
+            mesh_frequency=1.0 / self._t_c, pinion_eccentricity_m=m.eccentricity[0],
+            gear_eccentricity_m=m.eccentricity[1], faults=tuple(faults),
+            mesh_cycle=int(channels["mesh_cycle"][0]),
+            pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
+            pairs_in_contact=on, natural_frequencies=nat, static_mesh_load=float(m.table.total_load),
+        )  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
         """Samples self._k ... k_stop-1 with the current discretisation; advances the state."""
@@ -449,20 +457,15 @@ class Stepper:
         self._rot0 -= self._op.speed * (self._t_switch - self._t_cs)
 
 
-def simulate(system: GearSystem, op: OperatingCondition, *, duration: float, sample_rate: float = 51200.0,
-             initial: str = "steady", block_size: int = 51200,
-             progress: Callable[[int, int], None] | None = None) -> Block:  # fmt: skip
-    """Whole-run simulation: ``duration`` seconds from ``initial`` at a fixed operating point."""
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration = {duration!r} s must be positive")
-    total = max(round(duration * sample_rate), 1)
-    st = Stepper(system, op, sample_rate=sample_rate, initial=initial)
-    blocks = []
-    done = 0
-    while done < total:
-        n = min(block_size, total - done)
-        blocks.append(st.advance(n))
-        done += n
-        if progress:
-            progress(done, total)
-    return concatenate(blocks)
+def check_faults(system: GearSystem, op: OperatingCondition) -> tuple:
+    """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or leaves
+    part of the cycle without load-carrying contact (in any slot, at its largest). Reads
+    ``system`` only (its stiffness model caches tables)."""
+    faults = tooth_faults(system.config.gear_errors, op)
+    check_tooth_faults(system.config, faults, "tooth_faults")
+    # whether some pair can carry load everywhere does not depend on the torque
+    for f in faults:
+        grown = f.at_load_cycles(10**9)
+        for slot in range(system.stiffness.slot_offsets.size):
+            system.stiffness.cycle_table(op.torque, ((slot, grown),))
+    return faults

@@ -1,6 +1,6 @@
 """Blocks of the stepper to ROS 2 messages (the ROS sink's conversions; no node here).
 
-Frames: vector channels are in the model frame of ``model.md`` (x along the line of
+Frames: vector channels are in the model frame of docs/model.md (x along the line of
 action from the pinion base circle towards the gear's, y towards the pinion centre),
 published with the configured ``frame_id``.
 """
@@ -16,28 +16,18 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, SignalBlock, TachPulses
 
-from ..core.block import Block, unit_of
+from ..core.block import Block, BlockRecord, unit_of
 
 __all__ = [
-    "SIGNAL_GROUPS",
     "diagnostics",
     "gearbox_state",
     "ground_truth",
     "joint_states",
     "sample_times_ns",
     "signal_block",
-    "tach_signals",
     "time_msg",
     "wrenches",
 ]
-
-# topic name -> channels of that SignalBlock topic
-SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
-    "probes": ("pinion_x", "pinion_y", "gear_x", "gear_y"),
-    "bearing_forces": ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy"),
-    "mesh": ("dte", "mesh_normal_force", "mesh_friction_force"),
-}
-TTL_HIGH_V = 5.0
 
 
 def time_msg(ns: int) -> TimeMsg:
@@ -77,35 +67,6 @@ def signal_block(
     buf.frombytes(data.tobytes())
     msg.samples = buf  # an array.array fills float64[] ~50x faster than a numpy array
     return msg
-
-
-def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dict[str, int]):
-    """TTL waveform channels and rising-edge times of both shafts' tachometers.
-
-    A shaft's pulse k starts when its rotation angle passes 2 pi k / pulses_per_rev; the
-    signal is high (5 V) for ``duty`` of each pulse period. ``last_count`` carries the
-    pulse count across blocks (updated in place).
-    """
-    waves: dict[str, np.ndarray] = {}
-    edges: dict[str, np.ndarray] = {}
-    t = block.times
-    for shaft in ("pinion", "gear"):
-        phase = block[f"{shaft}_rotation_angle"] * pulses_per_rev / (2 * math.pi)
-        count = np.floor(phase)
-        waves[f"{shaft}_tach"] = np.where(phase - count < duty, TTL_HIGH_V, 0.0)
-        prev = np.concatenate([[last_count.get(shaft, count[0])], count[:-1]])
-        rise = np.flatnonzero(count > prev)
-        times = []
-        for k in rise:  # interpolate the crossing between samples k-1 and k
-            if k == 0:
-                times.append(t[0])
-                continue
-            p0, p1 = phase[k - 1], phase[k]
-            frac = (count[k] - p0) / (p1 - p0) if p1 != p0 else 1.0
-            times.append(t[k - 1] + frac * (t[k] - t[k - 1]))
-        edges[shaft] = np.asarray(times)
-        last_count[shaft] = float(count[-1])
-    return waves, edges
 
 
 def tach_pulses(shaft: str, times_ns: np.ndarray, *, stamp_ns: int, frame_id: str, ppr: int) -> TachPulses:
@@ -216,51 +177,47 @@ def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) ->
 def gearbox_state(
     block: Block, *, stamp_ns: int, frame_id: str, sequence: int, ratio: float, rtf: float
 ) -> GearboxState:
-    info = block.info
+    rec: BlockRecord = block.record
     msg = GearboxState()
     msg.header.stamp = time_msg(stamp_ns)
     msg.header.frame_id = frame_id
     msg.sequence = sequence
-    msg.pinion_speed = info["speed"]
-    msg.gear_speed = info["speed"] / ratio
-    msg.pinion_torque = info["torque"]
-    msg.gear_torque = info["torque"] * ratio
-    msg.oil_temperature = info["oil_temp_c"]
-    msg.friction_law = info["friction_law"]
-    msg.friction_coefficient_mean = info["mu_mean"]
+    msg.pinion_speed = rec.speed
+    msg.gear_speed = rec.speed / ratio
+    msg.pinion_torque = rec.torque
+    msg.gear_torque = rec.torque * ratio
+    msg.oil_temperature = rec.oil_temp_c
+    msg.friction_law = rec.friction_law
+    msg.friction_coefficient_mean = rec.mu_mean
     msg.friction_coefficient_in_force = float(block["mu_in_force"][0])
-    msg.mesh_frequency = info["mesh_frequency"]
+    msg.mesh_frequency = rec.mesh_frequency
     msg.mesh_phase = float(block["mesh_phase"][0])
-    pairs = sorted(k for k in block.channels if k.startswith("pair") and k.endswith("_normal_load"))
-    msg.pairs_in_contact = [bool(block[k][0] > 0) for k in pairs]
-    msg.model = info["model"]
+    msg.pairs_in_contact = list(rec.pairs_in_contact)
+    msg.model = rec.model
     msg.real_time_factor = float(rtf)
     return msg
 
 
-def faults_in_force(info: dict) -> list[Fault]:
-    """The faults in force in a block (``Block.info["faults"]``, see core.model.gear_faults)."""
+def faults_in_force(rec: BlockRecord) -> list[Fault]:
+    """The faults in force in a block (its record's fault records, see core.model.gear_faults)."""
     fields = Fault.get_fields_and_field_types()
-    return [Fault(**{k: v for k, v in f.items() if k in fields}) for f in info.get("faults", ())]
+    return [Fault(**{k: v for k, v in f.items() if k in fields}) for f in rec.faults]
 
 
-def ground_truth(block: Block, *, stamp_ns: int, sequence: int, teeth: tuple[np.ndarray, np.ndarray],
-                 hunting_period: int, faults=()) -> GroundTruth:  # fmt: skip
+def ground_truth(block: Block, *, stamp_ns: int, sequence: int, hunting_period: int) -> GroundTruth:
     """What the model did at the block's first sample: the physical teeth of the pairs carrying
-    load (``teeth``: pinion and gear tooth of every pair slot), their loads, k and the STE."""
+    load, their loads, k, the STE and the faults in force (from the block's record)."""
+    rec: BlockRecord = block.record
     msg = GroundTruth(sequence=sequence, hunting_period=hunting_period)
     msg.header.stamp = time_msg(stamp_ns)
-    msg.mesh_cycle = int(block["mesh_cycle"][0])
-    slots = sorted(int(k[4:].split("_")[0]) for k in block.channels
-                   if k.startswith("pair") and k.endswith("_normal_load"))  # fmt: skip
-    loads = np.array([block[f"pair{i}_normal_load"][0] for i in slots])
-    on = np.flatnonzero(loads > 0)
-    msg.pinion_teeth_in_contact = [int(teeth[0][i]) for i in on]
-    msg.gear_teeth_in_contact = [int(teeth[1][i]) for i in on]
-    msg.pair_normal_loads = [float(loads[i]) for i in on]
+    msg.mesh_cycle = rec.mesh_cycle
+    on = [i for i, c in enumerate(rec.pairs_in_contact) if c]
+    msg.pinion_teeth_in_contact = [rec.pinion_teeth[i] for i in on]
+    msg.gear_teeth_in_contact = [rec.gear_teeth[i] for i in on]
+    msg.pair_normal_loads = [float(block[f"pair{i}_normal_load"][0]) for i in on]
     msg.mesh_stiffness = float(block["mesh_stiffness"][0])
     msg.static_transmission_error = float(block["ste"][0])
-    msg.faults = list(faults)
+    msg.faults = faults_in_force(rec)
     return msg
 
 

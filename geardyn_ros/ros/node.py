@@ -10,31 +10,27 @@ Topics (relative to the node's namespace, default ``/gearbox``):
 * subscribed: ``cmd/speed`` [rad/s] and ``cmd/torque`` [N m] (std_msgs/Float64)
 * services: ``reset`` and ``get_config`` (std_srvs/Trigger)
 
-Blocks are computed and published by one worker thread on an absolute schedule; the
-executor (parameters, commands, services) runs in the main thread.
+The node declares its parameters, wires the sinks (ROS publishers, and optionally the bag and
+Rerun) to the engine and paces it: one worker thread runs the engine's block loop on an absolute
+schedule; the executor (parameters, commands, services) runs in the main thread and hands new
+set-points to the engine's source. Parameter checks that need the model run on a copy of the
+gear system of their own, never on the one the worker steps.
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import json
 import os
 import signal
 import sys
 import threading
 import time
-from collections import deque
 
-import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -51,11 +47,12 @@ from ..core import (
     load_example,
 )
 from ..core.config import parse_tooth_faults
+from ..core.stepper import check_faults
+from ..engine import Engine, Pacer, RunSettings, SetPoints, block_count
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
-from . import messages as conv
-from .engine import RunEngine
-from .outputs import BLOCK_TOPICS, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, OutputSettings, message_class
-from .recording import RunRecorder, run_metadata
+from .outputs import OutputSettings, RosEncoder
+from .publisher import RosPublisherSink
+from .recording import BagSink, run_metadata
 
 __all__ = ["GearboxNode", "main"]
 
@@ -95,6 +92,10 @@ _STARTUP = {
 }
 
 
+_RUN_SETTINGS = ("sample_rate", "block_duration", "decimated_rate", "tach_pulses_per_rev", "tach_duty",
+                 "seed", "model")  # fmt: skip
+
+
 class GearboxNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("gearbox", **kwargs)
@@ -103,8 +104,10 @@ class GearboxNode(Node):
         p = {name: self.get_parameter(name).value for name in _STARTUP}
         self._check_startup(p)
         self.p = p
+        self.settings = RunSettings.make(origin="node parameters", **{k: p[k] for k in _RUN_SETTINGS})
         cfg = load_config(p["config_file"]) if p["config_file"] else load_example(p["example"])
         self.system = GearSystem.from_config(cfg)
+        self._checker = GearSystem.from_config(cfg)  # parameter checks (executor thread) use this copy
         d = cfg.operating_point
         runtime = {
             "pinion_speed": (d.pinion_speed_rad_per_s, "pinion speed [rad/s]"),
@@ -117,54 +120,39 @@ class GearboxNode(Node):
             "tooth_faults": ("configured", "tooth faults as a YAML list, e.g. "
                              "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]; "
                              "[] none; 'configured': as in the configuration"),
-        }
+        }  # fmt: skip
         for name, (default, text) in runtime.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        self._lock = threading.Lock()
         self._faults_text: tuple[str, tuple | None] = ("configured", None)
-        self._target = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
-        self._op = self._target
-        self.block_samples = max(1, round(p["block_duration"] * p["sample_rate"]))
+        op = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
+        check_faults(self._checker, op)
+        n = self.settings.block_samples
+        self.setpoints = SetPoints(op, block_seconds=self.settings.block_seconds, speed_ramp=p["speed_ramp"],
+                                   torque_ramp=p["torque_ramp"])  # fmt: skip
         # Load the compiled kernels now, not in the first real-time block.
-        Stepper(self.system, self._op, sample_rate=p["sample_rate"]).advance(self.block_samples)
+        Stepper(self.system, op, sample_rate=self.settings.sample_rate).advance(n)
+        self.engine = Engine(self.system, self.settings, self.setpoints)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        reliability = "best_effort" if p["qos_reliability"] == "best_effort" else "reliable"
+        sim = p["time_mode"] == "sim"
+        best_effort = p["qos_reliability"] == "best_effort"
         qos = QoSProfile(
             depth=p["qos_depth"],
-            reliability=ReliabilityPolicy.BEST_EFFORT
-            if reliability == "best_effort"
-            else ReliabilityPolicy.RELIABLE,
+            reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
         )
-        self.pubs = {
-            rel: self.create_publisher(message_class(t), rel, qos) for rel, t in BLOCK_TOPICS.items()
-        }
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC[0], 10)
-        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC[0], 10) if p["time_mode"] == "sim" else None
-        settings = OutputSettings(frame_id=p["frame_id"], decimated_rate=p["decimated_rate"],
-                                  tach_pulses_per_rev=p["tach_pulses_per_rev"],
-                                  tach_duty=p["tach_duty"])  # fmt: skip
-        bag_qos = QosSpec(reliability=reliability, depth=p["qos_depth"])
-        recorder = self._make_recorder(bag_qos) if p["record"] else None
-        self.engine = RunEngine(self.system, self._op, sample_rate=p["sample_rate"],
-                                block_samples=self.block_samples, outputs=settings, seed=p["seed"],
-                                recorder=recorder)  # fmt: skip
-        self.stepper = self.engine.stepper
+        outputs = OutputSettings(frame_id=p["frame_id"], clock=sim,
+                                 diagnostics_name=f"{self.get_name()}: virtual gearbox")
+        encoder = RosEncoder(self.system, self.settings, outputs)  # fmt: skip
+        self.publisher = RosPublisherSink(self, encoder, qos)
+        bag_qos = QosSpec(reliability=p["qos_reliability"], depth=p["qos_depth"])
+        self.recorder = self._make_recorder(encoder, bag_qos) if p["record"] else None
         self.viz, self._viz_server = self._make_viz() if p["rerun"] else (None, None)
         self.create_subscription(Float64, "cmd/speed", lambda m: self._command("pinion_speed", m.data), 10)
         self.create_subscription(Float64, "cmd/torque", lambda m: self._command("pinion_torque", m.data), 10)
         self.create_service(Trigger, "reset", self._on_reset)
         self.create_service(Trigger, "get_config", self._on_get_config)
 
-        self.sequence = 0
-        self._t0_ns = 0
-        self.misses = 0
-        self.latency_ms: deque[float] = deque(maxlen=2000)
-        self.rtf = 0.0
-        self.compute_rtf = 0.0
         self.healthy = True
-        self.health_message = "running"
-        self._reset_requested = False
         self._stop = threading.Event()
         self.finished = threading.Event()
         self._worker = threading.Thread(target=self._run, name="geardyn-stepper", daemon=True)
@@ -172,19 +160,11 @@ class GearboxNode(Node):
     # ---- validation ---------------------------------------------------------------------------
     @staticmethod
     def _check_startup(p: dict) -> None:
+        """The node's own parameters (the run settings are checked by RunSettings)."""
         checks = [
-            ("model", p["model"] in ("mdof", "sdof"), "mdof or sdof"),
-            ("sample_rate", 100.0 <= p["sample_rate"] <= 1e6, "100 Hz to 1 MHz"),
-            ("block_duration", 1e-4 <= p["block_duration"] <= 10.0, "0.1 ms to 10 s"),
             ("qos_depth", 1 <= p["qos_depth"] <= 10000, "1 to 10000"),
-            (
-                "qos_reliability",
-                p["qos_reliability"] in ("reliable", "best_effort"),
-                "reliable or best_effort",
-            ),
-            ("decimated_rate", 0.0 < p["decimated_rate"] <= p["sample_rate"], "0 < rate <= sample_rate"),
-            ("tach_pulses_per_rev", 1 <= p["tach_pulses_per_rev"] <= 1000, "1 to 1000"),
-            ("tach_duty", 0.0 < p["tach_duty"] < 1.0, "0 < duty < 1"),
+            ("qos_reliability", p["qos_reliability"] in ("reliable", "best_effort"),
+             "reliable or best_effort"),
             ("time_mode", p["time_mode"] in ("realtime", "sim"), "realtime or sim"),
             ("rate_factor", p["rate_factor"] >= 0.0, ">= 0"),
             ("max_duration", p["max_duration"] >= 0.0, ">= 0"),
@@ -193,17 +173,14 @@ class GearboxNode(Node):
             ("torque_ramp", p["torque_ramp"] >= 0.0, ">= 0"),
             ("record", not p["record"] or p["record"].endswith(".mcap"), "empty, or a path ending in .mcap"),
             ("record_compression", p["record_compression"] in ("zstd", "lz4", "none"), "zstd, lz4 or none"),
-            (
-                "record_split_size",
-                p["record_split_size"] == 0 or p["record_split_size"] >= 0.1,
-                "0, or >= 0.1 MB",
-            ),
+            ("record_split_size", p["record_split_size"] == 0 or p["record_split_size"] >= 0.1,
+             "0, or >= 0.1 MB"),
             ("record_split_duration", p["record_split_duration"] >= 0.0, ">= 0"),
             ("rerun_rate", p["rerun_rate"] >= 1.0, ">= 1 Hz"),
             ("rerun_decimation", p["rerun_decimation"] in DECIMATIONS, ", ".join(DECIMATIONS)),
             ("rerun", _rerun_target_ok(p["rerun"]), f"empty, {TARGETS}"),
             ("example", p["config_file"] or p["example"] in EXAMPLES, ", ".join(EXAMPLES)),
-        ]
+        ]  # fmt: skip
         for name, ok, allowed in checks:
             if not ok:
                 raise ConfigError(f"parameter {name} = {p[name]!r} is not allowed; allowed: {allowed}")
@@ -219,7 +196,7 @@ class GearboxNode(Node):
             oil_temp_c=float(values["oil_temperature"]),
             friction_law=law,
             mu=mu if mu is not None and mu >= 0 else None,
-            kind=self.p["model"],
+            kind=self.settings.model,
             pinion_eccentricity_m=_configured_if_negative(values["pinion_eccentricity"]),
             gear_eccentricity_m=_configured_if_negative(values["gear_eccentricity"]),
             tooth_faults=self._tooth_faults(values["tooth_faults"]),
@@ -245,11 +222,10 @@ class GearboxNode(Node):
                 if not isinstance(values[name], int | float) or isinstance(values[name], bool):
                     raise ValueError(f"{name} = {values[name]!r} must be a number")
             op = self._op_from(values)
-            self.stepper.check_faults(op)
+            check_faults(self._checker, op)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        with self._lock:
-            self._target = op
+        self.setpoints.set(op)
         return SetParametersResult(successful=True)
 
     def _command(self, name: str, value: float) -> None:
@@ -259,11 +235,10 @@ class GearboxNode(Node):
         except ValueError as err:
             self.get_logger().warning(f"ignored cmd: {err}")
             return
-        with self._lock:
-            self._target = op
+        self.setpoints.set(op)
 
     def _on_reset(self, request, response):
-        self._reset_requested = True
+        self.engine.request_reset("steady")
         response.success = True
         response.message = "state reset to the steady state at the next block"
         return response
@@ -274,17 +249,13 @@ class GearboxNode(Node):
             {
                 "software": f"geardyn_ros {__version__}",
                 "parameters": self.p,
-                "operating_point": self._op.as_dict(),
+                "operating_point": self.engine.op.as_dict(),
                 "configuration": self.system.config.model_dump(mode="json"),
             }
         )
         return response
 
-    @property
-    def recorder(self) -> RunRecorder | None:
-        return self.engine.recorder
-
-    def _make_recorder(self, qos: QosSpec) -> RunRecorder:
+    def _make_recorder(self, encoder: RosEncoder, qos: QosSpec) -> BagSink:
         p = self.p
         settings = {k: v for k, v in p.items() if k in _RECORDED_SETTINGS}
         writer = BagWriter(
@@ -296,16 +267,15 @@ class GearboxNode(Node):
                 source="node",
                 system=self.system,
                 settings=settings,
-                op=self._op,
+                op=self.setpoints.initial,
                 seed=p["seed"],
                 command="geardyn node --ros-args "
                 + " ".join(f"-p {k}:={v!r}" for k, v in p.items() if v != ""),
             ),
         )
-        extra = {DIAGNOSTICS_TOPIC[0]: (DIAGNOSTICS_TOPIC[1], QosSpec())}
-        if p["time_mode"] == "sim":
-            extra[CLOCK_TOPIC[0]] = (CLOCK_TOPIC[1], QosSpec())
-        return RunRecorder(writer, namespace=self.get_namespace(), qos=qos, extra_topics=extra, threaded=True)
+        return BagSink(
+            writer, encoder, namespace=self.get_namespace(), qos=qos, diagnostics=True, threaded=True
+        )
 
     def _make_viz(self):
         from ..viz.rerun_sink import RerunSettings, RerunSink, ThreadedRerunSink, open_recording
@@ -314,143 +284,55 @@ class GearboxNode(Node):
         settings = RerunSettings(rate=p["rerun_rate"], decimation=p["rerun_decimation"])
         rec, server = open_recording(p["rerun"], self.system, recording_id=f"geardyn-node-{os.getpid()}")
         kind = "duration" if p["time_mode"] == "sim" else "timestamp"
-        sink = RerunSink(self.system, rec, settings, time_kind=kind, seed=p["seed"])
-        return ThreadedRerunSink(sink), server
+        return ThreadedRerunSink(RerunSink(self.system, rec, settings, time_kind=kind)), server
 
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:
         self._worker.start()
 
     def stop(self) -> None:
-        """Stop stepping; finish the recording (summary and index written)."""
+        """Stop stepping; the worker closes the sinks (the recording's summary and index written)."""
         self._stop.set()
         if self._worker.is_alive():
-            self._worker.join(timeout=5.0)
+            self._worker.join(timeout=30.0)
         if self.recorder is not None:
-            self.recorder.close()
             self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
-            self.engine.recorder = None
-        if self.viz is not None:
-            self.viz.close()
-            self.viz = None
+            self.recorder = None
         if self._viz_server is not None:
             self._viz_server.terminate()
             self._viz_server = None
 
-    def _next_op(self, dt: float) -> OperatingCondition:
-        """The operating point for the next block: the target, rate-limited if ramps are set."""
-        with self._lock:
-            target = self._target
-        op = self._op
-        if op == target:
-            return op
-        speed, torque = target.speed, target.torque
-        if self.p["speed_ramp"] > 0:
-            step = self.p["speed_ramp"] * dt
-            speed = op.speed + max(-step, min(step, target.speed - op.speed))
-        if self.p["torque_ramp"] > 0:
-            step = self.p["torque_ramp"] * dt
-            torque = op.torque + max(-step, min(step, target.torque - op.torque))
-        return dataclasses.replace(target, speed=speed, torque=torque)
+    def _sinks(self) -> list:
+        return [s for s in (self.publisher, self.recorder, self.viz) if s is not None]
 
     def _run(self) -> None:
+        sinks = self._sinks()
         try:
-            self._loop()
+            self._loop(sinks)
         except DivergenceError as err:
-            self.healthy, self.health_message = False, str(err)
+            self.healthy = False
             self.get_logger().error(f"model diverged, publishing stopped: {err}")
-            self._publish_diagnostics(self._stamp_ns(self.sequence))
         except Exception as err:  # never die silently: report, and exit non-zero
-            self.healthy, self.health_message = False, f"internal error: {err!r}"
+            self.healthy = False
             self.get_logger().error(f"stepping failed, publishing stopped: {err!r}")
             raise
         finally:
             self.finished.set()
 
-    def _loop(self) -> None:
+    def _loop(self, sinks: list) -> None:
         p = self.p
-        fs, n = p["sample_rate"], self.block_samples
-        t_block = n / fs
         sim = p["time_mode"] == "sim"
-        paced = not sim or p["rate_factor"] > 0
-        pace = p["rate_factor"] if sim and p["rate_factor"] > 0 else 1.0  # simulated s per wall s
-        while not self._stop.is_set() and self._matched_subscriptions() < p["wait_for_subscribers"]:
+        pacer = None
+        if not sim or p["rate_factor"] > 0:  # simulated s per wall s
+            pacer = Pacer(self.settings.block_seconds, p["rate_factor"] if sim else 1.0, stop=self._stop)
+        while not self._stop.is_set() and self.publisher.subscriptions() < p["wait_for_subscribers"]:
             time.sleep(0.01)
-        self._t0_ns = 0 if sim else self.get_clock().now().nanoseconds
-        wall0 = time.monotonic()
-        next_diag = 0.0
-        while not self._stop.is_set():
-            k = self.sequence
-            t_sim = k * t_block
-            if p["max_duration"] and t_sim >= p["max_duration"] - 1e-12:
-                break
-            if self._reset_requested:
-                self._reset_requested = False
-                self.stepper.reset("steady")
-            self._op = self._next_op(t_block)
-            stamp_ns, end_ns = self._stamp_ns(k), self._stamp_ns(k + 1)
-            c0 = time.perf_counter()
-            block, outgoing = self.engine.step(k, self._op, stamp_ns=stamp_ns, rtf=self.rtf)
-            compute = time.perf_counter() - c0
-            if sim:
-                clock = serialize_message(Clock(clock=conv.time_msg(stamp_ns)))
-                self.pub_clock.publish(clock)
-                if self.recorder is not None:
-                    self.recorder.write([(CLOCK_TOPIC[0], stamp_ns, clock)])
-            # the block's data is complete, and so published, at the end of its span
-            due = wall0 + (t_sim + t_block) / pace if paced else None
-            if due is not None:
-                self._sleep_until(due)
-            for rel, data in outgoing:
-                self.pubs[rel].publish(data)
-            done = time.monotonic()
-            self.engine.record(outgoing, end_ns)  # logged at the block's publication instant
-            if self.viz is not None:  # handed to the Rerun thread (dropped, never late, if it lags)
-                self.viz.log_block(self.engine.with_sensors(block), stamp_ns)
-            if due is not None:
-                late = (done - due) * 1e3
-                self.latency_ms.append(late)
-                if late > t_block * 1e3:
-                    self.misses += 1
-            self.rtf = (t_sim + t_block) / max(done - wall0, 1e-9)  # achieved: simulated s per wall s
-            self.compute_rtf = t_block / max(compute, 1e-9)  # head-room of the computation alone
-            self.sequence += 1
-            if t_sim >= next_diag:
-                self._publish_diagnostics(end_ns)
-                next_diag = t_sim + 1.0
-
-    def _stamp_ns(self, block: int) -> int:
-        """ROS time [ns] of the first sample of block ``block``."""
-        return self._t0_ns + round(block * self.block_samples * 1e9 / self.p["sample_rate"])
-
-    def _matched_subscriptions(self) -> int:
-        pubs = [*self.pubs.values(), *([self.pub_clock] if self.pub_clock else [])]
-        return sum(pub.get_subscription_count() for pub in pubs)
-
-    def _sleep_until(self, deadline: float) -> None:
-        while not self._stop.is_set():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            time.sleep(min(left, 0.05))
-
-    def _publish_diagnostics(self, stamp_ns: int) -> None:
-        lat = np.array(self.latency_ms) if self.latency_ms else np.zeros(0)
-        msg = conv.diagnostics(
-            stamp_ns=stamp_ns,
-            name=f"{self.get_name()}: virtual gearbox",
-            rtf=self.rtf,
-            compute_rtf=self.compute_rtf,
-            misses=self.misses,
-            latency_ms=lat,
-            healthy=self.healthy,
-            message=self.health_message,
-            realtime=self.p["time_mode"] == "realtime",
-        )
-        data = serialize_message(msg)
-        self.pub_diag.publish(data)
-        if self.recorder is not None:
-            self.recorder.write([(DIAGNOSTICS_TOPIC[0], stamp_ns, data)])
+        self.engine.time_origin_ns = 0 if sim else self.get_clock().now().nanoseconds
+        samples = None
+        if p["max_duration"]:
+            samples = block_count(p["max_duration"], self.settings) * self.settings.block_samples
+        self.engine.run(sinks, samples=samples, pacer=pacer, stop=self._stop, status_period=1.0,
+                        realtime=not sim)  # fmt: skip
 
 
 def _configured_if_negative(value: float) -> float | None:
@@ -467,43 +349,10 @@ def _rerun_target_ok(target: str) -> bool:
     return True
 
 
-def _with_options(argv: list[str]) -> list[str]:
-    """Turn ``geardyn node [--record PATH ...] [--ros-args ...]`` options into parameters."""
-    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    parser = argparse.ArgumentParser(
-        prog="geardyn node",
-        description="Run the virtual gearbox node until Ctrl-C / SIGTERM. Node parameters: "
-        "--ros-args -p name:=value (see the README).",
-    )
-    parser.add_argument("--record", metavar="PATH", help="record every published topic to PATH (.mcap)")
-    parser.add_argument(
-        "--compression", choices=["zstd", "lz4", "none"], help="chunk compression (default zstd)"
-    )
-    parser.add_argument(
-        "--split-size", type=float, metavar="MB", help="start a new bag file every MB megabytes"
-    )
-    parser.add_argument(
-        "--split-duration", type=float, metavar="S", help="start a new bag file every S seconds"
-    )
-    parser.add_argument(
-        "--rerun", metavar="TARGET", help="Rerun: spawn, connect[:URL], serve[:HOST:PORT] or FILE.rrd"
-    )
-    opts = parser.parse_args(argv[1:cut])
-    params = {
-        "record": opts.record,
-        "record_compression": opts.compression,
-        "record_split_size": opts.split_size,
-        "record_split_duration": opts.split_duration,
-        "rerun": opts.rerun,
-    }
-    extra = [x for k, v in params.items() if v is not None for x in ("-p", f"{k}:={v}")]
-    ros = argv[cut + 1 :] if cut < len(argv) else []
-    return [argv[0], *(["--ros-args", *extra, *ros] if extra or cut < len(argv) else [])]
-
-
 def main(argv: list[str] | None = None) -> int:
-    """``geardyn node [--record PATH] [--ros-args ...]``: run the node until Ctrl-C / SIGTERM (exit 0)."""
-    args = _with_options(list(sys.argv if argv is None else argv))
+    """Run the node until Ctrl-C / SIGTERM (exit 0); ``argv`` as rclpy takes it (``[prog, --ros-args,
+    ...]``). ``geardyn node`` (geardyn_ros.cli.node) turns its options into parameters."""
+    args = list(sys.argv if argv is None else argv)
     # Our own handlers: stop the worker first, then tear ROS down in order (rclpy's would
     # shut the context down under a publishing thread).
     stop = threading.Event()

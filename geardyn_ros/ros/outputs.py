@@ -1,52 +1,57 @@
-"""The node's topics, and stepper blocks turned into their serialised messages.
+"""The node's topics, and engine blocks turned into their serialised messages.
 
-One place decides what a block publishes, so the live node, a recording made by the node
-and an offline ``geardyn simulate --out run.mcap`` carry the same messages. Messages are
-serialised once (CDR bytes): the node publishes the bytes and the recorder stores them.
+One place decides what a block publishes, so the live node, a recording made by the node and an
+offline ``geardyn simulate --out run.mcap`` carry the same messages. Messages are serialised once
+per block (CDR bytes) by a :class:`RosEncoder` that the publisher sink and the bag sink share.
+The SignalBlock topics and their channels come from the channel registry (core.channels).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable
 
-import numpy as np
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 
-from ..core import GearSystem, SensorSuite
-from ..core.block import Block
-from ..core.sensors import PROBES
+from ..core import GearSystem
+from ..core.channels import topic_groups
 from ..core.teeth import hunting_period
+from ..engine import RunBlock, RunSettings, RunStatus
 from . import messages as conv
 
 __all__ = [
-    "BLOCK_TOPICS",
+    "CLOCK_TOPIC",
     "DIAGNOSTICS_TOPIC",
-    "SENSOR_GROUPS",
-    "BlockOutputs",
+    "NAMESPACE",
     "OutputSettings",
+    "RosEncoder",
+    "block_topics",
     "message_class",
 ]
 
-# what the rig's transducers read (core.sensors): probe gap voltages, housing acceleration
-SENSOR_GROUPS: dict[str, tuple[str, ...]] = {
-    "sensors/probes": tuple(f"{p}_probe" for p in PROBES),
-    "sensors/accelerometer": ("housing_acceleration",),
-}
-# topic (relative to the node's namespace) -> message type
-BLOCK_TOPICS: dict[str, str] = {
-    **{g: "geardyn_msgs/msg/SignalBlock" for g in (*conv.SIGNAL_GROUPS, "tach", *SENSOR_GROUPS)},
-    "tach/pinion_pulses": "geardyn_msgs/msg/TachPulses",
-    "tach/gear_pulses": "geardyn_msgs/msg/TachPulses",
-    "joint_states": "sensor_msgs/msg/JointState",
-    "pinion_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
-    "gear_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
-    "state": "geardyn_msgs/msg/GearboxState",
-    "truth": "geardyn_msgs/msg/GroundTruth",
-}
+NAMESPACE = "/gearbox"
 DIAGNOSTICS_TOPIC = ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
 CLOCK_TOPIC = ("/clock", "rosgraph_msgs/msg/Clock")
+_SIGNAL_BLOCK = "geardyn_msgs/msg/SignalBlock"
+
+
+def block_topics() -> dict[str, str]:
+    """Topic (relative to the node's namespace) -> message type, in publication order."""
+    groups = topic_groups()
+    first = {g: _SIGNAL_BLOCK for g in groups if not g.startswith("sensors/")}
+    sensors = {g: _SIGNAL_BLOCK for g in groups if g.startswith("sensors/")}
+    return {
+        **first,
+        "tach/pinion_pulses": "geardyn_msgs/msg/TachPulses",
+        "tach/gear_pulses": "geardyn_msgs/msg/TachPulses",
+        "joint_states": "sensor_msgs/msg/JointState",
+        "pinion_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
+        "gear_bearing/wrench": "geometry_msgs/msg/WrenchStamped",
+        **sensors,
+        "state": "geardyn_msgs/msg/GearboxState",
+        "truth": "geardyn_msgs/msg/GroundTruth",
+    }
 
 
 def message_class(type_name: str):
@@ -60,87 +65,91 @@ def message_class(type_name: str):
 
 @dataclasses.dataclass(frozen=True)
 class OutputSettings:
+    """What the ROS side adds to the run settings: the frame of vector channels, whether /clock
+    is part of the run (simulated time), and the diagnostics' name."""
+
     frame_id: str = "gearbox_loa"
-    decimated_rate: float = 1000.0  # JointState / WrenchStamped rate [Hz]
-    tach_pulses_per_rev: int = 1
-    tach_duty: float = 0.1
+    clock: bool = False
+    diagnostics_name: str = "gearbox: virtual gearbox"
 
 
-class BlockOutputs:
-    """Serialised messages of every block topic for successive blocks of one run."""
+class RosEncoder:
+    """Serialised messages of every block of one run, built once per block and shared by the
+    sinks that publish and record them."""
 
-    def __init__(self, system: GearSystem, settings: OutputSettings, *, seed: int = 0) -> None:
+    def __init__(self, system: GearSystem, run: RunSettings, settings: OutputSettings | None = None) -> None:
         self.system = system
-        self.settings = settings
-        self.seed = seed
-        self._tach_count: dict[str, float] = {}
-        self._sensors: SensorSuite | None = None
-        self._sensed: dict[str, np.ndarray] = {}
+        self.run = run
+        self.settings = settings or OutputSettings()
         g = system.geometry
         self.hunting_period = hunting_period(g.z_p, g.z_g)
+        self._last: tuple[RunBlock, list] | None = None
+        self._last_status: tuple[RunStatus, bytes] | None = None
 
-    def with_sensors(self, block: Block) -> Block:
-        """``block`` with the transducer channels published for it by the last ``messages``
-        call (for other sinks, so the sensors run once per block)."""
-        return dataclasses.replace(block, channels={**block.channels, **self._sensed})
-
-    def messages(self, block: Block, *, stamp_ns: int, sequence: int, rtf: float) -> list[tuple[str, bytes]]:
-        """``(relative topic, CDR bytes)`` of one block, in publication order. ``stamp_ns`` is
-        the ROS time of the block's first sample."""
-        s, fs, fid = self.settings, block.sample_rate, self.settings.frame_id
-        ser: Callable = serialize_message
+    def messages(self, rb: RunBlock) -> list[tuple[str, bytes]]:
+        """``(relative topic, CDR bytes)`` of one block, in publication order (``/clock`` first
+        in simulated time, absolute)."""
+        if self._last is not None and self._last[0] is rb:
+            return self._last[1]
+        block, stamp_ns, k = rb.block, rb.stamp_ns, rb.index
+        fs, fid = block.sample_rate, self.settings.frame_id
+        ser = serialize_message
         out: list[tuple[str, bytes]] = []
-        if self._sensors is None:
-            self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
-        k0 = round(block.t0 * fs)  # the block's first sample in the run: keys the seeded noise
-        sensed = self._sensed = self._sensors.process(block, k0)
-        for group, names in conv.SIGNAL_GROUPS.items():
+        if self.settings.clock:
+            out.append((CLOCK_TOPIC[0], ser(Clock(clock=conv.time_msg(stamp_ns)))))
+        groups = topic_groups(block.channels)
+
+        def signal(group: str) -> tuple[str, bytes]:
             msg = conv.signal_block(
-                block.channels, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs
+                block.channels, groups[group], stamp_ns=stamp_ns, frame_id=fid, sequence=k, sample_rate=fs
             )
-            out.append((group, ser(msg)))
-        ppr = s.tach_pulses_per_rev
-        waves, edges = conv.tach_signals(block, ppr, s.tach_duty, self._tach_count)
-        tach = conv.signal_block(
-            waves,
-            ("pinion_tach", "gear_tach"),
-            stamp_ns=stamp_ns,
-            frame_id=fid,
-            sequence=sequence,
-            sample_rate=fs,
-            units={"pinion_tach": "V", "gear_tach": "V"},
-        )
-        out.append(("tach", ser(tach)))
-        for i, (shaft, times) in enumerate(edges.items()):
-            times = self._sensors.jitter(times, k0, i)
+            return group, ser(msg)
+
+        out += [signal(g) for g in groups if not g.startswith("sensors/")]
+        for shaft, times in rb.tach_edges.items():
             times_ns = conv.sample_times_ns(stamp_ns, times - block.t0)
-            pulses = conv.tach_pulses(shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=ppr)
+            pulses = conv.tach_pulses(
+                shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=self.run.tach_pulses_per_rev
+            )
             out.append((f"tach/{shaft}_pulses", ser(pulses)))
-        idx = conv.decimation_indices(block, s.decimated_rate)
-        info = block.info
+        rec = block.record
+        idx = conv.decimation_indices(block, self.run.decimated_rate)
         ratio = self.system.geometry.gear_ratio
         joints = conv.joint_states(
             block,
             idx,
             stamp0_ns=stamp_ns,
-            speeds=(info["speed"], info["speed"] / ratio),
-            torques=(info["torque"], info["torque"] * ratio),
+            speeds=(rec.speed, rec.speed / ratio),
+            torques=(rec.torque, rec.torque * ratio),
         )
         out += [("joint_states", m) for m in joints]
         for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():
             out += [(f"{body}_bearing/wrench", m) for m in msgs]
-        for group, names in SENSOR_GROUPS.items():
-            msg = conv.signal_block(
-                sensed, names, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, sample_rate=fs
-            )
-            out.append((group, ser(msg)))
+        out += [signal(g) for g in groups if g.startswith("sensors/")]
         state = conv.gearbox_state(
-            block, stamp_ns=stamp_ns, frame_id=fid, sequence=sequence, ratio=ratio, rtf=rtf
+            block, stamp_ns=stamp_ns, frame_id=fid, sequence=k, ratio=ratio, rtf=rb.rtf
         )
         out.append(("state", ser(state)))
-        teeth = self.system.slot_teeth(block["mesh_cycle"][0])
-        truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=sequence, teeth=teeth,
-                                  hunting_period=self.hunting_period,
-                                  faults=conv.faults_in_force(info))  # fmt: skip
+        truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=k, hunting_period=self.hunting_period)
         out.append(("truth", ser(truth)))
+        self._last = (rb, out)
         return out
+
+    def status(self, st: RunStatus) -> bytes:
+        """The serialised /diagnostics message of a status."""
+        if self._last_status is not None and self._last_status[0] is st:
+            return self._last_status[1]
+        msg = conv.diagnostics(
+            stamp_ns=st.stamp_ns,
+            name=self.settings.diagnostics_name,
+            rtf=st.rtf,
+            compute_rtf=st.compute_rtf,
+            misses=st.misses,
+            latency_ms=st.latency_ms,
+            healthy=st.healthy,
+            message=st.message,
+            realtime=st.realtime,
+        )
+        data = serialize_message(msg)
+        self._last_status = (st, data)
+        return data

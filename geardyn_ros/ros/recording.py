@@ -16,15 +16,22 @@ from .. import __version__
 from ..bag import BagWriter, QosSpec, ThreadedBagWriter
 from ..core import GearSystem, OperatingCondition
 from ..core.model import gear_faults
-from .outputs import BLOCK_TOPICS
+from ..engine import RunBlock, RunContext, RunStatus
+from .outputs import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, RosEncoder, block_topics
 
-__all__ = ["MAX_HISTORY", "RunRecorder", "run_metadata"]
+__all__ = ["MAX_HISTORY", "BagSink", "run_metadata"]
 
 MAX_HISTORY = 10_000  # operating-point changes kept in the metadata (the state topic has all)
 
 
 def run_metadata(
-    *, source: str, system: GearSystem, settings: dict, op: OperatingCondition, seed: int, command: str,
+    *,
+    source: str,
+    system: GearSystem,
+    settings: dict,
+    op: OperatingCondition,
+    seed: int,
+    command: str,
     created: str | None = None,
 ) -> dict[str, dict[str, str]]:
     """The ``geardyn`` metadata record of a bag. ``created``: default the current UTC time
@@ -44,35 +51,55 @@ def run_metadata(
     }
 
 
-class RunRecorder:
-    """The block topics of one namespace (plus any extra topics) into a bag.
+class BagSink:
+    """The block topics of one namespace into a bag, logged at each block's publication instant
+    (its end); ``/clock`` (simulated time, at the block's start) and ``/diagnostics`` (each
+    status) when the encoder makes them. ``threaded``: writes happen in a thread of their own
+    (the node), else in the caller's."""
 
-    ``threaded``: writes happen in a thread of their own (the node), else in the caller's.
-    """
-
-    def __init__(
-        self,
-        writer: BagWriter,
-        *,
-        namespace: str,
-        qos: QosSpec,
-        extra_topics: dict[str, tuple[str, QosSpec]] | None = None,
-        threaded: bool = False,
-    ) -> None:
-        ns = namespace.rstrip("/")
-        self.names = {rel: f"{ns}/{rel}" for rel in BLOCK_TOPICS}
-        for rel, type_name in BLOCK_TOPICS.items():
-            writer.add_topic(self.names[rel], type_name, qos)
-        for name, (type_name, q) in (extra_topics or {}).items():
-            writer.add_topic(name, type_name, q)
-            self.names[name] = name
+    def __init__(self, writer: BagWriter, encoder: RosEncoder, *, namespace: str, qos: QosSpec,
+                 diagnostics: bool = False, threaded: bool = False) -> None:  # fmt: skip
         self.writer = writer
-        self._sink = ThreadedBagWriter(writer) if threaded else None
+        self.encoder = encoder
+        self.diagnostics = diagnostics
+        ns = namespace.rstrip("/")
+        self.names = {rel: f"{ns}/{rel}" for rel in block_topics()}
+        for rel, type_name in block_topics().items():
+            writer.add_topic(self.names[rel], type_name, qos)
+        extra = ([DIAGNOSTICS_TOPIC] if diagnostics else []) + (
+            [CLOCK_TOPIC] if encoder.settings.clock else []
+        )
+        for name, type_name in extra:
+            writer.add_topic(name, type_name, QosSpec())
+            self.names[name] = name
+        self._thread = ThreadedBagWriter(writer) if threaded else None
         self.history: list[dict] = []
         self._truncated = False
         self._last_op: OperatingCondition | None = None
 
-    def operating_point(self, block: int, t_s: float, op: OperatingCondition) -> None:
+    def open(self, run: RunContext) -> None:
+        pass
+
+    def write(self, rb: RunBlock) -> None:
+        self._operating_point(rb.index, rb.block.t0, rb.op)
+        items = []
+        for rel, data in self.encoder.messages(rb):
+            log_ns = rb.stamp_ns if rel == CLOCK_TOPIC[0] else rb.end_ns
+            items.append((self.names[rel], log_ns, data))
+        self._write(items)
+
+    def status(self, st: RunStatus) -> None:
+        if self.diagnostics:
+            self._write([(DIAGNOSTICS_TOPIC[0], st.stamp_ns, self.encoder.status(st))])
+
+    def _write(self, items: list[tuple[str, int, bytes]]) -> None:
+        if self._thread is not None:
+            self._thread.write_many(items)
+        else:
+            for topic, ns, data in items:
+                self.writer.write(topic, ns, data)
+
+    def _operating_point(self, block: int, t_s: float, op: OperatingCondition) -> None:
         """Note the operating point in force from ``block`` on (kept only when it changed)."""
         if op == self._last_op:
             return
@@ -82,20 +109,11 @@ class RunRecorder:
             return
         self.history.append({"block": block, "t_s": t_s, **op.as_dict()})
 
-    def write(self, items: list[tuple[str, int, bytes]]) -> None:
-        """``(topic, log time [ns], CDR bytes)``; topics relative to the namespace or extra."""
-        named = [(self.names[t], ns, data) for t, ns, data in items]
-        if self._sink is not None:
-            self._sink.write_many(named)
-        else:
-            for topic, ns, data in named:
-                self.writer.write(topic, ns, data)
-
     def close(self) -> None:
         meta = {"history": json.dumps(self.history), "truncated": str(self._truncated).lower()}
-        if self._sink is not None:
-            self._sink.add_metadata("geardyn.operating_points", meta)
-            self._sink.close()
+        if self._thread is not None:
+            self._thread.add_metadata("geardyn.operating_points", meta)
+            self._thread.close()
         else:
             self.writer.add_metadata("geardyn.operating_points", meta)
             self.writer.close()

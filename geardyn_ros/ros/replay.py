@@ -30,7 +30,7 @@ from ..bag import Bag, BagError, QosSpec
 from . import messages as conv
 from .outputs import message_class
 
-__all__ = ["ReplayOptions", "Replayer", "main", "shift_times"]
+__all__ = ["ReplayOptions", "Replayer", "add_arguments", "run", "shift_times"]
 
 _TIME = "builtin_interfaces/Time"
 _END = object()
@@ -273,13 +273,8 @@ def _remap(text: str) -> tuple[str, str]:
     return a, b
 
 
-def build_parser(sub=None) -> argparse.ArgumentParser:
-    kw = {"description": "Republish a recorded bag's topics with their original timing."}
-    p = (
-        sub.add_parser("replay", help=kw["description"], **kw)
-        if sub
-        else argparse.ArgumentParser("geardyn replay", **kw)
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``geardyn replay`` (geardyn_ros.cli.replay registers the command)."""
     p.add_argument("bag", nargs="+", help="an .mcap file, the parts of a split bag, or a rosbag2 directory")
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
@@ -296,7 +291,6 @@ def build_parser(sub=None) -> argparse.ArgumentParser:
     p.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                    help="start once the replayed topics have N subscriptions in total")  # fmt: skip
     p.add_argument("--allow-damaged", action="store_true", help="play the intact chunks of a damaged file")
-    return p
 
 
 def run(args, ros_args: list[str]) -> int:
@@ -352,14 +346,3 @@ def run(args, ros_args: list[str]) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return status
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = build_parser().parse_args(argv[:cut])
-    return run(args, argv[cut:])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,7 +7,6 @@ with the client. Every failure of the point is caught and returned as its row's 
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import json
 import math
@@ -21,31 +20,26 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, cm
-from ..core import ConfigError, DivergenceError, GearSystem, OperatingCondition, Stepper, parse_config
+from ..core import ConfigError, DivergenceError, GearSystem, OperatingCondition, parse_config
 from ..core.analysis import mesh_harmonics
-from ..core.block import concatenate
-from ..core.sensors import SensorSuite
-from .spec import Outputs, RunPoint, RunSettings
+from ..core.channels import channel
+from ..engine import Collector, Constant, Engine, block_count
+from .spec import Outputs, RunPoint, SweepRun
 
-__all__ = ["SAMPLED_CHANNELS", "feature_channels", "run_point"]
-
-# kept, sample by sample, in a run's .npz (with what a TSA needs)
-SAMPLED_CHANNELS = (
-    "dte", "pinion_x", "pinion_y", "gear_x", "gear_y", "pinion_bearing_fx", "pinion_bearing_fy",
-    "gear_bearing_fx", "gear_bearing_fy", "mesh_normal_force", "mesh_friction_force", "mesh_stiffness", "ste",
-    "pinion_x_probe", "pinion_y_probe", "gear_x_probe", "gear_y_probe", "housing_acceleration",
-    "pinion_rotation_angle", "gear_rotation_angle", "mesh_cycle",
-)  # fmt: skip
-_BOOKKEEPING = ("pinion_rotation_angle", "gear_rotation_angle", "mesh_phase", "mesh_cycle")
+__all__ = ["dataset_channels", "feature_channels", "run_point"]
 
 
 def feature_channels(block) -> list[str]:
-    """The channels summarised in the index: every physical channel of the block (the per-slot
-    pair channels and the bookkeeping of angles and cycles aside)."""
-    return [c for c in block.channels if c not in _BOOKKEEPING and not c.startswith("pair")]
+    """The channels summarised in the index (the registry's ``feature`` channels of the block)."""
+    return [c for c in block.channels if channel(c).feature]
 
 
-def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict, dict[str, bytes]]:
+def dataset_channels(block) -> list[str]:
+    """The channels kept sample by sample in a run's .npz (the registry's ``dataset`` channels)."""
+    return [c for c in block.channels if channel(c).dataset]
+
+
+def run_point(point: RunPoint, run: SweepRun, outputs: Outputs) -> tuple[dict, dict[str, bytes]]:
     """Run one point. Returns its index row and its files {suffix: bytes} (empty if it failed)."""
     wall0 = time.perf_counter()
     row = {"index": point.index, "run_id": point.run_id, "status": "ok", "error": "", "seed": point.seed,
@@ -56,20 +50,15 @@ def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict
             raise ConfigError(point.error)
         cfg = parse_config(point.config, origin=f"run {point.index}")
         system = GearSystem.from_config(cfg)
-        d = cfg.operating_point
-        op = OperatingCondition(speed=d.pinion_speed_rad_per_s, torque=d.pinion_torque_n_m,
-                                oil_temp_c=d.oil_temperature_c, kind=point.model)  # fmt: skip
+        op = OperatingCondition.from_config(cfg, kind=point.model)
         row.update(_labels(system, op))
-        blocks = _simulate(system, op, point, run, outputs, files)
-        whole = concatenate(blocks)
-        n_skip = round(run.discard_s * run.sample_rate_hz)
-        kept = dataclasses.replace(whole, t0=whole.t0 + n_skip / whole.sample_rate,
-                                   channels={k: v[n_skip:] for k, v in whole.channels.items()})  # fmt: skip
+        whole = _simulate(system, op, point, run, outputs, files)
+        kept = whole.tail(round(run.discard_s * run.sample_rate_hz))
         if outputs.features:
             row.update(_features(kept, outputs.harmonics))
             row.update(_tsa_features(kept, system.geometry.z_p))
         if outputs.npz:
-            sampled = {c: kept[c] for c in SAMPLED_CHANNELS if c in kept.channels}
+            sampled = {c: kept[c] for c in dataset_channels(kept)}
             files[".npz"] = _npz({"t": kept.times, **sampled})
     except (ConfigError, ValueError) as err:
         row.update(status="invalid", error=str(err))
@@ -85,32 +74,25 @@ def run_point(point: RunPoint, run: RunSettings, outputs: Outputs) -> tuple[dict
     return row, files
 
 
-def _simulate(system, op, point: RunPoint, run: RunSettings, outputs: Outputs, files: dict) -> list:
-    n = max(1, round(run.block_duration_s * run.sample_rate_hz))
-    total = max(1, math.ceil(run.duration_s * run.sample_rate_hz / n - 1e-9))
-    if outputs.bag:  # the same topics as `geardyn simulate --out`
-        from ..ros.offline import Schedule, simulate_to_bag
+def _simulate(system, op, point: RunPoint, run: SweepRun, outputs: Outputs, files: dict):
+    """The run as one block (and its bag, when asked: the same topics as `geardyn simulate --out`)."""
+    settings = run.settings(seed=point.seed, model=point.model)
+    samples = block_count(run.duration_s, settings) * settings.block_samples
+    engine = Engine(system, settings, Constant(op))
+    keep = Collector()
+    if not outputs.bag:
+        engine.run([keep], samples=samples, report_rtf=False)
+        return keep.result()
+    from ..ros.offline import bag_sink
 
-        blocks: list = []
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "run.mcap"
-            simulate_to_bag(system, Schedule(op), out=path, duration=total * n / run.sample_rate_hz,
-                            sample_rate=run.sample_rate_hz, block_duration=run.block_duration_s,
-                            initial=run.initial, seed=point.seed,
-                            command=f"geardyn sweep (run {point.index})",
-                            settings={"sweep_run_id": point.run_id},
-                            created=f"sweep run {point.run_id} (not time-stamped: deterministic)",
-                            observer=lambda b, _stamp: blocks.append(b))  # fmt: skip
-            files[".mcap"] = path.read_bytes()
-        return blocks
-    stepper = Stepper(system, op, sample_rate=run.sample_rate_hz, initial=run.initial)
-    sensors = SensorSuite(system.config.sensors, run.sample_rate_hz, seed=point.seed)
-    out = []
-    for _ in range(total):
-        block = stepper.advance(n)
-        sensed = sensors.process(block, round(block.t0 * run.sample_rate_hz))
-        out.append(dataclasses.replace(block, channels={**block.channels, **sensed}))
-    return out
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "run.mcap"
+        bag = bag_sink(system, settings, path, initial=op, command=f"geardyn sweep (run {point.index})",
+                       extra={"sweep_run_id": point.run_id, "duration": samples / settings.sample_rate},
+                       created=f"sweep run {point.run_id} (not time-stamped: deterministic)")  # fmt: skip
+        engine.run([keep, bag], samples=samples, report_rtf=False)
+        files[".mcap"] = path.read_bytes()
+    return keep.result()
 
 
 def _labels(system: GearSystem, op: OperatingCondition) -> dict:
@@ -132,7 +114,7 @@ def _labels(system: GearSystem, op: OperatingCondition) -> dict:
 
 def _features(block, orders: int) -> dict:
     """Mean, RMS of the alternating part and mesh-harmonic amplitudes of every feature channel."""
-    f_m = block.info["mesh_frequency"]
+    f_m = block.record.mesh_frequency
     names = feature_channels(block)
     X = np.column_stack([block[c] for c in names])
     out = {}

@@ -38,7 +38,9 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..core.config import EXAMPLES, load_example
+from ..core.config import EXAMPLES
+from ..core.loading import load_example
+from ..engine.settings import RunSettings as EngineSettings
 
 __all__ = ["RunPoint", "SweepError", "SweepSpec", "load_sweep", "parse_sweep"]
 
@@ -51,21 +53,32 @@ class _Strict(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-class RunSettings(_Strict):
+class SweepRun(_Strict):
+    """The ``run:`` section: how long each run is, what is left out of its features, and the
+    engine's run settings (their bounds are the engine's, ``geardyn_ros.engine.RunSettings``)."""
+
     duration_s: float = Field(0.2, gt=0.0, le=3600.0)
-    sample_rate_hz: float = Field(51200.0, ge=1000.0, le=1e6)
-    block_duration_s: float = Field(0.01, gt=0.0, le=10.0)
+    sample_rate_hz: float = 51200.0
+    block_duration_s: float = 0.01
     discard_s: float = Field(0.0, ge=0.0, description="start-up time left out of the features")
     model: Literal["mdof", "sdof"] = "mdof"
     initial: Literal["steady", "static", "rest"] = "steady"
 
     @model_validator(mode="after")
-    def _discard(self) -> RunSettings:
+    def _checks(self) -> SweepRun:
         if self.discard_s >= self.duration_s:
             raise ValueError(
                 f"discard_s = {self.discard_s!r} must be shorter than duration_s = {self.duration_s!r}"
             )
+        self.settings(seed=0)
         return self
+
+    def settings(self, *, seed: int, model: str | None = None) -> EngineSettings:
+        """The engine's run settings of one run (ValueError naming the bad field)."""
+        return EngineSettings.make(origin="run", sample_rate=self.sample_rate_hz,
+                                   block_duration=self.block_duration_s, model=model or self.model,
+                                   initial=self.initial, seed=seed,
+                                   decimated_rate=min(1000.0, self.sample_rate_hz))  # fmt: skip
 
 
 class Outputs(_Strict):
@@ -88,7 +101,7 @@ class SweepSpec(_Strict):
     axes: dict[str, Any] = Field(min_length=1)
     combine: Literal["grid", "zip"] = "grid"
     random_seed: int = 0
-    run: RunSettings = RunSettings()
+    run: SweepRun = SweepRun()
     outputs: Outputs = Outputs()
     source_dir: str = Field("", exclude=True)
 
@@ -280,6 +293,3 @@ def parse_sweep(data, *, origin: str = "<dict>", source_dir: str = "") -> SweepS
     if spec.base not in EXAMPLES:
         _load_base(spec.base, source_dir)
     return spec
-
-
-

@@ -25,11 +25,11 @@ from ..core import (
     eq21_frequencies,
     load_example,
     mesh_harmonics,
-    simulate,
     ste_harmonics_vs_torque,
 )
 from ..core.analysis import amplitude_spectrum
 from ..core.units import LBF, LBF_IN, LBF_PER_IN, MICROINCH, c_from_f, rad_per_s_from_rpm
+from ..engine import simulate
 from .report import Check, Section
 
 __all__ = ["STUDIES", "Context"]
@@ -102,7 +102,9 @@ def _monotonic(x) -> bool:
     return bool(np.all(np.diff(x) > 0))
 
 
-def _within(id_: str, title: str, value: float, paper: float, rel: float, unit: str, known: str | None) -> Check:
+def _within(
+    id_: str, title: str, value: float, paper: float, rel: float, unit: str, known: str | None
+) -> Check:
     """A value against the paper's, within a relative tolerance."""
     return Check(id_, title, float(value), paper, f"within {100 * rel:g} %", abs(value / paper - 1) < rel,
                  unit=unit, known_difference=known)  # fmt: skip
@@ -439,8 +441,15 @@ def ste_vs_torque(ctx: Context) -> Section:
     ctx.save(fig, "ste_harmonics.png", "STE mesh harmonics 1-5 against torque, II-A and II-B", sec)
     t_min = [int(torques[np.argmin(h["example_ii_b"][:, k])]) for k in (0, 1)]
     h_a = h["example_ii_a"]
-    sec.checks.append(_holds("fig10_a", "II-A STE harmonics 1 and 2 grow with torque",
-                             _monotonic(h_a[:, 0]) and _monotonic(h_a[:, 1]), "monotonic growth", "strictly increasing"))
+    sec.checks.append(
+        _holds(
+            "fig10_a",
+            "II-A STE harmonics 1 and 2 grow with torque",
+            _monotonic(h_a[:, 0]) and _monotonic(h_a[:, 1]),
+            "monotonic growth",
+            "strictly increasing",
+        )
+    )
     for order, suffix in ((1, ""), (2, "2")):
         t = float(t_min[order - 1])
         sec.checks.append(Check(f"fig10_b{suffix}", f"II-B STE harmonic {order} smallest near the design torque", t,

@@ -36,11 +36,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ..background import Background
-from ..core import GearSystem, OperatingCondition, SensorSuite
+from ..core import GearSystem
 from ..core.analysis import amplitude_spectrum
-from ..core.block import Block, unit_of
+from ..core.block import Block, BlockRecord
+from ..core.channels import CHANNELS, unit_of, view_groups
 from ..core.faults import describe_fault
-from ..core.sensors import PROBES
+from ..engine import RunBlock, RunContext
 from .gear_drawing import GearDrawing
 from .targets import DECIMATIONS, parse_target
 
@@ -48,20 +49,14 @@ __all__ = ["DECIMATIONS", "GROUPS", "RerunSettings", "RerunSink", "blueprint", "
 
 TIMELINE = "ros_time"
 WINDOW = 0.25  # [s] of time series shown before the time cursor in the default layout
-GROUPS: dict[str, tuple[str, ...]] = {
-    "probes": ("pinion_x", "pinion_y", "gear_x", "gear_y"),
-    "bearing_forces": ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy"),
-    "dte": ("dte",),
-    "mesh_forces": ("mesh_normal_force", "mesh_friction_force"),
-    "mesh_stiffness": ("mesh_stiffness",),  # + pair{i}_stiffness
-    "pair_normal_loads": (),  # pair{i}_normal_load
-    "pair_friction_forces": (),  # pair{i}_friction_force
-    "mu_in_force": ("mu_in_force",),
-    "sensor_probes": tuple(f"{p}_probe" for p in PROBES),  # what the transducers read (core.sensors)
-    "housing_acceleration": ("housing_acceleration",),
+# the time-series panels (signals/<group>), from the channel registry
+GROUPS: tuple[str, ...] = tuple(dict.fromkeys(c.view for c in CHANNELS.values() if c.view))
+MAIN_GROUPS = ("probes", "bearing_forces", "dte", "mesh_forces")  # shown at once; the rest in tabs
+_TITLES = {
+    "dte": "DTE",
+    "mu_in_force": "Friction coefficient in force",
+    "sensor_probes": "Probe gap voltages",
 }
-_PAIR_GROUPS = {"mesh_stiffness": "_stiffness", "pair_normal_loads": "_normal_load",
-                "pair_friction_forces": "_friction_force"}  # fmt: skip
 SPECTRUM_CHANNELS = ("dte", "pinion_x", "pinion_y", "pinion_bearing_fy")
 # drawing frame [m] -> screen [mm]; Rerun's 2-D y axis points down, the drawing's up
 SCREEN = np.array([1e3, -1e3])
@@ -118,47 +113,23 @@ def decimate(times_ns: np.ndarray, values: np.ndarray, n: int, how: str) -> tupl
     return t, out
 
 
-def _groups(channels) -> dict[str, tuple[str, ...]]:
-    present = set(channels)
-    pairs = sorted({c.split("_", 1)[0] for c in present if c.startswith("pair") and c[4:5].isdigit()})
-    out = {}
-    for g, names in GROUPS.items():
-        extra = tuple(p + _PAIR_GROUPS[g] for p in pairs) if g in _PAIR_GROUPS else ()
-        chosen = tuple(c for c in (*names, *extra) if c in present)
-        if chosen:
-            out[g] = chosen
-    return out
+def _title(group: str) -> str:
+    units = {c.unit for c in CHANNELS.values() if c.view == group}
+    name = _TITLES.get(group, group.replace("_", " ").capitalize())
+    return name if units == {"1"} or len(units) != 1 else f"{name} [{units.pop()}]"
 
 
 def blueprint(groups=tuple(GROUPS), mesh_zone: tuple[tuple[float, float], tuple[float, float]] | None = None
               ) -> rrb.Blueprint:  # fmt: skip
     """The default layout: time series on the left, the gear pair, spectra and state on the right."""
-    titles = {
-        "probes": "Probes [m]", "bearing_forces": "Bearing forces [N]", "dte": "DTE [m]",
-        "mesh_forces": "Mesh forces [N]", "mesh_stiffness": "Mesh stiffness [N/m]",
-        "pair_normal_loads": "Pair normal loads [N]", "pair_friction_forces": "Pair friction forces [N]",
-        "mu_in_force": "Friction coefficient in force",
-        "sensor_probes": "Probe gap voltages [V]", "housing_acceleration": "Housing acceleration [m/s^2]",
-    }  # fmt: skip
-    main = [g for g in ("probes", "bearing_forces", "dte", "mesh_forces") if g in groups]
-    more = [
-        g
-        for g in (
-            "mesh_stiffness",
-            "pair_normal_loads",
-            "pair_friction_forces",
-            "mu_in_force",
-            "sensor_probes",
-            "housing_acceleration",
-        )
-        if g in groups
-    ]
+    main = [g for g in MAIN_GROUPS if g in groups]
+    more = [g for g in groups if g not in MAIN_GROUPS]
     # the last WINDOW seconds before the time cursor: a few mesh cycles, so waveforms show
     window = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-WINDOW),
                                   end=rrb.TimeRangeBoundary.cursor_relative())  # fmt: skip
 
     def view(g: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin=f"signals/{g}", name=titles[g], time_ranges=window)
+        return rrb.TimeSeriesView(origin=f"signals/{g}", name=_title(g), time_ranges=window)
 
     series = [view(g) for g in main]
     if more:
@@ -266,14 +237,12 @@ class RerunSink:
     0: simulated time, offline) or ``timestamp`` (ns since the epoch: real time)."""
 
     def __init__(self, system: GearSystem, rec: rr.RecordingStream, settings: RerunSettings | None = None,
-                 *, time_kind: str = "duration", seed: int = 0) -> None:  # fmt: skip
+                 *, time_kind: str = "duration") -> None:  # fmt: skip
         self.system = system
         self.rec = rec
         self.s = settings or RerunSettings()
         self.time_kind = time_kind
         self.drawing = GearDrawing(system)
-        self.seed = seed
-        self._sensors: SensorSuite | None = None
         self._fs = 1.0
         self._groups: dict[str, tuple[str, ...]] | None = None
         self._buf_t: list[np.ndarray] = []
@@ -284,7 +253,6 @@ class RerunSink:
         self._last: tuple[Block, int] | None = None
         self._next_frame = None
         self._next_state = None
-        self._models: dict[tuple, object] = {}
         self.logged_samples = 0  # samples handed in (before decimation)
 
     # ---- time -----------------------------------------------------------------------------
@@ -300,17 +268,19 @@ class RerunSink:
         )
         self.rec.set_time(TIMELINE, **{self.time_kind: value})
 
+    # ---- the sink protocol ------------------------------------------------------------------
+    def open(self, run: RunContext) -> None:
+        pass
+
+    def write(self, rb: RunBlock) -> None:
+        self.log_block(rb.block, rb.stamp_ns)
+
     # ---- blocks ---------------------------------------------------------------------------
-    def log_block(self, block: Block, stamp_ns: int, *, pairs_in_contact=None) -> None:
-        """One block; ``stamp_ns`` is the ROS time of its first sample."""
+    def log_block(self, block: Block, stamp_ns: int) -> None:
+        """One block (with its record); ``stamp_ns`` is the ROS time of its first sample."""
         fs = self._fs = block.sample_rate
-        if "housing_acceleration" not in block.channels:  # a whole run handed over: the same transducers
-            if self._sensors is None:
-                self._sensors = SensorSuite(self.system.config.sensors, fs, seed=self.seed)
-            sensed = self._sensors.process(block, round(block.t0 * fs))
-            block = Block(t0=block.t0, sample_rate=fs, channels={**block.channels, **sensed}, info=block.info)
         if self._groups is None:
-            self._groups = _groups(block.channels)
+            self._groups = view_groups(block.channels)
             self._log_static(block)
         t = int(stamp_ns) + np.round(np.arange(block.n) * (1e9 / fs)).astype(np.int64)
         self._buf_t.append(t)
@@ -322,8 +292,8 @@ class RerunSink:
         if self._pending / fs >= self.s.flush_period - 1e-12:
             self.flush()
         self._spectra(block, t)
-        self._gears(block, t, pairs_in_contact)
-        self._state(block, t[0], pairs_in_contact)
+        self._gears(block, t)
+        self._state(block, t[0])
 
     def flush(self) -> None:
         """Send the buffered samples (whole decimation buckets; the rest waits)."""
@@ -379,20 +349,6 @@ class RerunSink:
         )
 
     # ---- spectra ------------------------------------------------------------------------------
-    def _op(self, info: dict) -> OperatingCondition:
-        law = info.get("friction_law")
-        return OperatingCondition(speed=info["speed"], torque=info["torque"], oil_temp_c=info["oil_temp_c"],
-                                  friction_law=law, mu=info.get("mu_mean") if law == "constant" else None,
-                                  kind=info.get("model", "mdof"))  # fmt: skip
-
-    def _model(self, info: dict):
-        op = self._op(info)
-        if op not in self._models:
-            if len(self._models) > 8:
-                self._models.clear()
-            self._models[op] = self.system.model(op)
-        return self._models[op]
-
     def _spectra(self, block: Block, t: np.ndarray) -> None:
         fs = block.sample_rate
         keep = max(8, round(self.s.spectrum_window * fs))
@@ -416,9 +372,8 @@ class RerunSink:
         fs = block.sample_rate
         keep = max(8, round(self.s.spectrum_window * fs))
         self._set_time(t_ns)
-        f_m = block.info["mesh_frequency"]
+        f_m = block.record.mesh_frequency
         f_max = min(fs / 2, 6.5 * f_m)
-        model = self._model(block.info)
         height = 1.2
         for i, (c, buf) in enumerate(self._spec.items()):
             x = np.concatenate(list(buf))[-keep:]
@@ -439,13 +394,13 @@ class RerunSink:
         self.rec.log("spectra/mesh_harmonics", rr.LineStrips2D(
             [np.array([[k * f_m / 1e3, bottom], [k * f_m / 1e3, top]]) for k in orders],
             labels=[f"{k} f_m" for k in orders], colors=[(170, 170, 170)], radii=[0.002]))  # fmt: skip
-        nat = [float(fn) for fn in model.natural_frequencies() if fn <= f_max]
+        nat = [fn for fn in block.record.natural_frequencies if fn <= f_max]
         self.rec.log("spectra/natural_frequencies", rr.LineStrips2D(
             [np.array([[fn / 1e3, bottom], [fn / 1e3, top + 0.15]]) for fn in nat],
             labels=[f"{fn:.0f} Hz" for fn in nat], colors=[(214, 39, 40)], radii=[0.002]))  # fmt: skip
 
     # ---- the gear pair ------------------------------------------------------------------------
-    def _gears(self, block: Block, t: np.ndarray, pairs_in_contact) -> None:
+    def _gears(self, block: Block, t: np.ndarray) -> None:
         if "mesh_phase" not in block.channels:
             return
         period = round(1e9 / self.s.gear_rate)
@@ -454,12 +409,14 @@ class RerunSink:
         fs = block.sample_rate
         d, mm = self.drawing, SCREEN
         g = d.geometry
-        table = self._model(block.info).table
+        rec: BlockRecord = block.record
+        offsets = self.system.stiffness.slot_offsets
         while self._next_frame <= t[-1]:
             k = min(round((self._next_frame - t[0]) * fs / 1e9), block.n - 1)
             self._next_frame += period
-            u = float(block["mesh_phase"][k]) * g.base_pitch + table.offsets  # each pair slot from A
-            loads, frictions = self._pair_forces(block, k, table, u, pairs_in_contact)
+            u = float(block["mesh_phase"][k]) * g.base_pitch + offsets  # each pair slot from A
+            loads = np.array([block[f"pair{i}_normal_load"][k] for i in range(u.size)])
+            frictions = np.array([block[f"pair{i}_friction_force"][k] for i in range(u.size)])
             self._set_time(int(t[k]))
             pinion, gear = d.outlines(g.L_XA + float(u[-1]))  # teeth repeat every base pitch
             log = self.rec.log
@@ -468,12 +425,12 @@ class RerunSink:
             on = loads > 0
             pts = d.point(g.L_XA + u[on]) * mm
             tp, tg = self._teeth(block, k)
-            faulty = self._faulty_slots(block.info, tp, tg)
+            faulty = self._faulty_slots(rec, tp, tg)
             labels = [f"pinion {tp[i]} / gear {tg[i]}{' (fault)' if faulty[i] else ''}: {w:.0f} N"
                       for i, w in zip(np.flatnonzero(on), loads[on], strict=True)]  # fmt: skip
             colors = [(148, 0, 211) if faulty[i] else (214, 39, 40) for i in np.flatnonzero(on)]
             log("gears/contacts", rr.Points2D(pts, radii=[0.5], colors=colors, labels=labels))
-            scale = 0.35 * (g.L_XD - g.L_XA) * 1e3 / max(table.total_load, 1e-9)  # mm per N
+            scale = 0.35 * (g.L_XD - g.L_XA) * 1e3 / max(rec.static_mesh_load, 1e-9)  # mm per N
             normal = np.outer(loads[on], d.e * SCREEN / 1e3) * scale
             log("gears/normal_forces", rr.Arrows2D(origins=pts, vectors=normal, colors=[(214, 39, 40)],
                                                    radii=[0.12]))  # fmt: skip
@@ -489,57 +446,35 @@ class RerunSink:
         return self.system.slot_teeth(int(block["mesh_cycle"][k]))
 
     @staticmethod
-    def _faulty_slots(info: dict, tp: np.ndarray, tg: np.ndarray) -> np.ndarray:
+    def _faulty_slots(rec: BlockRecord, tp: np.ndarray, tg: np.ndarray) -> np.ndarray:
         out = np.zeros(tp.size, dtype=bool)
-        for f in info.get("faults", ()):
+        for f in rec.faults:
             if f.get("tooth", -1) >= 0:
                 out |= (tp if f["gear"] == "pinion" else tg) == f["tooth"]
         return out
 
-    @staticmethod
-    def _pair_forces(block: Block, k: int, table, u: np.ndarray, pairs_in_contact):
-        """Normal loads and friction forces [N] of the pair slots at sample k. A bag carries
-        only the total: it is shared by the static contact analysis at the same phase."""
-        ch = block.channels
-        slots = range(u.size)
-        if all(f"pair{i}_normal_load" in ch for i in slots):
-            loads = np.array([ch[f"pair{i}_normal_load"][k] for i in slots])
-            frictions = np.array([ch[f"pair{i}_friction_force"][k] for i in slots])
-            return loads, frictions
-        share = np.nan_to_num(table.along_path(u, table.load))
-        if pairs_in_contact is not None:
-            share = np.where(np.asarray(pairs_in_contact[: u.size], dtype=bool), share, 0.0)
-        total = float(ch["mesh_normal_force"][k]) if "mesh_normal_force" in ch else 0.0
-        loads = share / share.sum() * total if share.sum() > 0 else np.zeros(u.size)
-        mu = float(ch["mu_in_force"][k]) if "mu_in_force" in ch else 0.0
-        return loads, mu * loads
-
     # ---- state text ---------------------------------------------------------------------------
-    def _state(self, block: Block, t0: int, pairs_in_contact) -> None:
+    def _state(self, block: Block, t0: int) -> None:
         if self._next_state is not None and t0 < self._next_state:
             return
         self._next_state = t0 + 500_000_000
-        info = block.info
+        rec: BlockRecord = block.record
         ratio = self.system.geometry.gear_ratio
-        pairs = pairs_in_contact
-        if pairs is None:
-            pairs = [bool(block[c][0] > 0) for c in sorted(block.channels) if c.endswith("_normal_load")]
+        pairs = rec.pairs_in_contact
         text = "\n".join([
-            f"**{self.system.config.name}** ({info.get('model', 'mdof')})",
+            f"**{self.system.config.name}** ({rec.model})",
             "",
-            f"- pinion speed {info['speed']:.2f} rad/s ({info['speed'] * 30 / math.pi:.0f} rpm), "
-            f"gear {info['speed'] / ratio:.2f} rad/s",
-            f"- pinion torque {info['torque']:.3f} N m (gear {info['torque'] * ratio:.2f} N m)",
-            f"- oil {info['oil_temp_c']:.1f} degC, friction {info.get('friction_law')}, "
-            f"mean mu {info.get('mu_mean', float('nan')):.4f}",
-            f"- mesh frequency {info['mesh_frequency']:.1f} Hz",
+            f"- pinion speed {rec.speed:.2f} rad/s ({rec.speed * 30 / math.pi:.0f} rpm), "
+            f"gear {rec.speed / ratio:.2f} rad/s",
+            f"- pinion torque {rec.torque:.3f} N m (gear {rec.torque * ratio:.2f} N m)",
+            f"- oil {rec.oil_temp_c:.1f} degC, friction {rec.friction_law}, mean mu {rec.mu_mean:.4f}",
+            f"- mesh frequency {rec.mesh_frequency:.1f} Hz",
             f"- pairs in contact: {sum(map(bool, pairs))} ({', '.join(str(int(p)) for p in pairs)})",
         ])  # fmt: skip
-        tp, tg = self._teeth(block, 0)
-        if tp[0] >= 0:
-            teeth = [f"{a}/{b}" for a, b, on in zip(tp, tg, pairs, strict=False) if on]
+        if rec.mesh_cycle >= 0:
+            teeth = [f"{a}/{b}" for a, b in rec.teeth_in_contact()]
             text += f"\n- teeth in contact (pinion/gear): {', '.join(teeth)}"
-        for f in info.get("faults", ()):
+        for f in rec.faults:
             text += f"\n- fault: {describe_fault(f)}"
         self._set_time(int(t0))
         self.rec.log("state", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
@@ -558,8 +493,11 @@ class ThreadedRerunSink:
     def dropped(self) -> int:
         return self._worker.dropped
 
-    def log_block(self, *args, **kwargs) -> None:
-        self._worker.submit(lambda: self.sink.log_block(*args, **kwargs))
+    def open(self, run: RunContext) -> None:
+        pass
+
+    def write(self, rb: RunBlock) -> None:
+        self._worker.submit(lambda: self.sink.log_block(rb.block, rb.stamp_ns))
 
     def close(self) -> None:
         self._worker.close(timeout=30)

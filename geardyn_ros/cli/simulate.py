@@ -1,0 +1,288 @@
+"""``geardyn simulate``: a run offline, as fast as possible, into any of the sinks.
+
+``--out FILE.mcap`` writes the node's topics (a bag), ``--out FILE.npz|FILE.csv`` every channel
+of the run (physics, sensors, bookkeeping), ``--rerun TARGET`` the live view; the run's steady
+part is summarised on stdout. ``--from-bag BAG`` re-runs a recorded bag from its embedded
+configuration, settings and operating-point history.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shlex
+from pathlib import Path
+
+from ..core import GearSystem, OperatingCondition, channel_summary, parse_config
+from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
+from ..engine import ArraysSink, Collector, Engine, Ramp, RunSettings, Schedule, block_count
+from .base import (
+    CliError,
+    Command,
+    add_op,
+    add_rerun,
+    add_source,
+    finite,
+    op_from,
+    positive,
+    progress_bar,
+    rerun_sink,
+    system_from,
+)
+
+SUMMARY_CHANNELS = (
+    "dte",
+    "pinion_x",
+    "pinion_y",
+    "gear_x",
+    "gear_y",
+    "pinion_bearing_fx",
+    "pinion_bearing_fy",
+    "gear_bearing_fx",
+    "gear_bearing_fy",
+    "mesh_normal_force",
+    "mesh_friction_force",
+)
+FRICTION_CHOICES = {"none": "none", "constant": "constant", "benedict-kelley": "benedict_kelley"}
+SUMMARY_SECONDS = 1.0  # the summary covers the last second (at most half the run after a non-steady start)
+
+
+def arguments(ps) -> None:
+    add_source(ps)
+    add_op(ps)
+    ps.add_argument("--friction", choices=list(FRICTION_CHOICES), help="friction law (default: configured)")
+    ps.add_argument("--mu", type=finite, help="Coulomb coefficient (implies --friction constant)")
+    ps.add_argument("--model", choices=["mdof", "sdof"], default="mdof", help="6-DOF or SDOF torsional")
+    ps.add_argument("--duration", type=positive(float), default=0.1, help="simulated time [s] (default 0.1)")
+    ps.add_argument("--sample-rate", type=positive(float), default=51200.0, help="output rate [Hz]")
+    ps.add_argument(
+        "--initial",
+        choices=["steady", "static", "rest"],
+        default="steady",
+        help="initial state (default: the periodic steady state)",
+    )
+    ps.add_argument(
+        "--out",
+        type=Path,
+        help="write every channel to FILE.npz or FILE.csv, or the node's topics to FILE.mcap",
+    )
+    ps.add_argument(
+        "--block-duration", type=positive(float), default=0.01, help="block length [s] (node default)"
+    )
+    ps.add_argument("--seed", type=int, default=0, help="seed of the sensors' noise (same seed, same data)")
+    ps.add_argument(
+        "--decimated-rate", type=positive(float), default=1000.0, help="JointState/Wrench rate [Hz]"
+    )
+    ps.add_argument("--tach-pulses-per-rev", type=positive(int), default=1, help="tachometer pulses per rev")
+    ps.add_argument("--tach-duty", type=positive(float), default=0.1, help="TTL high fraction of a pulse")
+    g = ps.add_argument_group("bag output (--out FILE.mcap)")
+    g.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd", help="chunk compression")
+    g.add_argument(
+        "--split-size", type=positive(float), metavar="MB", help="start a new file every MB megabytes"
+    )
+    g.add_argument(
+        "--split-duration", type=positive(float), metavar="S", help="start a new file every S seconds"
+    )
+    g.add_argument("--frame-id", default="gearbox_loa", help="frame of vector channels")
+    g.add_argument(
+        "--from-bag",
+        type=Path,
+        metavar="BAG",
+        help="re-run a recorded bag (configuration, settings, operating points)",
+    )
+    r = ps.add_argument_group("operating-point ramp")
+    r.add_argument("--ramp-torque-to", type=finite, metavar="NM", help="ramp the torque linearly to NM")
+    r.add_argument("--ramp-speed-rpm-to", type=positive(float), metavar="RPM", help="ramp the speed to RPM")
+    r.add_argument("--ramp-start", type=finite, metavar="S", help="ramp start [s] (default 0)")
+    r.add_argument("--ramp-end", type=finite, metavar="S", help="ramp end [s] (default: the end of the run)")
+    add_rerun(ps)
+
+
+def run(args) -> dict:
+    if args.from_bag:
+        return _from_bag(args)
+    system = system_from(args)
+    law = FRICTION_CHOICES[args.friction] if args.friction else None
+    if args.mu is not None and law not in (None, "constant"):
+        raise CliError("--mu sets a constant Coulomb coefficient: use it with --friction constant")
+    if args.mu is not None:
+        law = "constant"
+    op = op_from(args, system, friction_law=law, mu=args.mu, kind=args.model)
+    settings = RunSettings.make(
+        origin="command line",
+        sample_rate=args.sample_rate,
+        block_duration=args.block_duration,
+        decimated_rate=args.decimated_rate,
+        tach_pulses_per_rev=args.tach_pulses_per_rev,
+        tach_duty=args.tach_duty,
+        seed=args.seed,
+        model=args.model,
+        initial=args.initial,
+    )
+    ramp = _ramp(args, op)
+    return _run(args, system, settings, Schedule(op, ramp=ramp), ramp=ramp)
+
+
+def _run(
+    args, system: GearSystem, settings: RunSettings, source: Schedule, *, ramp: Ramp | None = None
+) -> dict:
+    """The one offline run: engine -> (bag | npz/csv) + Rerun + the summary's tail."""
+    out: Path | None = args.out
+    suffix = out.suffix.lower() if out else ""
+    if suffix not in ("", ".mcap", ".npz", ".csv"):
+        raise CliError(f"--out {out}: the file must end in .mcap, .npz or .csv")
+    if suffix != ".mcap" and (args.split_size or args.split_duration):
+        raise CliError("--split-size / --split-duration need --out FILE.mcap")
+    blocks = block_count(args.duration, settings)
+    # a bag holds whole blocks; arrays exactly the duration asked for
+    samples = (
+        blocks * settings.block_samples
+        if suffix == ".mcap"
+        else max(1, round(args.duration * settings.sample_rate))
+    )
+    window = max(1, round(SUMMARY_SECONDS / settings.block_seconds))
+    if settings.initial != "steady":
+        window = min(window, max(1, blocks // 2))
+    tail = Collector(keep=window)
+    sinks: list = [tail]
+    bag = None
+    if suffix == ".mcap":
+        from ..ros.offline import bag_sink
+
+        bag = bag_sink(
+            system,
+            settings,
+            out,
+            initial=source.initial,
+            frame_id=args.frame_id,
+            compression=args.compression,
+            split_size=round(args.split_size * 1e6) if args.split_size else None,
+            split_duration=args.split_duration,
+            command=shlex.join(["geardyn", *args.argv]),
+            ramp=ramp,
+            extra={"duration": samples / settings.sample_rate},
+        )
+        sinks.append(bag)
+    elif suffix:
+        sinks.append(ArraysSink(out))
+    viz = rerun_sink(args, system)
+    if viz is not None:
+        sinks.append(viz)
+    engine = Engine(system, settings, source)
+    with progress_bar(
+        samples / settings.sample_rate, system.geometry.mesh_frequency(source.initial.speed)
+    ) as progress:
+        engine.run(sinks, samples=samples, progress=progress)
+    written = [str(p) for p in bag.paths] if bag else str(out) if out else None
+    res = _summary(
+        system, tail.result(), settings, out=written, duration=samples / settings.sample_rate, samples=samples
+    )
+    res["rerun"] = args.rerun
+    return res
+
+
+def _from_bag(args) -> dict:
+    """Run again what a bag recorded: its configuration, settings and operating points."""
+    from ..bag import Bag, BagError
+
+    if not args.out or args.out.suffix.lower() != ".mcap":
+        raise CliError("--from-bag writes a new bag: give --out FILE.mcap")
+    for flag in ("example", "config", "speed_rpm", "torque_nm", "oil_temp_c", "friction", "mu"):
+        if getattr(args, flag) is not None:
+            raise CliError(
+                f"--from-bag takes the configuration and operating points from the bag, "
+                f"not --{flag.replace('_', '-')}"
+            )
+    try:
+        info = Bag(args.from_bag).info()
+    except BagError as err:
+        raise CliError(str(err)) from None
+    run_meta = info.geardyn()
+    if run_meta is None:
+        raise CliError(f"{args.from_bag}: the bag has no geardyn metadata (not recorded by geardyn)")
+    if run_meta.get("operating_points_truncated"):
+        raise CliError(
+            f"{args.from_bag}: the recorded operating-point history was truncated; cannot re-run it"
+        )
+    system = GearSystem.from_config(parse_config(run_meta["configuration"]))
+    st = run_meta["settings"]
+    op = OperatingCondition.from_dict(run_meta["operating_point"])
+    settings = RunSettings.make(
+        origin=f"{args.from_bag} settings",
+        sample_rate=st["sample_rate"],
+        block_duration=st["block_duration"],
+        decimated_rate=st["decimated_rate"],
+        tach_pulses_per_rev=st["tach_pulses_per_rev"],
+        tach_duty=st["tach_duty"],
+        seed=int(run_meta.get("seed", 0)),
+        model=op.kind,
+        initial=st.get("initial", "steady"),
+    )
+    state = [t for name, t in info.topics.items() if name.endswith("/state")]
+    blocks = state[0].count if state else 0
+    args.duration = blocks * settings.block_seconds if blocks else st.get("duration") or args.duration
+    args.frame_id = st["frame_id"]
+    ramp = Ramp(**st["ramp"]) if st.get("ramp") else None
+    source = Schedule(op, ramp=ramp, history=run_meta.get("operating_points") or [])
+    res = _run(args, system, settings, source, ramp=ramp)
+    res["from_bag"] = str(args.from_bag)
+    return res
+
+
+def _ramp(args, op: OperatingCondition) -> Ramp | None:
+    if args.ramp_torque_to is None and args.ramp_speed_rpm_to is None:
+        if args.ramp_start is not None or args.ramp_end is not None:
+            raise CliError("--ramp-start / --ramp-end need --ramp-torque-to or --ramp-speed-rpm-to")
+        return None
+    if args.out is None or args.out.suffix.lower() != ".mcap":
+        raise CliError("--ramp-* needs --out FILE.mcap (a ramp is recorded block by block)")
+    start = 0.0 if args.ramp_start is None else args.ramp_start
+    end = args.duration if args.ramp_end is None else args.ramp_end
+    speed = rad_per_s_from_rpm(args.ramp_speed_rpm_to) if args.ramp_speed_rpm_to is not None else None
+    try:
+        ramp = Ramp(start=start, end=end, speed=speed, torque=args.ramp_torque_to)
+        # the final operating point must itself be valid (positive speed, torque >= 0 ...)
+        final = {"speed": speed, "torque": args.ramp_torque_to}
+        dataclasses.replace(op, **{k: v for k, v in final.items() if v is not None})
+    except ValueError as err:
+        raise CliError(f"--ramp: {err}") from None
+    return ramp
+
+
+def _summary(system: GearSystem, tail, settings: RunSettings, *, out, duration: float, samples: int) -> dict:
+    """The run's description and a summary of the channels over ``tail``."""
+    rec = tail.record
+    return {
+        "name": system.config.name,
+        "model": rec.model,
+        "speed_rpm": rpm_from_rad_per_s(rec.speed),
+        "torque_n_m": rec.torque,
+        "oil_temp_c": rec.oil_temp_c,
+        "friction_law": rec.friction_law,
+        "mu_mean": rec.mu_mean,
+        "mesh_frequency_hz": rec.mesh_frequency,
+        "duration_s": duration,
+        "sample_rate_hz": tail.sample_rate,
+        "samples": samples,
+        "initial": settings.initial,
+        "out": out,
+        "channels": channel_summary(tail, rec.mesh_frequency, SUMMARY_CHANNELS),
+    }
+
+
+def human(res: dict) -> None:
+    print(
+        f"{res['name']} ({res['model']}): {res['duration_s']:.4g} s at {res['sample_rate_hz']:.0f} Hz, "
+        f"{res['speed_rpm']:.0f} rpm, {res['torque_n_m']:.2f} N m, friction {res['friction_law']} "
+        f"(mu {res['mu_mean']:.4f}), mesh frequency {res['mesh_frequency_hz']:.1f} Hz"
+    )
+    print(f"  {'channel':<22} {'unit':>4} {'mean':>12} {'rms':>12}  harmonics 1..5")
+    for ch, s in res["channels"].items():
+        h = " ".join(f"{a:.3e}" for a in s["harmonics"])
+        print(f"  {ch:<22} {s['unit']:>4} {s['mean']:>12.4e} {s['rms']:>12.4e}  {h}")
+    if res["out"]:
+        print(f"  wrote {res['out'] if isinstance(res['out'], str) else ', '.join(res['out'])}")
+    if res.get("rerun"):
+        print(f"  Rerun: {res['rerun']}")
+
+
+COMMAND = Command("simulate", "run the model offline and summarise the steady state", arguments, run, human)

@@ -1,0 +1,267 @@
+"""The engine: one block loop for every run (the node, ``geardyn simulate``, sweeps, studies).
+
+``Engine.step()`` computes the next block: the operating point from the source, the physics
+(the stepper), the virtual sensors (once per block) and the typed record, stamped with its ROS
+time. ``Engine.run(sinks)`` is the loop: step, wait until the block is due (when paced), hand
+the same :class:`RunBlock` to every sink, and every ``status_period`` of run time a
+:class:`RunStatus` to the sinks that take one. The node is "engine + pacing + ROS sinks", an
+offline run "engine + file sinks, as fast as possible".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..core import Block, DivergenceError, GearSystem, OperatingCondition, SensorSuite, Stepper
+from .settings import RunSettings
+from .sources import Constant, OperatingPointSource
+
+__all__ = ["Engine", "Pacer", "RunBlock", "RunContext", "RunStatus", "Sink", "StatusSink", "block_count"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContext:
+    """What every sink is opened with."""
+
+    system: GearSystem
+    settings: RunSettings
+    initial: OperatingCondition
+    time_origin_ns: int  # ROS time of the run's first sample [ns] (0: simulated time from 0)
+    realtime: bool = False  # stamps are wall-clock time
+
+
+@dataclasses.dataclass(frozen=True)
+class RunBlock:
+    """One complete block: physics and sensor channels with their record, the tachometers'
+    rising edges [s of run time] and the block's ROS stamps."""
+
+    index: int
+    block: Block
+    tach_edges: dict[str, np.ndarray]
+    stamp_ns: int  # ROS time of the block's first sample
+    end_ns: int  # ROS time at its end: when its data is complete, and published
+    rtf: float  # real-time factor achieved before this block (0: not reported)
+    op: OperatingCondition  # the source's operating point for this block (the record's from its switch node)
+
+    @property
+    def record(self):
+        return self.block.record
+
+
+@dataclasses.dataclass(frozen=True)
+class RunStatus:
+    """The run's health and timing (the node's /diagnostics)."""
+
+    stamp_ns: int
+    rtf: float
+    compute_rtf: float
+    misses: int
+    latency_ms: np.ndarray
+    healthy: bool
+    message: str
+    realtime: bool
+
+
+@runtime_checkable
+class Sink(Protocol):
+    """Takes the blocks of one run: ``open`` once, ``write`` every block, ``close`` once (also
+    after an error)."""
+
+    def open(self, run: RunContext) -> None: ...
+
+    def write(self, block: RunBlock) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class StatusSink(Sink, Protocol):
+    """A sink that also takes the run's status."""
+
+    def status(self, status: RunStatus) -> None: ...
+
+
+class Pacer:
+    """Holds each block back until its data would be complete in real time (``rate`` simulated s
+    per wall s), and measures how late it went out."""
+
+    def __init__(
+        self, block_seconds: float, rate: float = 1.0, *, stop: threading.Event | None = None
+    ) -> None:
+        self.t_block = block_seconds
+        self.rate = rate
+        self.stop = stop or threading.Event()
+        self.wall0 = time.monotonic()
+        self.misses = 0
+        self.latency_ms: deque[float] = deque(maxlen=2000)
+        self._due = 0.0
+
+    def start(self) -> None:
+        self.wall0 = time.monotonic()
+
+    def wait(self, k: int) -> None:
+        """Sleep until block ``k`` is due."""
+        self._due = self.wall0 + (k + 1) * self.t_block / self.rate
+        while not self.stop.is_set():
+            left = self._due - time.monotonic()
+            if left <= 0:
+                return
+            time.sleep(min(left, 0.05))
+
+    def sent(self) -> None:
+        """The block went out now: note its lateness."""
+        late = (time.monotonic() - self._due) * 1e3
+        self.latency_ms.append(late)
+        if late > self.t_block * 1e3:
+            self.misses += 1
+
+
+class Engine:
+    """One run, block by block. ``time_origin_ns``: the ROS time of the first sample (wall-clock
+    time for a real-time node, 0 for simulated time)."""
+
+    def __init__(self, system: GearSystem, settings: RunSettings, source: OperatingPointSource | None = None,
+                 *, time_origin_ns: int = 0) -> None:  # fmt: skip
+        if source is None:
+            source = Constant(OperatingCondition.from_config(system.config, kind=settings.model))
+        if source.initial.kind != settings.model:
+            raise ValueError(f"the operating point's model {source.initial.kind!r} differs from the run "
+                             f"setting model = {settings.model!r}")  # fmt: skip
+        self.system = system
+        self.settings = settings
+        self.source = source
+        self.op = source.initial
+        self.stepper = Stepper(system, self.op, sample_rate=settings.sample_rate, initial=settings.initial)
+        self.sensors = SensorSuite(system.config.sensors, settings.sample_rate, seed=settings.seed,
+                                   tach_pulses_per_rev=settings.tach_pulses_per_rev,
+                                   tach_duty=settings.tach_duty)  # fmt: skip
+        self.time_origin_ns = int(time_origin_ns)
+        self.index = 0
+        self._samples = 0
+        self._reset: str | None = None
+        self.rtf = 0.0
+        self.compute_rtf = 0.0
+
+    @property
+    def time(self) -> float:
+        """Run time of the next block's first sample [s]."""
+        return self._samples / self.settings.sample_rate
+
+    def context(self, *, realtime: bool = False) -> RunContext:
+        return RunContext(self.system, self.settings, self.source.initial, self.time_origin_ns, realtime)
+
+    def request_reset(self, initial: str = "steady") -> None:
+        """Reset the state before the next block (any thread)."""
+        self._reset = initial
+
+    def stamp_ns(self, sample: int) -> int:
+        """ROS time [ns] of run sample ``sample``."""
+        return self.time_origin_ns + round(sample * 1e9 / self.settings.sample_rate)
+
+    def step(self, n: int | None = None) -> RunBlock:
+        """The next block (``n`` samples; default the settings' block)."""
+        n = self.settings.block_samples if n is None else n
+        if self._reset is not None:
+            initial, self._reset = self._reset, None
+            self.stepper.reset(initial)
+        k, k0 = self.index, self._samples
+        op = self.source.at(k, self.time, self.op)
+        if op != self.op:
+            self.stepper.set_operating_point(op)
+            self.op = op
+        c0 = time.perf_counter()
+        physics = self.stepper.advance(n)
+        sensed = self.sensors.process(physics, k0)
+        waves, edges = self.sensors.tach(physics, k0)
+        block = dataclasses.replace(physics, channels={**physics.channels, **waves, **sensed}, sequence=k)
+        self.compute_rtf = n / self.settings.sample_rate / max(time.perf_counter() - c0, 1e-9)
+        self.index += 1
+        self._samples += n
+        return RunBlock(index=k, block=block, tach_edges=edges, stamp_ns=self.stamp_ns(k0),
+                        end_ns=self.stamp_ns(k0 + n), rtf=self.rtf, op=op)  # fmt: skip
+
+    def run(self, sinks: Sequence[Sink], *, samples: int | None = None, pacer: Pacer | None = None,
+            stop: threading.Event | None = None, status_period: float | None = None,
+            report_rtf: bool = True, realtime: bool = False,
+            progress: Callable[[int, int], None] | None = None) -> int:  # fmt: skip
+        """Run until ``samples`` samples are done (the last block may be shorter) or ``stop`` is
+        set; every sink sees every block. Returns the number of blocks. A DivergenceError is
+        reported to the status sinks (unhealthy) and raised; the sinks are closed in any case."""
+        stop = stop or (pacer.stop if pacer else threading.Event())
+        statuses = [s for s in sinks if isinstance(s, StatusSink)]
+        opened: list[Sink] = []
+        start = self.index
+        try:
+            for s in sinks:
+                s.open(self.context(realtime=realtime))
+                opened.append(s)
+            self._loop(sinks, statuses, start, samples, pacer, stop, status_period, report_rtf, realtime,
+                       progress)  # fmt: skip
+        except BaseException:
+            _close(opened, quiet=True)
+            raise
+        _close(opened)
+        return self.index - start
+
+    def _loop(self, sinks, statuses, start, samples, pacer, stop, status_period, report_rtf, realtime,
+              progress) -> None:  # fmt: skip
+        fs = self.settings.sample_rate
+        if pacer is not None:
+            pacer.start()
+        wall0 = time.monotonic()
+        next_status = 0.0
+        while not stop.is_set() and (samples is None or self._samples < samples):
+            n = None if samples is None else min(self.settings.block_samples, samples - self._samples)
+            try:
+                rb = self.step(n)
+            except DivergenceError as err:
+                self._status(statuses, pacer, healthy=False, message=str(err), realtime=realtime)
+                raise
+            if pacer is not None:
+                pacer.wait(rb.index - start)
+            for s in sinks:
+                s.write(rb)
+            if pacer is not None:
+                pacer.sent()
+            if report_rtf:
+                self.rtf = (self._samples / fs - start * self.settings.block_seconds) / max(
+                    time.monotonic() - wall0, 1e-9
+                )
+            if progress is not None and samples is not None:
+                progress(self._samples, samples)
+            if status_period is not None and rb.block.t0 >= next_status - 1e-12:
+                self._status(statuses, pacer, healthy=True, message="running", realtime=realtime)
+                next_status = rb.block.t0 + status_period
+
+    def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool) -> None:
+        lat = np.array(pacer.latency_ms) if pacer is not None and pacer.latency_ms else np.zeros(0)
+        st = RunStatus(stamp_ns=self.stamp_ns(self._samples), rtf=self.rtf, compute_rtf=self.compute_rtf,
+                       misses=pacer.misses if pacer else 0, latency_ms=lat, healthy=healthy, message=message,
+                       realtime=realtime)  # fmt: skip
+        for s in sinks:
+            s.status(st)
+
+
+def block_count(duration: float, settings: RunSettings) -> int:
+    """Whole blocks covering ``duration`` seconds (at least one)."""
+    return max(1, math.ceil(duration / settings.block_seconds - 1e-9))
+
+
+def _close(sinks: Sequence[Sink], *, quiet: bool = False) -> None:
+    """Close every sink; raise the first failure (unless ``quiet``: an error is in flight)."""
+    first = None
+    for s in sinks:
+        try:
+            s.close()
+        except Exception as err:
+            first = first or err
+    if first is not None and not quiet:
+        raise first

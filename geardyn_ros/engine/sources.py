@@ -1,0 +1,105 @@
+"""Operating-point sources: where each block's speed, torque, oil temperature and faults come
+from. A source is asked once per block, before the block is computed; the engine hands a changed
+operating point to the stepper, which carries the state over (transients are real).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+from typing import Protocol
+
+from ..core import OperatingCondition
+
+__all__ = ["Constant", "OperatingPointSource", "Ramp", "Schedule", "SetPoints"]
+
+
+class OperatingPointSource(Protocol):
+    initial: OperatingCondition
+
+    def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        """The operating point of block ``block``, which starts at run time ``t`` [s]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Constant:
+    """One operating point for the whole run."""
+
+    initial: OperatingCondition
+
+    def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        return current
+
+
+@dataclasses.dataclass(frozen=True)
+class Ramp:
+    """Linear change of speed and/or torque from ``start`` to ``end`` [s], one step per block."""
+
+    start: float
+    end: float
+    speed: float | None = None  # final pinion speed [rad/s]
+    torque: float | None = None  # final pinion torque [N m]
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start) and math.isfinite(self.end) and 0.0 <= self.start < self.end):
+            raise ValueError(f"ramp from {self.start!r} s to {self.end!r} s: need 0 <= start < end")
+
+
+class Schedule:
+    """The initial operating point, changed by a ramp or by a recorded history
+    (``[{"block": k, ...OperatingCondition fields}]``, as a bag's ``geardyn.operating_points``)."""
+
+    def __init__(self, initial: OperatingCondition, *, ramp: Ramp | None = None,
+                 history: list[dict] | None = None) -> None:  # fmt: skip
+        self.initial = initial
+        self.ramp = ramp
+        self.changes = {int(e["block"]): OperatingCondition.from_dict(e) for e in history or []}
+
+    def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        if block in self.changes:
+            return self.changes[block]
+        r = self.ramp
+        if r is None:
+            return current
+        frac = min(max((t - r.start) / (r.end - r.start), 0.0), 1.0)
+        op = self.initial
+        speed = op.speed if r.speed is None else op.speed + frac * (r.speed - op.speed)
+        torque = op.torque if r.torque is None else op.torque + frac * (r.torque - op.torque)
+        return dataclasses.replace(op, speed=speed, torque=torque)
+
+
+class SetPoints:
+    """Live set-points (the node's parameters and ``cmd/*`` topics), set from any thread, with
+    optional ramp limits: the speed and torque move towards the target by at most
+    ``speed_ramp`` [rad/s^2] and ``torque_ramp`` [N m/s] times the block length (0: a step)."""
+
+    def __init__(self, initial: OperatingCondition, *, block_seconds: float, speed_ramp: float = 0.0,
+                 torque_ramp: float = 0.0) -> None:  # fmt: skip
+        self.initial = initial
+        self._target = initial
+        self._lock = threading.Lock()
+        self.dt = block_seconds
+        self.speed_ramp, self.torque_ramp = speed_ramp, torque_ramp
+
+    @property
+    def target(self) -> OperatingCondition:
+        with self._lock:
+            return self._target
+
+    def set(self, op: OperatingCondition) -> None:
+        with self._lock:
+            self._target = op
+
+    def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        target = self.target
+        if current == target:
+            return current
+        speed, torque = target.speed, target.torque
+        if self.speed_ramp > 0:
+            step = self.speed_ramp * self.dt
+            speed = current.speed + max(-step, min(step, target.speed - current.speed))
+        if self.torque_ramp > 0:
+            step = self.torque_ramp * self.dt
+            torque = current.torque + max(-step, min(step, target.torque - current.torque))
+        return dataclasses.replace(target, speed=speed, torque=torque)

@@ -1,0 +1,167 @@
+"""The engine and its sinks (issue 13): one block loop, sensors computed once per block whatever
+sinks are attached, run settings with one set of bounds, and the newcomer's recipe: a channel
+added in the sensor model and the registry alone reaches the ROS topic, the bag, the npz and the
+sweep index."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from bagtools import decoded
+
+from geardyn_ros.cli import main
+from geardyn_ros.core import GearSystem, OperatingCondition, SensorSuite, load_example
+from geardyn_ros.core import channels as registry
+from geardyn_ros.engine import Collector, Engine, RunSettings, Schedule, SettingsError, simulate
+
+
+@pytest.fixture(scope="module")
+def ii_b():
+    return GearSystem.from_config(load_example("example_ii_b"))
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """Counts SensorSuite.process calls (the sensor stage)."""
+    calls = []
+    real = SensorSuite.process
+
+    def process(self, block, k0):
+        calls.append(k0)
+        return real(self, block, k0)
+
+    monkeypatch.setattr(SensorSuite, "process", process)
+    return calls
+
+
+def test_sensors_run_once_per_block_whatever_the_sinks(tmp_path, capsys, counted):
+    args = ["simulate", "--duration", "0.05", "--json"]
+    assert main(args) == 0
+    alone = list(counted)
+    counted.clear()
+    assert main([*args, "--out", str(tmp_path / "run.mcap"), "--rerun", str(tmp_path / "run.rrd")]) == 0
+    capsys.readouterr()
+    assert len(alone) == 5  # 0.05 s in blocks of 10 ms
+    assert counted == alone  # one call per block, with the bag, Rerun and the summary attached
+
+
+def test_engine_blocks_carry_sensors_and_a_typed_record(ii_b):
+    settings = RunSettings(seed=3)
+    op = OperatingCondition.from_config(ii_b.config)
+    keep = Collector()
+    assert Engine(ii_b, settings, Schedule(op)).run([keep], samples=3 * settings.block_samples) == 3
+    block = keep.result()
+    for name in ("dte", "pinion_x_probe", "housing_acceleration", "pinion_tach", "mesh_cycle"):
+        assert name in block.channels
+    rec = block.record
+    assert rec.op == op
+    assert rec.mesh_frequency == pytest.approx(op.speed * 28 / (2 * np.pi))
+    assert len(rec.pinion_teeth) == len(rec.pairs_in_contact) == ii_b.stiffness.slot_offsets.size
+    assert 1 <= sum(rec.pairs_in_contact) <= 2
+    assert rec.natural_frequencies == tuple(sorted(rec.natural_frequencies))
+    # the same run through simulate(): the same physics and the same seeded sensors
+    same = simulate(ii_b, op, duration=3 * settings.block_seconds, block_size=settings.block_samples, seed=3)
+    for name in block.channels:
+        np.testing.assert_array_equal(same[name], block[name])
+
+
+@pytest.mark.parametrize(
+    ("values", "fragment"),
+    [
+        ({"sample_rate": 50.0}, "sample_rate = 50.0"),
+        ({"block_duration": 20.0}, "block_duration = 20.0"),
+        ({"decimated_rate": 60000.0}, "decimated_rate = 60000.0"),
+        ({"tach_duty": 1.0}, "0 < duty < 1"),
+        ({"model": "xdof"}, "model = 'xdof'"),
+        ({"seed": -1}, "seed = -1"),
+    ],
+)
+def test_run_settings_name_the_field_and_what_is_allowed(values, fragment):
+    with pytest.raises(SettingsError, match="invalid run settings") as err:
+        RunSettings.make(**values)
+    assert fragment in str(err.value)
+
+
+def test_the_bounds_are_the_same_for_simulate_and_sweeps(tmp_path, capsys):
+    assert main(["simulate", "--sample-rate", "50", "--duration", "0.05"]) == 2
+    assert "sample_rate = 50.0" in capsys.readouterr().err
+    spec = tmp_path / "s.yaml"
+    spec.write_text(yaml.safe_dump({"run": {"sample_rate_hz": 50.0}}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "d"), "--serial"]) == 2
+    assert "sample_rate = 50.0" in capsys.readouterr().err
+
+
+@pytest.fixture
+def strain_gauge(monkeypatch):
+    """The recipe of docs/architecture.md: a new sensor channel, touching only the sensor model
+    and the registry."""
+    registry.register(registry.Channel("shaft_strain", "1", "sensor", "strain gauge on the pinion shaft",
+                                       topic="sensors/strain", view="strain", dataset=True))  # fmt: skip
+    real = SensorSuite.process
+
+    def process(self, block, k0):
+        out = real(self, block, k0)
+        out["shaft_strain"] = 1e-3 * block["pinion_bearing_fy"] / 1e4
+        return out
+
+    monkeypatch.setattr(SensorSuite, "process", process)
+    yield
+    registry.unregister("shaft_strain")
+
+
+def test_a_new_channel_reaches_bag_npz_and_sweep_index(tmp_path, capsys, strain_gauge):
+    bag, npz = tmp_path / "run.mcap", tmp_path / "run.npz"
+    assert main(["simulate", "--duration", "0.03", "--out", str(bag), "--json"]) == 0
+    assert main(["simulate", "--duration", "0.03", "--out", str(npz), "--json"]) == 0
+    capsys.readouterr()
+    msgs = decoded(bag)["/gearbox/sensors/strain"]
+    assert len(msgs) == 3
+    assert list(msgs[0].channel_names) == ["shaft_strain"]
+    assert list(msgs[0].channel_units) == ["1"]
+    data = np.load(npz)
+    assert data["shaft_strain"].size == 1536
+    np.testing.assert_allclose(np.asarray(msgs[0].samples), data["shaft_strain"][:512], rtol=0, atol=0)
+    assert json.loads(str(data["metadata"]))["units"]["shaft_strain"] == "1"
+    spec = tmp_path / "s.yaml"
+    spec.write_text(yaml.safe_dump({"axes": {"seed": [0, 1]}, "run": {"duration_s": 0.02}}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "d"), "--serial", "--json"]) == 0
+    capsys.readouterr()
+    import pandas as pd
+
+    index = pd.read_parquet(tmp_path / "d" / "index.parquet")
+    assert (index["status"] == "ok").all()
+    assert (index["shaft_strain_rms"] > 0).all()
+    run = np.load(tmp_path / "d" / index["file"].iloc[0])
+    assert "shaft_strain" in run.files
+
+
+def test_a_new_channel_reaches_the_ros_topic(strain_gauge, ii_b):
+    rclpy = pytest.importorskip("rclpy")
+    from geardyn_msgs.msg import SignalBlock
+    from rclpy.qos import QoSProfile
+
+    from geardyn_ros.ros.outputs import RosEncoder
+    from geardyn_ros.ros.publisher import RosPublisherSink
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=97)
+    try:
+        node = rclpy.create_node("strain_test", namespace="/gearbox", context=ctx)
+        got = []
+        node.create_subscription(SignalBlock, "sensors/strain", got.append, 10)
+        settings = RunSettings()
+        sink = RosPublisherSink(node, RosEncoder(ii_b, settings), QoSProfile(depth=10))
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        for _ in range(50):  # discovery of our own subscription
+            ex.spin_once(timeout_sec=0.02)
+        Engine(ii_b, settings).run([sink], samples=2 * settings.block_samples)
+        for _ in range(200):
+            ex.spin_once(timeout_sec=0.02)
+            if len(got) >= 2:
+                break
+        assert [list(m.channel_names) for m in got] == [["shaft_strain"]] * 2
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
