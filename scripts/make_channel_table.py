@@ -28,7 +28,8 @@ def table() -> str:
         "|---|---|---|---|---|---|",
     ]
     for c in CHANNELS.values():
-        lines.append(f"| `{c.name}` | {c.unit} | {c.source} | {c.topic or '–'} | {c.view or '–'} | {c.description} |")
+        topic, view = c.topic or "–", c.view or "–"
+        lines.append(f"| `{c.name}` | {c.unit} | {c.source} | {topic} | {view} | {c.description} |")
     return "\n".join(lines) + "\n"
 
 

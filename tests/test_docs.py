@@ -79,7 +79,8 @@ def test_channel_table_is_the_registry():
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_links_stay_in_the_repository(page):
     text = page.read_text()
-    assert "../shared" not in text and "shared/design" not in text
+    assert "../shared" not in text
+    assert "shared/design" not in text
     for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text):
         if re.match(r"[a-z]+://", target):
             continue
