@@ -12,7 +12,7 @@ import dataclasses
 import shlex
 from pathlib import Path
 
-from ..core import GearSystem, OperatingCondition, channel_summary, parse_config
+from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 from ..engine import ArraysSink, Collector, Engine, Ramp, RunSettings, Schedule, block_count
 from .base import (
@@ -29,19 +29,8 @@ from .base import (
     system_from,
 )
 
-SUMMARY_CHANNELS = (
-    "dte",
-    "pinion_x",
-    "pinion_y",
-    "gear_x",
-    "gear_y",
-    "pinion_bearing_fx",
-    "pinion_bearing_fy",
-    "gear_bearing_fx",
-    "gear_bearing_fy",
-    "mesh_normal_force",
-    "mesh_friction_force",
-)
+# the summary covers the physics channels published sample by sample (probes, bearing_forces, mesh)
+SUMMARY_CHANNELS = tuple(c.name for c in CHANNELS.values() if c.source == "physics" and c.topic)
 FRICTION_CHOICES = {"none": "none", "constant": "constant", "benedict-kelley": "benedict_kelley"}
 SUMMARY_SECONDS = 1.0  # the summary covers the last second (at most half the run after a non-steady start)
 
