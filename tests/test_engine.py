@@ -165,3 +165,30 @@ def test_a_new_channel_reaches_the_ros_topic(strain_gauge, ii_b):
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_npz_and_csv_carry_every_channel_the_node_publishes(tmp_path, capsys):
+    """simulate --out x.npz|x.csv: physics, sensors (probe voltages, housing acceleration, tach)
+    and bookkeeping, with their units; the npz also the tachometer edges."""
+    from geardyn_ros.ros.outputs import block_topics
+
+    npz, csv = tmp_path / "run.npz", tmp_path / "run.csv"
+    for out in (npz, csv):
+        assert main(["simulate", "--duration", "0.02", "--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    published = {c for names in registry.topic_groups().values() for c in names}
+    assert {"pinion_x_probe", "housing_acceleration", "pinion_tach"} <= published
+    assert "sensors/probes" in block_topics()
+    data = np.load(npz)
+    assert published <= set(data.files)
+    assert data["pinion_tach_edges"].ndim == 1
+    units = json.loads(str(data["metadata"]))["units"]
+    assert units["housing_acceleration"] == "m/s^2"
+    assert units["gear_y_probe"] == "V"
+    header = csv.read_text().splitlines()[0].split(",")
+    for name in published:
+        unit = registry.unit_of(name).replace("/", "_per_")
+        assert f"{name}_{unit}" in header
+    rows = np.loadtxt(csv, delimiter=",", skiprows=1)
+    col = header.index("housing_acceleration_m_per_s^2")
+    np.testing.assert_allclose(rows[:, col], data["housing_acceleration"], rtol=1e-9)

@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     for c in COMMANDS:
         q = sub.add_parser(c.name, help=c.help, description=c.description or c.help)
         c.arguments(q)
-        if c.human is not None and "--json" not in q._option_string_actions and c.name != "bag":
+        if c.human is not None and c.json_option:
             q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p
 

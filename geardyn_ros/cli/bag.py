@@ -115,4 +115,4 @@ def human(res: dict) -> None:
         print(f"wrote the embedded configuration to {res['config_out']}")
 
 
-COMMAND = Command("bag", "inspect and repair MCAP bags", arguments, run, human)
+COMMAND = Command("bag", "inspect and repair MCAP bags", arguments, run, human, json_option=False)

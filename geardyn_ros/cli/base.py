@@ -28,7 +28,8 @@ class Command:
     """One ``geardyn`` command. ``run(args)`` returns a result mapping, printed as one JSON object
     with ``--json`` or by ``human(result)`` otherwise; a command without ``human`` prints as it goes
     and returns its exit status. ``ros_args``: the command takes ``--ros-args ...`` (in
-    ``args.ros_args``)."""
+    ``args.ros_args``). ``json_option``: ``--json`` is added to the command's parser (a command with
+    subcommands adds it to each of them instead)."""
 
     name: str
     help: str
@@ -37,6 +38,7 @@ class Command:
     human: Callable[[dict], None] | None = None
     ros_args: bool = False
     description: str | None = None
+    json_option: bool = True
 
 
 def positive(kind):

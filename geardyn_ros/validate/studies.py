@@ -73,13 +73,7 @@ class Context:
 
 
 def _op(system: GearSystem, **kw) -> OperatingCondition:
-    d = system.config.operating_point
-    args = {
-        "speed": d.pinion_speed_rad_per_s,
-        "torque": d.pinion_torque_n_m,
-        "oil_temp_c": d.oil_temperature_c,
-    }
-    return OperatingCondition(**(args | kw))
+    return OperatingCondition.from_config(system.config, **kw)
 
 
 def _second(ax, factor: float, label: str, axis: str = "y") -> None:
