@@ -203,15 +203,16 @@ class Engine:
             for s in sinks:
                 s.open(self.context(realtime=realtime))
                 opened.append(s)
-            self._loop(sinks, statuses, start, samples, pacer, stop, status_period, report_rtf, realtime,
-                       progress)  # fmt: skip
+            self._loop(sinks, statuses, start=start, samples=samples, pacer=pacer, stop=stop,
+                       status_period=status_period, report_rtf=report_rtf, realtime=realtime,
+                       progress=progress)  # fmt: skip
         except BaseException:
             _close(opened, quiet=True)
             raise
         _close(opened)
         return self.index - start
 
-    def _loop(self, sinks, statuses, start, samples, pacer, stop, status_period, report_rtf, realtime,
+    def _loop(self, sinks, statuses, *, start, samples, pacer, stop, status_period, report_rtf, realtime,
               progress) -> None:  # fmt: skip
         fs = self.settings.sample_rate
         if pacer is not None:

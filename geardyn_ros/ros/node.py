@@ -295,6 +295,9 @@ class GearboxNode(Node):
         self._stop.set()
         if self._worker.is_alive():
             self._worker.join(timeout=30.0)
+        elif self._worker.ident is None:  # never started: the engine never opened (or closed) the sinks
+            for sink in self._sinks():
+                sink.close()
         if self.recorder is not None:
             self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
             self.recorder = None
