@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, SignalBlock, TachPulses
 
 from ..core.block import Block, BlockRecord, unit_of
+from ..engine import RunStatus
 
 __all__ = [
     "diagnostics",
@@ -221,37 +222,28 @@ def ground_truth(block: Block, *, stamp_ns: int, sequence: int, hunting_period: 
     return msg
 
 
-def diagnostics(
-    *,
-    stamp_ns: int,
-    name: str,
-    rtf: float,
-    compute_rtf: float,
-    misses: int,
-    latency_ms: np.ndarray,
-    healthy: bool,
-    message: str,
-    realtime: bool,
-) -> DiagnosticArray:
+def diagnostics(st: RunStatus, *, name: str) -> DiagnosticArray:
+    """The run's status as /diagnostics: ERROR when the model is unhealthy, WARN in real time with
+    deadline misses or a computation slower than real time."""
     status = DiagnosticStatus(name=name, hardware_id="geardyn_ros virtual gearbox")
-    if not healthy:
+    if not st.healthy:
         status.level = DiagnosticStatus.ERROR
-    elif realtime and (misses > 0 or compute_rtf < 1.0):
+    elif st.realtime and (st.misses > 0 or st.compute_rtf < 1.0):
         status.level = DiagnosticStatus.WARN
     else:
         status.level = DiagnosticStatus.OK
-    status.message = message
-    lat = latency_ms if latency_ms.size else np.zeros(1)
+    status.message = st.message
+    lat = st.latency_ms if st.latency_ms.size else np.zeros(1)
     values = {
-        "real_time_factor": f"{rtf:.3f}",
-        "compute_real_time_factor": f"{compute_rtf:.3f}",
-        "deadline_misses": str(misses),
+        "real_time_factor": f"{st.rtf:.3f}",
+        "compute_real_time_factor": f"{st.compute_rtf:.3f}",
+        "deadline_misses": str(st.misses),
         "block_latency_p50_ms": f"{np.percentile(lat, 50):.3f}",
         "block_latency_p99_ms": f"{np.percentile(lat, 99):.3f}",
         "block_latency_max_ms": f"{lat.max():.3f}",
-        "model_healthy": str(healthy).lower(),
+        "model_healthy": str(st.healthy).lower(),
     }
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     arr = DiagnosticArray(status=[status])
-    arr.header.stamp = time_msg(stamp_ns)
+    arr.header.stamp = time_msg(st.stamp_ns)
     return arr

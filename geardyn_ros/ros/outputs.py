@@ -139,17 +139,7 @@ class RosEncoder:
         """The serialised /diagnostics message of a status."""
         if self._last_status is not None and self._last_status[0] is st:
             return self._last_status[1]
-        msg = conv.diagnostics(
-            stamp_ns=st.stamp_ns,
-            name=self.settings.diagnostics_name,
-            rtf=st.rtf,
-            compute_rtf=st.compute_rtf,
-            misses=st.misses,
-            latency_ms=st.latency_ms,
-            healthy=st.healthy,
-            message=st.message,
-            realtime=st.realtime,
-        )
+        msg = conv.diagnostics(st, name=self.settings.diagnostics_name)
         data = serialize_message(msg)
         self._last_status = (st, data)
         return data
