@@ -3,7 +3,9 @@
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
+# the editable install maps each module file at install time: a new or removed module reinstalls
+MODULES := $(shell find geardyn_ros -name '*.py' -not -path '*/__pycache__/*' | sort | cksum | cut -d' ' -f1)
+STAMP := $(VENV)/.installed-$(MODULES)
 
 .PHONY: run test lint bench validate bags clean
 
@@ -11,6 +13,7 @@ $(STAMP): pyproject.toml msg_defs/geardyn_msgs/CMakeLists.txt $(wildcard msg_def
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	rm -f $(VENV)/.installed*
 	touch $(STAMP)
 
 run: $(STAMP)
