@@ -320,3 +320,33 @@ def test_fault_set_while_running(ros):
     )
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=20)
+
+
+def test_node_plays_a_profile_and_equals_the_offline_run(tmp_path):
+    """Issue 14: the `profile` parameter drives the node's blocks; its recording equals
+    `geardyn simulate --profile` message for message (the real-time factor aside); a bad
+    profile is refused at start-up with the file, line and value."""
+    from bagtools import decoded
+
+    from geardyn_ros.cli import main
+
+    profile = tmp_path / "p.csv"
+    profile.write_text("time_s,speed_rpm,torque_n_m\n0,3000,40\n0.2,3600,40\n0.3,3600,60\n")
+    bag, offline = tmp_path / "node.mcap", tmp_path / "offline.mcap"
+    proc = start_node(f"profile:={profile}", "time_mode:=sim", "max_duration:=0.3", f"record:={bag}")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert main(["simulate", "--profile", str(profile), "--out", str(offline), "--json"]) == 0
+    node, off = decoded(bag), decoded(offline)
+    speeds = [s.pinion_speed for s in node["/gearbox/state"]]
+    assert len(speeds) == 30
+    assert speeds[0] == pytest.approx((3000 + 15) * np.pi / 30)  # the first block's mean
+    assert speeds[-1] == pytest.approx(3600 * np.pi / 30)
+    for topic, msgs in off.items():
+        assert node[topic] == msgs, topic
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,speed_rpm,torque_n_m\n0,3000,40\n0.2,-1,40\n")
+    proc = start_node(f"profile:={bad}", "time_mode:=sim", "max_duration:=0.1")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert f"{bad} line 3: speed = -0.10472 rad/s" in err

@@ -8,13 +8,26 @@ configuration, settings and operating-point history.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import math
 import shlex
 from pathlib import Path
 
 from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
-from ..engine import ArraysSink, Collector, Engine, Ramp, RunSettings, Schedule, block_count
+from ..engine import (
+    ArraysSink,
+    Collector,
+    Engine,
+    OperatingPointSource,
+    Profile,
+    ProfileSource,
+    Ramp,
+    RunSettings,
+    Schedule,
+    block_count,
+)
 from .base import (
     CliError,
     Command,
@@ -41,7 +54,8 @@ def arguments(ps) -> None:
     ps.add_argument("--friction", choices=list(FRICTION_CHOICES), help="friction law (default: configured)")
     ps.add_argument("--mu", type=finite, help="Coulomb coefficient (implies --friction constant)")
     ps.add_argument("--model", choices=["mdof", "sdof"], default="mdof", help="6-DOF or SDOF torsional")
-    ps.add_argument("--duration", type=positive(float), default=0.1, help="simulated time [s] (default 0.1)")
+    ps.add_argument("--duration", type=positive(float),
+                    help="simulated time [s] (default 0.1, or the profile's length)")
     ps.add_argument("--sample-rate", type=positive(float), default=51200.0, help="output rate [Hz]")
     ps.add_argument(
         "--initial",
@@ -83,7 +97,46 @@ def arguments(ps) -> None:
     r.add_argument("--ramp-speed-rpm-to", type=positive(float), metavar="RPM", help="ramp the speed to RPM")
     r.add_argument("--ramp-start", type=finite, metavar="S", help="ramp start [s] (default 0)")
     r.add_argument("--ramp-end", type=finite, metavar="S", help="ramp end [s] (default: the end of the run)")
+    pr = ps.add_argument_group("operating-point profile (docs/operating-points.md)")
+    trajectory = pr.add_mutually_exclusive_group()
+    trajectory.add_argument("--profile", type=Path, metavar="FILE",
+                            help="a CSV or YAML table of time_s, speed_rad_per_s or speed_rpm, torque_n_m "
+                            "[, oil_temperature_c]")
+    trajectory.add_argument("--run-up", type=_ramp_spec, metavar="RPM0:RPM1:S",
+                            help="the speed from RPM0 to RPM1 in S seconds at the torque, then held")
+    trajectory.add_argument("--coast-down", type=_ramp_spec, metavar="RPM0:RPM1:S",
+                            help="the speed from RPM0 down to RPM1 in S seconds at the torque, then held")
     add_rerun(ps)
+
+
+def _ramp_spec(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.split(":"))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: give RPM0:RPM1:SECONDS, three positive numbers")
+    return values
+
+
+def _profile(args, system: GearSystem, op: OperatingCondition) -> Profile | None:
+    """The trajectory asked for with --profile, --run-up or --coast-down (checked against the model)."""
+    if args.profile is None and args.run_up is None and args.coast_down is None:
+        return None
+    if args.ramp_torque_to is not None or args.ramp_speed_rpm_to is not None:
+        raise CliError("--profile / --run-up / --coast-down replace --ramp-*: give one of them")
+    if args.profile is not None:
+        profile = Profile.from_file(args.profile)
+    else:
+        rpm0, rpm1, seconds = args.run_up or args.coast_down
+        kind = "run-up" if args.run_up else "coast-down"
+        if (rpm1 > rpm0) != (kind == "run-up"):
+            raise CliError(f"--{kind} {rpm0:g}:{rpm1:g}:{seconds:g}: a {kind} goes "
+                           f"{'up' if kind == 'run-up' else 'down'} in speed")  # fmt: skip
+        w0, w1 = rad_per_s_from_rpm(rpm0), rad_per_s_from_rpm(rpm1)
+        profile = Profile.ramp(w0, w1, seconds, op.torque, kind=kind)
+    profile.check(system, op)
+    return profile
 
 
 def run(args) -> dict:
@@ -107,13 +160,18 @@ def run(args) -> dict:
         model=args.model,
         initial=args.initial,
     )
+    profile = _profile(args, system, op)
+    if args.duration is None:
+        args.duration = profile.end if profile is not None and profile.end > 0 else 0.1
+    if profile is not None:
+        source = ProfileSource(profile, op, block_seconds=settings.block_seconds)
+        return _run(args, system, settings, source, profile=profile)
     ramp = _ramp(args, op)
     return _run(args, system, settings, Schedule(op, ramp=ramp), ramp=ramp)
 
 
-def _run(
-    args, system: GearSystem, settings: RunSettings, source: Schedule, *, ramp: Ramp | None = None
-) -> dict:
+def _run(args, system: GearSystem, settings: RunSettings, source: OperatingPointSource, *,
+         ramp: Ramp | None = None, profile: Profile | None = None) -> dict:  # fmt: skip
     """The one offline run: engine -> (bag | npz/csv) + Rerun + the summary's tail."""
     out: Path | None = args.out
     suffix = out.suffix.lower() if out else ""
@@ -148,7 +206,8 @@ def _run(
             split_duration=args.split_duration,
             command=shlex.join(["geardyn", *args.argv]),
             ramp=ramp,
-            extra={"duration": samples / settings.sample_rate},
+            extra={"duration": samples / settings.sample_rate,
+                   **({"profile": profile.as_dict()} if profile is not None else {})},
         )
         sinks.append(bag)
     elif suffix:

@@ -42,6 +42,8 @@ class BlockRecord:
     pairs_in_contact: tuple[bool, ...] = ()
     natural_frequencies: tuple[float, ...] = ()
     static_mesh_load: float = 0.0  # total static normal load of the mesh [N]
+    mesh_torque: float = 0.0  # pinion-side torque the mesh carries: load + gear inertia x acceleration [N m]
+    drive_torque: float = 0.0  # the drive's torque on the pinion shaft: mesh torque + J_p alpha [N m]
 
     @property
     def speed(self) -> float:

@@ -52,6 +52,8 @@ __all__ = [
     "tooth_faults",
 ]
 
+MIN_MESH_FREQUENCY_HZ = 1.0  # the model's lowest mesh frequency (GearSystem.min_speed)
+
 ModelKind = Literal["mdof", "sdof"]
 DOF_NAMES = ("delta_t", "pinion_x", "gear_x", "pinion_y", "gear_y")
 
@@ -166,6 +168,40 @@ class GearSystem:
     def model(self, op: OperatingCondition, slot_faults: tuple = ()) -> LTVModel:
         return LTVModel(self, op, slot_faults)
 
+    @property
+    def min_speed(self) -> float:
+        """The lowest pinion speed the model runs [rad/s]: a mesh frequency of
+        ``MIN_MESH_FREQUENCY_HZ`` (below it a mesh cycle outlasts a second and the response is the
+        quasi-static one; standstill itself is the static deflection, ``initial: static``)."""
+        return MIN_MESH_FREQUENCY_HZ * self.geometry.base_pitch / self.geometry.r_bp
+
+    def check_speed(self, op: OperatingCondition) -> None:
+        if op.speed < self.min_speed * (1 - 1e-12):
+            low, rpm = self.min_speed, 30 / math.pi
+            raise ValueError(
+                f"speed = {op.speed:.6g} rad/s ({op.speed * rpm:.6g} rpm) is below the model's minimum "
+                f"{low:.6g} rad/s ({low * rpm:.6g} rpm, a mesh frequency of {MIN_MESH_FREQUENCY_HZ:g} Hz)"
+            )
+
+    @property
+    def gear_inertia_at_pinion(self) -> float:
+        """J_g (r_bp / r_bg)^2 [kg m^2]: the gear's inertia seen from the pinion through the mesh."""
+        return self.bodies.J_g * (self.geometry.r_bp / self.geometry.r_bg) ** 2
+
+    def mesh_torque(self, op: OperatingCondition) -> float:
+        """The pinion-side torque the mesh carries [N m]: the load torque plus the torque that
+        accelerates the gear, J_g (r_bp/r_bg)^2 alpha_p (docs/operating-points.md). ValueError if
+        negative: the gear's inertia would then drive the pinion (the coast flank), outside this
+        model."""
+        t = op.torque + self.gear_inertia_at_pinion * op.acceleration
+        if t < 0:
+            raise ValueError(
+                f"acceleration = {op.acceleration:.6g} rad/s^2 at torque {op.torque:.6g} N m: the mesh would "
+                f"carry {t:.6g} N m (< 0: the gear's inertia drives the pinion); decelerate by at most "
+                f"{op.torque / self.gear_inertia_at_pinion:.6g} rad/s^2 at this load"
+            )
+        return t
+
 
 @dataclass(frozen=True)
 class OperatingCondition:
@@ -173,6 +209,9 @@ class OperatingCondition:
 
     ``friction_law``/``mu`` override the configuration's friction, ``*_eccentricity_m`` and
     ``tooth_faults`` its gear errors (None: as configured), so they can change while running.
+    ``torque`` is the load (brake) torque referred to the pinion; ``acceleration`` the pinion's
+    angular acceleration imposed by the drive, whose gear-side inertia the mesh also carries
+    (:meth:`GearSystem.mesh_torque`).
     """
 
     speed: float  # pinion speed [rad/s]
@@ -184,9 +223,10 @@ class OperatingCondition:
     pinion_eccentricity_m: float | None = None
     gear_eccentricity_m: float | None = None
     tooth_faults: tuple[ToothFault, ...] | None = None
+    acceleration: float = 0.0  # pinion angular acceleration [rad/s^2]
 
     def __post_init__(self) -> None:
-        for name in ("speed", "torque", "oil_temp_c"):
+        for name in ("speed", "torque", "oil_temp_c", "acceleration"):
             v = getattr(self, name)
             if not math.isfinite(v):
                 raise ValueError(f"{name} = {v!r} is not a finite number")
@@ -283,13 +323,15 @@ class LTVModel:
 
     def __post_init__(self) -> None:
         sysm, g = self.system, self.system.geometry
-        self.table: CycleTable = sysm.stiffness.cycle_table(self.op.torque, self.slot_faults)
+        sysm.check_speed(self.op)
+        self.torque = sysm.mesh_torque(self.op)  # what the mesh carries [N m]
+        self.table: CycleTable = sysm.stiffness.cycle_table(self.torque, self.slot_faults)
         self.friction: FrictionState = sysm.friction.state(
-            torque=self.op.torque, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
+            torque=self.torque, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
             law=self.op.friction_law, mu=self.op.mu,
         )  # fmt: skip
         self.mesh_period = g.mesh_period(self.op.speed)
-        self.W = self.op.torque / g.r_bp
+        self.W = self.torque / g.r_bp
         b = sysm.bodies
         if self.op.kind == "mdof":
             self.n_dof = 5

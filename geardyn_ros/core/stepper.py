@@ -33,7 +33,7 @@ from .config import check_tooth_faults
 from .faults import FaultSchedule
 from .model import GearSystem, LTVModel, OperatingCondition, gear_faults, tooth_faults
 
-__all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_faults"]
+__all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_operating_point"]
 
 _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
 _HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
@@ -322,11 +322,13 @@ class Stepper:
         return self._cycle_discs(np.array([self._cycles_done]))[0] if self._faults else self._disc
 
     def check_faults(self, op: OperatingCondition) -> tuple:
-        """The tooth faults of ``op``, checked once per distinct set (see :func:`check_faults`)."""
+        """The tooth faults of ``op``, checked once per distinct set (see :func:`check_operating_point`)."""
         faults = tooth_faults(self.system.config.gear_errors, op)
         if faults not in self._checked:
-            check_faults(self.system, op)
+            check_operating_point(self.system, op)
             self._checked.add(faults)
+        self.system.check_speed(op)
+        self.system.mesh_torque(op)
         return faults
 
     def _use(self, op: OperatingCondition) -> None:
@@ -366,6 +368,7 @@ class Stepper:
             mesh_cycle=int(channels["mesh_cycle"][0]),
             pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
             pairs_in_contact=on, natural_frequencies=nat, static_mesh_load=float(m.table.total_load),
+            mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
         )  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
@@ -457,10 +460,13 @@ class Stepper:
         self._rot0 -= self._op.speed * (self._t_switch - self._t_cs)
 
 
-def check_faults(system: GearSystem, op: OperatingCondition) -> tuple:
-    """The tooth faults of ``op``; ValueError if one names a tooth that does not exist or leaves
+def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
+    """The tooth faults of ``op``; ValueError if its speed is below the model's minimum, its
+    deceleration more than the load holds, or a fault names a tooth that does not exist or leaves
     part of the cycle without load-carrying contact (in any slot, at its largest). Reads
     ``system`` only (its stiffness model caches tables)."""
+    system.check_speed(op)
+    system.mesh_torque(op)
     faults = tooth_faults(system.config.gear_errors, op)
     check_tooth_faults(system.config, faults, "tooth_faults")
     # whether some pair can carry load everywhere does not depend on the torque

@@ -15,6 +15,7 @@ force) to sinks behind one small protocol (``open``, ``write``, ``close``)::
 """
 
 from .engine import Engine, Pacer, RunBlock, RunContext, RunStatus, Sink, StatusSink, block_count
+from .profile import Profile, ProfileError, ProfileSource
 from .settings import RunSettings, SettingsError
 from .simulate import simulate
 from .sinks import ArraysSink, Collector
@@ -27,6 +28,9 @@ __all__ = [
     "Engine",
     "OperatingPointSource",
     "Pacer",
+    "Profile",
+    "ProfileError",
+    "ProfileSource",
     "Ramp",
     "RunBlock",
     "RunContext",

@@ -66,18 +66,24 @@ class Schedule:
         op = self.initial
         speed = op.speed if r.speed is None else op.speed + frac * (r.speed - op.speed)
         torque = op.torque if r.torque is None else op.torque + frac * (r.torque - op.torque)
-        return dataclasses.replace(op, speed=speed, torque=torque)
+        ramping = r.speed is not None and r.start <= t < r.end
+        alpha = (r.speed - op.speed) / (r.end - r.start) if ramping else 0.0  # the drive's, while it ramps
+        return dataclasses.replace(op, speed=speed, torque=torque, acceleration=alpha)
 
 
 class SetPoints:
     """Live set-points (the node's parameters and ``cmd/*`` topics), set from any thread, with
     optional ramp limits: the speed and torque move towards the target by at most
-    ``speed_ramp`` [rad/s^2] and ``torque_ramp`` [N m/s] times the block length (0: a step)."""
+    ``speed_ramp`` [rad/s^2] and ``torque_ramp`` [N m/s] times the block length (0: a step). While
+    the speed ramps, the block carries the drive's acceleration (the mesh carries the gear's
+    inertia); an unlimited step changes the speed from one block to the next with no torque for
+    it (set ``speed_ramp`` to model the drive's torque)."""
 
     def __init__(self, initial: OperatingCondition, *, block_seconds: float, speed_ramp: float = 0.0,
                  torque_ramp: float = 0.0) -> None:  # fmt: skip
         self.initial = initial
         self._target = initial
+        self._profile: list | None = None  # [profile, run time of its start]
         self._lock = threading.Lock()
         self.dt = block_seconds
         self.speed_ramp, self.torque_ramp = speed_ramp, torque_ramp
@@ -88,18 +94,36 @@ class SetPoints:
             return self._target
 
     def set(self, op: OperatingCondition) -> None:
+        """A new target (ends a profile being played)."""
         with self._lock:
             self._target = op
+            self._profile = None
+
+    def play(self, profile, base: OperatingCondition) -> None:
+        """Follow ``profile`` (a :class:`~geardyn_ros.engine.Profile`) from the next block on, its
+        time 0 at that block; ``base`` gives what the profile does not. After its end its last
+        values hold, until the next :meth:`set`."""
+        with self._lock:
+            self._target = base
+            self._profile = [profile, None]
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        with self._lock:
+            playing = self._profile
+            if playing is not None and playing[1] is None:
+                playing[1] = t  # the profile starts now
+        if playing is not None:
+            profile, start = playing
+            return profile.block(self.target, t - start, t - start + self.dt)
         target = self.target
         if current == target:
             return current
-        speed, torque = target.speed, target.torque
+        speed, torque, alpha = target.speed, target.torque, 0.0
         if self.speed_ramp > 0:
             step = self.speed_ramp * self.dt
             speed = current.speed + max(-step, min(step, target.speed - current.speed))
+            alpha = (speed - current.speed) / self.dt  # the drive's acceleration while it ramps
         if self.torque_ramp > 0:
             step = self.torque_ramp * self.dt
             torque = current.torque + max(-step, min(step, target.torque - current.torque))
-        return dataclasses.replace(target, speed=speed, torque=torque)
+        return dataclasses.replace(target, speed=speed, torque=torque, acceleration=alpha)

@@ -19,6 +19,7 @@ gear system of their own, never on the one the worker steps.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -47,8 +48,8 @@ from ..core import (
     load_example,
 )
 from ..core.config import parse_tooth_faults
-from ..core.stepper import check_faults
-from ..engine import Engine, Pacer, RunSettings, SetPoints, block_count
+from ..core.stepper import check_operating_point
+from ..engine import Engine, Pacer, Profile, RunSettings, SetPoints, block_count
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from .outputs import OutputSettings, RosEncoder
 from .publisher import RosPublisherSink
@@ -123,14 +124,22 @@ class GearboxNode(Node):
         }  # fmt: skip
         for name, (default, text) in runtime.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        self.declare_parameter("profile", "", ParameterDescriptor(
+            description="play an operating-point profile (CSV or YAML: time_s, speed_rpm or speed_rad_per_s, "
+            "torque_n_m[, oil_temperature_c]) from the next block; empty: the set-points"))  # fmt: skip
         self._faults_text: tuple[str, tuple | None] = ("configured", None)
         op = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
-        check_faults(self._checker, op)
+        check_operating_point(self._checker, op)
         n = self.settings.block_samples
-        self.setpoints = SetPoints(op, block_seconds=self.settings.block_seconds, speed_ramp=p["speed_ramp"],
-                                   torque_ramp=p["torque_ramp"])  # fmt: skip
+        profile = self.get_parameter("profile").value
+        profile = self._load_profile(profile, op) if profile else None
+        start = op if profile is None else profile.block(op, 0.0, self.settings.block_seconds)
+        self.setpoints = SetPoints(start, block_seconds=self.settings.block_seconds,
+                                   speed_ramp=p["speed_ramp"], torque_ramp=p["torque_ramp"])  # fmt: skip
+        if profile is not None:  # from block 0, as `geardyn simulate --profile` runs it
+            self.setpoints.play(profile, op)
         # Load the compiled kernels now, not in the first real-time block.
-        Stepper(self.system, op, sample_rate=self.settings.sample_rate).advance(n)
+        Stepper(self.system, start, sample_rate=self.settings.sample_rate).advance(n)
         self.engine = Engine(self.system, self.settings, self.setpoints)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -222,16 +231,43 @@ class GearboxNode(Node):
                 if not isinstance(values[name], int | float) or isinstance(values[name], bool):
                     raise ValueError(f"{name} = {values[name]!r} must be a number")
             op = self._op_from(values)
-            check_faults(self._checker, op)
+            check_operating_point(self._checker, op)
+            profile = next((prm.value for prm in params if prm.name == "profile"), None)
+            if profile:
+                loaded = self._load_profile(profile, op)
+            else:
+                self._check_ramp(op)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self.setpoints.set(op)
+        if profile:
+            self.setpoints.play(loaded, op)
+        else:
+            self.setpoints.set(op)
         return SetParametersResult(successful=True)
+
+    def _load_profile(self, path, base: OperatingCondition):
+        """The profile file at ``path``, checked against the model at ``base``."""
+        if not isinstance(path, str):
+            raise ValueError(f"profile = {path!r} must be a path (a string)")
+        profile = Profile.from_file(path)
+        profile.check(self._checker, base)
+        return profile
+
+    def _check_ramp(self, op: OperatingCondition) -> None:
+        """ValueError if the target's speed is below the model's minimum, or if ramping to it at
+        ``speed_ramp`` decelerates the gear faster than the lower of the two loads can hold."""
+        self._checker.check_speed(op)
+        current = self.engine.op
+        if self.p["speed_ramp"] > 0 and op.speed != current.speed:
+            alpha = self.p["speed_ramp"] * (1.0 if op.speed > current.speed else -1.0)
+            load = min(op.torque, current.torque)
+            self._checker.mesh_torque(dataclasses.replace(op, torque=load, acceleration=alpha))
 
     def _command(self, name: str, value: float) -> None:
         try:
             values = {n: self.get_parameter(n).value for n in _RUNTIME} | {name: value}
             op = self._op_from(values)
+            self._check_ramp(op)
         except ValueError as err:
             self.get_logger().warning(f"ignored cmd: {err}")
             return

@@ -120,7 +120,7 @@ class RosEncoder:
             idx,
             stamp0_ns=stamp_ns,
             speeds=(rec.speed, rec.speed / ratio),
-            torques=(rec.torque, rec.torque * ratio),
+            torques=(rec.drive_torque, rec.torque * ratio),
         )
         out += [("joint_states", m) for m in joints]
         for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():

@@ -1,0 +1,157 @@
+"""Operating trajectories (issue 14, first part): profiles from files and shortcuts, their
+errors, the shaft angle as the integral of the speed, the drive's acceleration carried by the
+mesh, the minimum speed, and profiles in `geardyn simulate`."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from bagtools import decoded
+
+from geardyn_ros.cli import main
+from geardyn_ros.core import GearSystem, OperatingCondition, load_example
+from geardyn_ros.core.stepper import check_operating_point
+from geardyn_ros.engine import Collector, Engine, Profile, ProfileError, ProfileSource, RunSettings
+
+
+@pytest.fixture(scope="module")
+def ii_b():
+    return GearSystem.from_config(load_example("example_ii_b"))
+
+
+def rpm(x):
+    return x * math.pi / 30
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_csv_and_yaml_profiles_read_the_same(tmp_path):
+    csv = write(tmp_path, "p.csv", "# run-up then a load step\ntime_s, speed_rpm, torque_n_m\n0, 1000, 50\n"
+                "1.0, 3000, 50\n\n1.5, 3000, 80  # step\n")  # fmt: skip
+    points = [(0, rpm(1000), 50), (1.0, rpm(3000), 50), (1.5, rpm(3000), 80)]
+    yml = write(tmp_path, "p.yaml", "points:\n" + "".join(
+        f"  - {{time_s: {t}, speed_rad_per_s: {w!r}, torque_n_m: {m}}}\n" for t, w, m in points))
+    a, b = Profile.from_file(csv), Profile.from_file(yml)
+    for p in (a, b):
+        np.testing.assert_allclose(p.time, [0, 1.0, 1.5])
+        np.testing.assert_allclose(p.speed, [rpm(1000), rpm(3000), rpm(3000)], rtol=1e-12)
+        np.testing.assert_allclose(p.torque, [50, 50, 80])
+    assert a.lines == (3, 4, 6)
+    assert b.lines == (2, 3, 4)
+    # block means are exact integrals of the piecewise-linear profile
+    op = a.block(OperatingCondition(speed=100.0, torque=1.0), 0.9, 1.1)
+    assert op.speed == pytest.approx((rpm(2800) + rpm(3000)) / 2 * 0.5 + rpm(3000) * 0.5)
+    assert op.acceleration == pytest.approx((rpm(3000) - rpm(2800)) / 0.2)
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("time_s,speed_rpm,torque_n_m\n0,1000,50\n0.5,1200,50\n0.4,1300,50\n", "line 4: time_s = 0.4 does not increase"),
+        ("time_s,speed_rpm,torque_n_m\n0,1000,50\n0.5,nan,50\n", "line 3: speed = nan is not a finite number"),
+        ("time_s,speed_rpm,torque_n_m\n0,1000,50\n0.5,-3,50\n", "line 3: speed = -0.314159 rad/s"),
+        ("time_s,speed_rpm,torque_n_m\n0,1000,50\n0.5,1,50\n", "line 3: speed = 0.10472 rad/s (1 rpm) is below"),
+        ("time_s,speed_rpm,torque_n_m\n0,1000,-5\n", "line 2: torque_n_m = -5.0; allowed: >= 0"),
+        ("time_s,speed_rpm,torque_n_m\n0,fast,5\n", "line 2: speed_rpm = 'fast' is not a number"),
+        ("time_s,speed,torque_n_m\n0,100,5\n", "line 1: unknown column(s) speed"),
+        ("time_s,speed_rpm,torque_n_m\n0,100\n", "line 2: 2 values for the 3 columns"),
+        ("time_s,speed_rpm,torque_n_m,oil_temperature_c\n0,1000,5,300\n", "oil_temperature_c = 300.0"),
+        ("time_s,speed_rpm,torque_n_m\n0,5000,1\n0.01,1000,1\n", "line 2: acceleration = -41887.9 rad/s^2"),
+    ],
+)
+def test_bad_profiles_name_file_line_and_value(tmp_path, ii_b, text, fragment):
+    path = write(tmp_path, "bad.csv", text)
+    def load_and_check():
+        Profile.from_file(path).check(ii_b, OperatingCondition.from_config(ii_b.config))
+
+    with pytest.raises(ProfileError) as err:
+        load_and_check()
+    assert str(err.value).startswith(str(path))
+    assert fragment in str(err.value)
+
+
+def test_minimum_speed_is_a_mesh_frequency_of_one_hertz(ii_b):
+    low = ii_b.min_speed
+    assert ii_b.geometry.mesh_frequency(low) == pytest.approx(1.0)
+    op = OperatingCondition.from_config(ii_b.config, speed=0.5 * low)
+    with pytest.raises(ValueError, match="below the model's minimum"):
+        check_operating_point(ii_b, op)
+    check_operating_point(ii_b, dataclasses.replace(op, speed=low))
+
+
+def run(system, profile, seconds, **settings):
+    s = RunSettings(**settings)
+    keep = Collector()
+    op = OperatingCondition.from_config(system.config)
+    Engine(system, s, ProfileSource(profile, op, block_seconds=s.block_seconds)).run(
+        [keep], samples=round(seconds * s.sample_rate))
+    return keep.result(), keep
+
+
+def test_run_up_angle_is_the_integral_of_the_speed(ii_b):
+    """The shaft's nominal angle at every block start equals the integral of the profile's speed
+    (each block's speed takes effect at the first grid node after its start, at most 1/256 of a
+    mesh cycle late: the angle lags by at most the total speed change times that); tach edges and
+    mesh cycles follow it."""
+    profile = Profile.ramp(rpm(1000), rpm(3000), 0.3, 56.49)
+    block, keep = run(ii_b, profile, 0.3)
+    fs, n = block.sample_rate, 512
+    nominal = block["pinion_rotation_angle"] - block["pinion_angle"]
+    starts = np.arange(0, block.n, n)
+    t = starts / fs
+    exact = rpm(1000) * t + 0.5 * (rpm(3000) - rpm(1000)) / 0.3 * t**2
+    lag = (rpm(3000) - rpm(1000)) * ii_b.geometry.mesh_period(rpm(1000)) / 256
+    err = np.abs(nominal[starts] - nominal[0] - exact)
+    assert err.max() <= lag
+    assert err.max() < 1e-4 * exact[-1]
+    revs = (nominal[-1] - nominal[0]) / (2 * math.pi)
+    edges = keep.tach_edges()["pinion"]
+    assert abs(edges.size - revs) <= 1
+    cycles = block["mesh_cycle"]
+    assert np.all(np.diff(cycles) >= 0)
+    assert cycles[-1] - cycles[0] == pytest.approx(revs * 28, abs=2)
+
+
+def test_the_mesh_carries_the_gear_inertia_of_a_fast_run_up(ii_b):
+    """At 2000 rad/s^2 the mesh carries J_g (r_bp/r_bg)^2 alpha more than the load torque: the
+    mean normal force rises by that over r_bp, the drive torque by (J_p + J_g') alpha."""
+    alpha = 2000.0
+    w0 = rpm(3000)
+    ramp = Profile.ramp(w0, w0 + alpha * 0.2, 0.2, 56.49)
+    still = Profile.ramp(w0 + alpha * 0.1, w0 + alpha * 0.1 + 1e-9, 0.2, 56.49)
+    fast, _ = run(ii_b, ramp, 0.2)
+    slow, _ = run(ii_b, still, 0.2)
+    extra = ii_b.gear_inertia_at_pinion * alpha
+    assert fast.record.op.acceleration == pytest.approx(alpha)
+    assert fast.record.mesh_torque == pytest.approx(56.49 + extra, rel=1e-9)
+    assert fast.record.drive_torque == pytest.approx(56.49 + extra + ii_b.bodies.J_p * alpha, rel=1e-9)
+    half, r_bp = fast.n // 2, ii_b.geometry.r_bp
+    # the mean normal force is the static load, the gear's inertia included (extra is 1 % of it)
+    assert fast["mesh_normal_force"][half:].mean() == pytest.approx((56.49 + extra) / r_bp, rel=5e-4)
+    assert slow["mesh_normal_force"][half:].mean() == pytest.approx(56.49 / r_bp, rel=5e-4)
+
+
+def test_simulate_runs_a_profile_and_the_bag_re_runs(tmp_path, capsys):
+    path = write(tmp_path, "p.csv", "time_s,speed_rpm,torque_n_m\n0,2000,40\n0.1,2500,40\n0.15,2500,70\n")
+    bag, again = tmp_path / "p.mcap", tmp_path / "again.mcap"
+    assert main(["simulate", "--profile", str(path), "--out", str(bag), "--json"]) == 0
+    states = decoded(bag)["/gearbox/state"]
+    assert len(states) == 15  # the profile's length in 10 ms blocks
+    speeds = np.array([s.pinion_speed for s in states])
+    np.testing.assert_allclose(speeds[:10], rpm(2000) + (np.arange(10) + 0.5) * 0.01 / 0.1 * rpm(500), rtol=1e-12)
+    torques = np.array([s.pinion_torque for s in states])
+    assert torques[:10] == pytest.approx([40.0] * 10)
+    assert torques[-1] == pytest.approx(70 - 0.5 * 30 * 0.01 / 0.05)
+    assert main(["simulate", "--from-bag", str(bag), "--out", str(again), "--json"]) == 0
+    assert decoded(again) == decoded(bag)
+    assert main(["simulate", "--run-up", "2000:2400:0.05", "--duration", "0.06", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["simulate", "--run-up", "2000:1000:1"]) == 2
+    assert "a run-up goes up in speed" in capsys.readouterr().err
+    assert main(["simulate", "--profile", str(path), "--ramp-torque-to", "50", "--out", str(bag)]) == 2
+    assert "replace --ramp" in capsys.readouterr().err
