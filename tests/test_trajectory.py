@@ -155,3 +155,38 @@ def test_simulate_runs_a_profile_and_the_bag_re_runs(tmp_path, capsys):
     assert "a run-up goes up in speed" in capsys.readouterr().err
     assert main(["simulate", "--profile", str(path), "--ramp-torque-to", "50", "--out", str(bag)]) == 2
     assert "replace --ramp" in capsys.readouterr().err
+
+
+def test_sweeps_take_a_profile_as_a_setting_and_as_an_axis(tmp_path, capsys):
+    """run.profile (a shortcut or a file beside the spec) and axes over run.* (here the run-up
+    time); a run-up below the minimum speed is an invalid point with the reason."""
+    import pandas as pd
+    import yaml
+
+    (tmp_path / "coast.csv").write_text("time_s,speed_rpm,torque_n_m\n0,3000,50\n0.1,2500,50\n")
+    spec = tmp_path / "s.yaml"
+    spec.write_text(yaml.safe_dump({
+        "axes": {"run.profile.run_up.seconds": [0.05, 0.1], "run.profile.run_up.from_rpm": [2000, 1]},
+        "run": {"duration_s": 0.1, "profile": {"run_up": {"from_rpm": 2000, "to_rpm": 3000, "seconds": 0.1}}},
+    }, sort_keys=False))  # fmt: skip
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "d"), "--serial", "--json"]) == 0
+    index = pd.read_parquet(tmp_path / "d" / "index.parquet").sort_values("index")
+    assert list(index["status"]) == ["ok", "invalid", "ok", "invalid"]
+    assert all("below the model's minimum" in e for e in index["error"][index["status"] == "invalid"])
+    for (_, row), seconds in zip(index[index["status"] == "ok"].iterrows(), (0.05, 0.1), strict=True):
+        data = np.load(tmp_path / "d" / row["file"])
+        rot = data["pinion_rotation_angle"]
+        t = np.arange(rot.size) / 51200.0
+        w0, w1 = rpm(2000), rpm(3000)
+        ramp = np.where(t < seconds, w0 * t + 0.5 * (w1 - w0) / seconds * t**2,
+                        w0 * seconds + 0.5 * (w1 - w0) * seconds + w1 * (t - seconds))  # fmt: skip
+        assert abs((rot[-1] - rot[0]) - (ramp[-1] - ramp[0])) < 1e-3 * ramp[-1]
+        assert "run_up" in row["label_profile_json"]
+    spec.write_text(yaml.safe_dump({"axes": {"seed": [0]}, "run": {"duration_s": 0.1, "profile": "coast.csv"}}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "e"), "--serial", "--json"]) == 0
+    capsys.readouterr()
+    row = pd.read_parquet(tmp_path / "e" / "index.parquet").iloc[0]
+    assert row["status"] == "ok"
+    data = np.load(tmp_path / "e" / row["file"])
+    assert (data["pinion_rotation_angle"][-1] - data["pinion_rotation_angle"][0]) == pytest.approx(
+        (rpm(3000) + rpm(2500)) / 2 * 0.1, rel=1e-3)

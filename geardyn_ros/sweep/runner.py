@@ -23,7 +23,7 @@ from .. import __version__, cm
 from ..core import ConfigError, DivergenceError, GearSystem, OperatingCondition, parse_config
 from ..core.analysis import mesh_harmonics
 from ..core.channels import channel
-from ..engine import Collector, Constant, Engine, block_count
+from ..engine import Collector, Constant, Engine, ProfileSource, block_count
 from .spec import Outputs, RunPoint, SweepRun
 
 __all__ = ["dataset_channels", "feature_channels", "run_point"]
@@ -48,6 +48,9 @@ def run_point(point: RunPoint, run: SweepRun, outputs: Outputs) -> tuple[dict, d
     try:
         if point.error:
             raise ConfigError(point.error)
+        run = point.run_settings(run)
+        if run.profile is not None:
+            row["label_profile_json"] = json.dumps(run.profile)
         cfg = parse_config(point.config, origin=f"run {point.index}")
         system = GearSystem.from_config(cfg)
         op = OperatingCondition.from_config(cfg, kind=point.model)
@@ -78,7 +81,13 @@ def _simulate(system, op, point: RunPoint, run: SweepRun, outputs: Outputs, file
     """The run as one block (and its bag, when asked: the same topics as `geardyn simulate --out`)."""
     settings = run.settings(seed=point.seed, model=point.model)
     samples = block_count(run.duration_s, settings) * settings.block_samples
-    engine = Engine(system, settings, Constant(op))
+    profile = run.trajectory(op)
+    if profile is None:
+        source = Constant(op)
+    else:
+        profile.check(system, op)
+        source = ProfileSource(profile, op, block_seconds=settings.block_seconds)
+    engine = Engine(system, settings, source)
     keep = Collector()
     if not outputs.bag:
         engine.run([keep], samples=samples, report_rtf=False)
@@ -87,7 +96,8 @@ def _simulate(system, op, point: RunPoint, run: SweepRun, outputs: Outputs, file
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.mcap"
-        bag = bag_sink(system, settings, path, initial=op, command=f"geardyn sweep (run {point.index})",
+        bag = bag_sink(system, settings, path, initial=source.initial,
+                       command=f"geardyn sweep (run {point.index})",
                        extra={"sweep_run_id": point.run_id, "duration": samples / settings.sample_rate},
                        created=f"sweep run {point.run_id} (not time-stamped: deterministic)")  # fmt: skip
         engine.run([keep, bag], samples=samples, report_rtf=False)

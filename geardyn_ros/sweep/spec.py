@@ -11,11 +11,13 @@
       seed: [0, 1]
     combine: grid                 # grid: every combination; zip: the i-th value of every axis together
     random_seed: 0                # seeds the random draws (each axis its own stream)
-    run: {duration_s: 0.2, sample_rate_hz: 51200, block_duration_s: 0.01, discard_s: 0.0, model: mdof}
+    run: {duration_s: 0.2, sample_rate_hz: 51200, block_duration_s: 0.01, discard_s: 0.0, model: mdof,
+          profile: {run_up: {from_rpm: 1000, to_rpm: 5000, seconds: 3.5}}}   # optional trajectory
     outputs: {bag: false, npz: true, features: true}
 
 An axis is a dotted path into the gearbox configuration (integers index lists), ``base`` (the
-configuration itself), ``seed`` (of the sensors' noise) or ``model`` (mdof / sdof). Values: a
+configuration itself), ``seed`` (of the sensors' noise), ``model`` (mdof / sdof) or a path into
+the run section, ``run.*`` (e.g. ``run.profile.run_up.seconds``: the run-up rate). Values: a
 list, ``{range: [lo, hi], num: n}`` (inclusive, linear) or ``{range: [lo, hi], step: s}``,
 ``{uniform|log_uniform: [lo, hi], count: n}``, ``{integers: [lo, hi], count: n}`` (hi
 inclusive) or ``{choice: [...], count: n}``. A point whose configuration is invalid is not an
@@ -38,6 +40,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from ..core import OperatingCondition
 from ..core.config import EXAMPLES
 from ..core.loading import load_example
 from ..engine.settings import RunSettings as EngineSettings
@@ -63,6 +66,10 @@ class SweepRun(_Strict):
     discard_s: float = Field(0.0, ge=0.0, description="start-up time left out of the features")
     model: Literal["mdof", "sdof"] = "mdof"
     initial: Literal["steady", "static", "rest"] = "steady"
+    # an operating trajectory: {run_up: {from_rpm, to_rpm, seconds}}, {coast_down: {...}} (at the
+    # point's torque), {points: [{time_s, speed_rpm | speed_rad_per_s, torque_n_m, ...}]} or a
+    # CSV/YAML file (read when the spec is expanded, so workers need no shared files)
+    profile: dict[str, Any] | str | None = None
 
     @model_validator(mode="after")
     def _checks(self) -> SweepRun:
@@ -71,7 +78,31 @@ class SweepRun(_Strict):
                 f"discard_s = {self.discard_s!r} must be shorter than duration_s = {self.duration_s!r}"
             )
         self.settings(seed=0)
+        if isinstance(self.profile, dict):
+            kinds = set(self.profile) & {"run_up", "coast_down", "points"}
+            if len(kinds) != 1 or set(self.profile) != kinds:
+                raise ValueError(f"profile = {self.profile!r}: give one of run_up, coast_down, points, "
+                                 "or a file")
         return self
+
+    def trajectory(self, base: OperatingCondition):
+        """The profile of one run at its configured operating point ``base`` (or None)."""
+        from ..engine.profile import Profile
+
+        p = self.profile
+        if p is None:
+            return None
+        if isinstance(p, str):
+            raise ValueError(f"run.profile = {p!r}: a file is read when the spec is expanded")
+        if "points" in p:
+            return Profile.from_rows(p["points"], source="run.profile.points")
+        kind = "run_up" if "run_up" in p else "coast_down"
+        ramp = p[kind]
+        if not isinstance(ramp, dict) or set(ramp) != {"from_rpm", "to_rpm", "seconds"}:
+            raise ValueError(f"run.profile.{kind} = {ramp!r}: give from_rpm, to_rpm and seconds")
+        rpm = math.pi / 30
+        return Profile.ramp(ramp["from_rpm"] * rpm, ramp["to_rpm"] * rpm, ramp["seconds"], base.torque,
+                            kind=kind.replace("_", "-"))  # fmt: skip
 
     def settings(self, *, seed: int, model: str | None = None) -> EngineSettings:
         """The engine's run settings of one run (ValueError naming the bad field)."""
@@ -133,20 +164,28 @@ class SweepSpec(_Strict):
             base_cache[base] = _load_base(base, self.source_dir)
         cfg = copy.deepcopy(base_cache[base])
         settings = {"seed": 0, "model": self.run.model}
+        run = self.run.model_dump(exclude_none=True)
         errors = []
         for path, value in [*self.set.items(), *params.items()]:
             if path in ("seed", "model"):
                 settings[path] = value
+            elif path.startswith("run."):
+                try:
+                    _assign(run, path[4:], value)
+                except (KeyError, IndexError, TypeError) as err:
+                    errors.append(f"{path}: {err}")
             elif path != "base":
                 try:
                     _assign(cfg, path, value)
                 except (KeyError, IndexError, TypeError) as err:
                     errors.append(f"{path}: {err}")
-        key = json.dumps({"config": cfg, "settings": settings, "run": self.run.model_dump(),
+        if isinstance(run.get("profile"), str):  # a file: its points travel with the point
+            run["profile"] = {"points": _profile_points(run["profile"], self.source_dir)}
+        key = json.dumps({"config": cfg, "settings": settings, "run": run,
                           "outputs": self.outputs.model_dump()}, sort_keys=True, default=str)  # fmt: skip
         run_id = hashlib.sha1(key.encode()).hexdigest()[:12]
         return RunPoint(index=index, run_id=run_id, params=params, config=cfg, seed=int(settings["seed"]),
-                        model=settings["model"], error="; ".join(errors))  # fmt: skip
+                        model=settings["model"], error="; ".join(errors), run=run)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -161,10 +200,45 @@ class RunPoint:
     seed: int
     model: str
     error: str = ""  # the axis path could not be applied to the configuration
+    run: dict | None = None  # the point's run section (the spec's, with its run.* axes applied)
+
+    def run_settings(self, default: SweepRun) -> SweepRun:
+        """The point's run section, validated (ValueError naming the bad field)."""
+        if self.run is None:
+            return default
+        try:
+            return SweepRun.model_validate(self.run)
+        except ValidationError as err:
+            raise ValueError(_format(err, f"run {self.index}: run")) from None
 
     @property
     def stem(self) -> str:
         return f"run_{self.index:05d}_{self.run_id}"
+
+
+def _format(err: ValidationError, origin: str) -> str:
+    lines = [f"invalid sweep ({origin}):"]
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+        msg = "unknown key" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
+        hidden = isinstance(e.get("input"), dict) or e["type"] == "missing"
+        shown = "" if hidden else f" = {e.get('input')!r}"
+        lines.append(f"  {loc}{shown}: {msg}")
+    return "\n".join(lines)
+
+
+def _profile_points(path: str, source_dir: str) -> list[dict]:
+    """A profile file's points as mappings in SI (checked for form; the model checks it per run)."""
+    from ..engine.profile import Profile, ProfileError
+
+    full = Path(path) if Path(path).is_absolute() else Path(source_dir or ".") / path
+    try:
+        p = Profile.from_file(full)
+    except ProfileError as err:
+        raise SweepError(f"run.profile: {err}") from None
+    table = p.as_dict()
+    table.pop("source")
+    return [dict(zip(table, row, strict=True)) for row in zip(*table.values(), strict=True)]
 
 
 def _load_base(base: str, source_dir: str) -> dict:
@@ -279,14 +353,7 @@ def parse_sweep(data, *, origin: str = "<dict>", source_dir: str = "") -> SweepS
     try:
         spec = SweepSpec.model_validate({**data, "source_dir": source_dir})
     except ValidationError as err:
-        lines = [f"invalid sweep ({origin}):"]
-        for e in err.errors():
-            loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-            msg = "unknown key" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
-            hidden = isinstance(e.get("input"), dict) or e["type"] == "missing"
-            shown = "" if hidden else f" = {e.get('input')!r}"
-            lines.append(f"  {loc}{shown}: {msg}")
-        raise SweepError("\n".join(lines)) from None
+        raise SweepError(_format(err, origin)) from None
     if spec.combine == "zip":
         spec.points()  # unequal axes fail here, before anything runs
     spec.axis_values()  # malformed axes fail here, before anything runs
