@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_node.py
 	$(BIN)/python scripts/bench_replay.py
 	$(BIN)/python scripts/bench_sweep.py
+	$(BIN)/python scripts/bench_trajectory.py
 
 validate: $(STAMP)
 	$(BIN)/geardyn validate --out docs/validation

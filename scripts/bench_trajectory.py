@@ -1,0 +1,156 @@
+#!/usr/bin/env python3
+"""Benchmark of moving operating points (issue 14), each figure a ratio or a count of one run.
+
+* offline: a run-up of Example II-B from 1000 to 5000 rpm over ``--runup-seconds`` (engine only,
+  in this process), against the same run at a constant 3000 rpm: the wall-time ratio, without
+  and with a 1 mm root crack on pinion tooth 3 (target <= 1.25);
+* hardware in the loop: the node in real time with recording on, for ``--seconds``, while an
+  independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
+  ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
+  lateness p99 (its /diagnostics), then a torque step and the wall time until /gearbox/state
+  reports it (target: one block + 5 ms); without and with the tooth fault.
+
+    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geardyn_msgs.msg import GearboxState
+from std_msgs.msg import Float64
+
+from geardyn_ros.core import GearSystem, OperatingCondition, load_example
+from geardyn_ros.core.config import ToothFault
+from geardyn_ros.engine import Collector, Constant, Engine, Profile, ProfileSource, RunSettings
+
+CRACK = {"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 0.001}
+CRACK_PARAMETER = '"[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]"'  # a YAML string
+
+
+def offline(seconds: float, faults: tuple) -> dict:
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config, tooth_faults=faults)
+    settings = RunSettings()
+    samples = round(seconds * settings.sample_rate)
+    rpm = math.pi / 30
+    runup = Profile.ramp(1000 * rpm, 5000 * rpm, seconds, base.torque)
+    sources = {
+        "constant": Constant(
+            OperatingCondition.from_config(system.config, speed=3000 * rpm, tooth_faults=faults)
+        ),
+        "run_up": ProfileSource(runup, base, block_seconds=settings.block_seconds),
+    }
+    Engine(system, settings, sources["constant"]).run([Collector(keep=1)], samples=2 * settings.block_samples)
+    wall = {}  # (after a warm-up: compiled kernels loaded)
+    for name, source in sources.items():
+        engine = Engine(system, settings, source)
+        t0 = time.perf_counter()
+        engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
+        wall[name] = time.perf_counter() - t0
+    return {"constant_wall_s": wall["constant"], "run_up_wall_s": wall["run_up"],
+            "ratio": wall["run_up"] / wall["constant"]}  # fmt: skip
+
+
+def hil(node, seconds: float, faults: str) -> dict:
+    diags: list[DiagnosticArray] = []
+    states: list[tuple[float, float]] = []  # (arrival, pinion torque)
+    subs = [node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100),
+            node.create_subscription(GearboxState, "/gearbox/state", lambda m: states.append(
+                (time.monotonic(), m.pinion_torque)), 1000)]  # fmt: skip
+    torque = node.create_publisher(Float64, "/gearbox/cmd/torque", 10)
+    speed = node.create_publisher(Float64, "/gearbox/cmd/speed", 10)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "hil.mcap"
+        args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--ros-args",
+                "-p", f"max_duration:={seconds + 2.0}", "-p", "wait_for_subscribers:=1",
+                "-p", f"tooth_faults:={faults}"]  # fmt: skip
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        t0 = None
+        step_sent = step_seen = None
+        next_send = 0.0
+        while proc.poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.002)
+            if not states:
+                continue
+            now = time.monotonic()
+            t0 = t0 or now
+            t = now - t0
+            if t < seconds and now >= next_send:
+                next_send = now + 0.01  # 100 Hz
+                torque.publish(Float64(data=56.5 + 20.0 * math.sin(2 * math.pi * 1.0 * t)))
+                speed.publish(Float64(data=510.0 + 50.0 * math.sin(2 * math.pi * 0.5 * t)))
+            elif t >= seconds + 0.5 and step_sent is None:
+                torque.publish(Float64(data=100.0))
+                step_sent = time.monotonic()
+            if step_sent is not None and step_seen is None:
+                seen = [a for a, m in states if a >= step_sent and abs(m - 100.0) < 1e-9]
+                step_seen = seen[0] if seen else None
+        err = proc.stderr.read()
+        for _ in range(50):
+            rclpy.spin_once(node, timeout_sec=0.01)
+    for s in subs:
+        node.destroy_subscription(s)
+    if not diags:
+        raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
+    values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    return {
+        "deadline_misses": int(values["deadline_misses"]),
+        "lateness_p99_ms": float(values["block_latency_p99_ms"]),
+        "lateness_max_ms": float(values["block_latency_max_ms"]),
+        "compute_rtf": float(values["compute_real_time_factor"]),
+        "step_to_state_ms": None if step_seen is None else (step_seen - step_sent) * 1e3,
+        "states_received": len(states),
+        "exit_status": proc.returncode,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--seconds", type=float, default=10.0, help="HIL duration [s]")
+    ap.add_argument("--runup-seconds", type=float, default=1.0, help="offline run-up duration [s]")
+    args = ap.parse_args()
+    crack = (ToothFault.model_validate(CRACK),)
+    res = {
+        "offline": {"healthy": offline(args.runup_seconds, ()), "cracked": offline(args.runup_seconds, crack)}
+    }
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
+    rclpy.init()
+    node = rclpy.create_node("bench_trajectory_client")
+    res["hil"] = {"healthy": hil(node, args.seconds, "configured"),
+                  "cracked": hil(node, args.seconds, CRACK_PARAMETER)}  # fmt: skip
+    node.destroy_node()
+    rclpy.shutdown()
+    if args.json:
+        print(json.dumps(res))
+        return
+    print(
+        f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant (target <= 1.25):"
+    )
+    for name, r in res["offline"].items():
+        print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f}")
+    print(f"HIL, {args.seconds:g} s of sine set-points at 100 Hz, recording (targets: 0 misses, p99 < 2 ms, "
+          "step < 15 ms):")  # fmt: skip
+    for name, r in res["hil"].items():
+        step = "not seen" if r["step_to_state_ms"] is None else f"{r['step_to_state_ms']:.1f} ms"
+        print(
+            f"  {name}: {r['deadline_misses']} deadline misses, lateness p99 {r['lateness_p99_ms']:.1f} ms "
+            f"(max {r['lateness_max_ms']:.1f}), compute RTF {r['compute_rtf']:.2f}, torque step -> "
+            f"state {step}"
+        )
+
+
+if __name__ == "__main__":
+    main()
