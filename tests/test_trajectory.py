@@ -190,3 +190,25 @@ def test_sweeps_take_a_profile_as_a_setting_and_as_an_axis(tmp_path, capsys):
     data = np.load(tmp_path / "e" / row["file"])
     assert (data["pinion_rotation_angle"][-1] - data["pinion_rotation_angle"][0]) == pytest.approx(
         (rpm(3000) + rpm(2500)) / 2 * 0.1, rel=1e-3)
+
+
+def test_order_tracking_turns_a_run_up_into_orders(ii_b):
+    """Computed order tracking (cm.order_track) of a simulated run-up: the DTE's mesh component
+    sits at order 28 (the pinion's teeth) in the order spectrum, sharp, though its frequency swept
+    from 1400 to 1867 Hz; the order map's frames carry rising speeds."""
+    from geardyn_ros import cm
+
+    block, keep = run(ii_b, Profile.ramp(rpm(3000), rpm(4000), 0.4, 56.49), 0.4)
+    edges = keep.tach_edges()["pinion"]
+    tracked = cm.order_track(block.times, block["dte"], edges)
+    orders, amp = cm.order_spectrum(tracked)
+    assert orders[np.argmax(amp[orders > 0.5]) + np.count_nonzero(orders <= 0.5)] == pytest.approx(28.0)
+    peak = amp[np.argmin(np.abs(orders - 28))]
+    near = amp[(np.abs(orders - 28) > 0.6) & (np.abs(orders - 28) < 3)]
+    assert peak > 20 * near.max()
+    o, speeds, spectra = cm.order_map(block.times, block["dte"], edges, revs_per_frame=4)
+    assert np.all(np.diff(speeds) > 0)
+    assert speeds[0] > 3000 / 60
+    assert speeds[-1] < 4000 / 60
+    peaks = o[np.argmax(spectra[:, o > 0.5], axis=1) + np.count_nonzero(o <= 0.5)]
+    np.testing.assert_allclose(peaks % 28, 0.0, atol=1e-9)
