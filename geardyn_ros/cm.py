@@ -17,8 +17,6 @@ can be scored as a CM algorithm would score it.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 __all__ = ["fm4", "na4", "order_map", "order_spectrum", "order_track", "residual", "revolutions", "tsa"]
@@ -26,13 +24,10 @@ __all__ = ["fm4", "na4", "order_map", "order_spectrum", "order_track", "residual
 
 def revolutions(t: np.ndarray, x: np.ndarray, edges: np.ndarray, points: int = 512) -> np.ndarray:
     """(revolutions, points): x resampled at ``points`` equal angles of each whole revolution
-    between consecutive tach edges (one edge per revolution) inside the record."""
-    t, x, edges = (np.asarray(a, dtype=float) for a in (t, x, edges))
-    revs = [np.interp(np.linspace(a, b, points, endpoint=False), t, x)
-            for a, b in itertools.pairwise(edges) if a >= t[0] and b <= t[-1]]  # fmt: skip
-    if not revs:
-        raise ValueError(f"no whole revolution between {edges.size} tach edges in the record")
-    return np.array(revs)
+    between the tach edges (one edge per revolution) inside the record, the angle a monotonic
+    cubic through the edges (so equal angles stay equal angles while the shaft accelerates)."""
+    tracked = order_track(t, x, edges, points)
+    return tracked.reshape(-1, points)
 
 
 def tsa(t: np.ndarray, x: np.ndarray, edges: np.ndarray, points: int = 512) -> np.ndarray:

@@ -98,13 +98,13 @@ def test_run_up_angle_is_the_integral_of_the_speed(ii_b):
     (each block's speed takes effect at the first grid node after its start, at most 1/256 of a
     mesh cycle late: the angle lags by at most the total speed change times that); tach edges and
     mesh cycles follow it."""
-    profile = Profile.ramp(rpm(1000), rpm(3000), 0.3, 56.49)
-    block, keep = run(ii_b, profile, 0.3)
+    profile = Profile.ramp(rpm(1000), rpm(3000), 1.0, 56.49)
+    block, keep = run(ii_b, profile, 1.0)
     fs, n = block.sample_rate, 512
     nominal = block["pinion_rotation_angle"] - block["pinion_angle"]
     starts = np.arange(0, block.n, n)
     t = starts / fs
-    exact = rpm(1000) * t + 0.5 * (rpm(3000) - rpm(1000)) / 0.3 * t**2
+    exact = rpm(1000) * t + 0.5 * (rpm(3000) - rpm(1000)) / 1.0 * t**2
     lag = (rpm(3000) - rpm(1000)) * ii_b.geometry.mesh_period(rpm(1000)) / 256
     err = np.abs(nominal[starts] - nominal[0] - exact)
     assert err.max() <= lag
@@ -112,9 +112,10 @@ def test_run_up_angle_is_the_integral_of_the_speed(ii_b):
     revs = (nominal[-1] - nominal[0]) / (2 * math.pi)
     edges = keep.tach_edges()["pinion"]
     assert abs(edges.size - revs) <= 1
-    cycles = block["mesh_cycle"]
-    assert np.all(np.diff(cycles) >= 0)
-    assert cycles[-1] - cycles[0] == pytest.approx(revs * 28, abs=2)
+    # the mesh position (cycle count + phase) is z times the nominal shaft angle, sample by sample,
+    # across all 100 operating-point switches (a switch at a cycle's end once counted a cycle twice)
+    position = block["mesh_cycle"] + block["mesh_phase"]
+    np.testing.assert_allclose(position - position[0], (nominal - nominal[0]) * 28 / (2 * math.pi), atol=1e-9)
 
 
 def test_the_mesh_carries_the_gear_inertia_of_a_fast_run_up(ii_b):

@@ -290,7 +290,7 @@ class Stepper:
                 pieces.append(self._emit(k_stop))
             else:
                 if k_switch > self._k:
-                    pieces.append(self._emit(k_switch))
+                    pieces.append(self._emit(k_switch, t_keep=self._t_switch))
                 self._apply_pending()
         if self._k < k_stop:
             pieces.append(self._emit(k_stop))
@@ -371,15 +371,18 @@ class Stepper:
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
         )  # fmt: skip
 
-    def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
-        """Samples self._k ... k_stop-1 with the current discretisation; advances the state."""
+    def _emit(self, k_stop: int, t_keep: float | None = None) -> dict[str, np.ndarray]:
+        """Samples self._k ... k_stop-1 with the current discretisation; advances the state (the
+        anchor to the cycle containing the next sample, or ``t_keep``, if earlier: a pending
+        switch node, whose state comes from the cycle it lies in)."""
         k = np.arange(self._k, k_stop)
         t = self._t0 + k / self.sample_rate
         rel = (t - self._t_cs) / self._t_c
         cyc = np.maximum(np.floor(rel).astype(np.int64), 0)
         frac = np.clip(rel - cyc, 0.0, 1.0)
         t_next = self._t0 + k_stop / self.sample_rate
-        adv = max(math.floor((t_next - self._t_cs) / self._t_c), 0)
+        t_anchor = t_next if t_keep is None else min(t_next, t_keep)
+        adv = max(math.floor((t_anchor - self._t_cs) / self._t_c), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
         s = frac * self._lam
         if not self._faults:
@@ -439,6 +442,10 @@ class Stepper:
 
     def _apply_pending(self) -> None:
         op, self._pending = self._pending, None
+        if self._s_switch > 0 and abs(self._t_switch - self._t_cs) <= 1e-9 * self._t_c:
+            # the switch node was the end of the cycle, and the samples before it moved the anchor
+            # to the cycle that starts there: switch at its start (node 0), not a cycle later
+            self._s_switch = 0.0
         # Exact state at the switch node (from the old discretisation's node products).
         old = self._current_disc()
         j_old = int(np.argmin(np.abs(old.s_nodes - self._s_switch)))
