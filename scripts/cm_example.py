@@ -34,26 +34,26 @@ from geardyn_ros.core import load_example
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def record(cfg: dict, out: Path, seconds: float) -> None:
+def record(cfg: dict, out: Path, seconds: float, *extra: str) -> None:
     path = out.with_suffix(".yaml")
     path.write_text(yaml.safe_dump(cfg))
     cmd = [sys.executable, "-m", "geardyn_ros", "simulate", "--config", str(path), "--duration", str(seconds),
-           "--out", str(out), "--json"]  # fmt: skip
+           "--out", str(out), "--json", *extra]  # fmt: skip
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
-def signals(bag: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(time [s], DTE [m], tach edge times [s]) from a bag."""
+def signals(bag: Path, topic: str = "/gearbox/mesh", channel: str = "dte"):
+    """(time [s], the channel's samples, pinion tach edge times [s]) from a bag."""
     from geardyn_msgs.msg import SignalBlock, TachPulses
 
     t, v, edges = [], [], []
-    for m in Bag(bag).messages(["/gearbox/mesh", "/gearbox/tach/pinion_pulses"]):
-        if m.topic.endswith("mesh"):
+    for m in Bag(bag).messages([topic, "/gearbox/tach/pinion_pulses"]):
+        if m.topic == topic:
             msg = deserialize_message(m.data, SignalBlock)
             t0 = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             data = np.asarray(msg.samples).reshape(len(msg.channel_names), msg.n_samples)
             t.append(t0 + np.arange(msg.n_samples) / msg.sample_rate)
-            v.append(data[list(msg.channel_names).index("dte")])
+            v.append(data[list(msg.channel_names).index(channel)])
         else:
             msg = deserialize_message(m.data, TachPulses)
             edges += [p.sec + p.nanosec * 1e-9 for p in msg.pulse_times]

@@ -47,6 +47,15 @@ SAMPLES = [
         "cycles); `/gearbox/truth` names it and the teeth in contact every block; 0.5 s.",
         ["--config", "bags/example_ii_b_cracked_pinion.yaml", "--duration", "0.5"],
     ),
+    (
+        "example_ii_b_runup_cracked.mcap",
+        "A run-up of the cracked Example II-B (`example_ii_b_cracked_pinion.yaml`) from 3000 to 4875 rpm "
+        "in 0.5 s at 500 lb in (docs/operating-points.md): the speed, the mesh frequency and the shaft "
+        "angle follow the ramp block by block, the tach edges crowd together, the crack still meets the "
+        "mesh once per pinion revolution; for order tracking (scripts/runup_example.py).",
+        ["--config", "bags/example_ii_b_cracked_pinion.yaml", "--run-up", "3000:4875:0.5",
+         "--duration", "0.5"],
+    ),
 ]
 CRACKED = {"tooth_faults": [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 1.0e-3,
                              "crack_angle_rad": 0.7853981633974483}]}  # fmt: skip
