@@ -79,8 +79,10 @@ def test_channel_table_is_the_registry():
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_links_stay_in_the_repository(page):
     text = page.read_text()
-    assert "../shared" not in text
-    assert "shared/design" not in text
+    for ref in re.findall(r"(?:\.\./)+[\w.-]+(?:/[\w.-]+)*", text):  # every relative path the page names
+        target = (page.parent / ref).resolve()
+        assert target.is_relative_to(ROOT), f"{page.name}: {ref} points outside the repository"
+        assert target.exists(), f"{page.name}: {ref} does not exist in the repository"
     for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text):
         if re.match(r"[a-z]+://", target):
             continue
