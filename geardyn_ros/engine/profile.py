@@ -229,35 +229,19 @@ class Profile:
             out["oil_temperature_c"] = self.oil_temp_c.tolist()
         return out
 
-    @classmethod
-    def from_dict(cls, data: dict) -> Profile:
-        oil = data.get("oil_temperature_c")
-        return cls(
-            time=np.asarray(data["time_s"], float),
-            speed=np.asarray(data["speed_rad_per_s"], float),
-            torque=np.asarray(data["torque_n_m"], float),
-            oil_temp_c=None if oil is None else np.asarray(oil, float),
-            source=data.get("source", "profile"),
-        )
-
 
 class ProfileSource:
-    """Blocks follow ``profile`` (time 0 of the profile at run time ``start``); before ``start``
-    and for fields the profile does not give, ``base`` holds."""
+    """Blocks follow ``profile`` from the start of the run; ``base`` gives what the profile does
+    not (friction, gear errors, faults, the model)."""
 
-    def __init__(
-        self, profile: Profile, base: OperatingCondition, *, block_seconds: float, start: float = 0.0
-    ) -> None:
+    def __init__(self, profile: Profile, base: OperatingCondition, *, block_seconds: float) -> None:
         self.profile = profile
         self.base = base
         self.dt = block_seconds
-        self.start = start
-        self.initial = base if start > 0 else profile.block(base, 0.0, block_seconds)
+        self.initial = profile.block(base, 0.0, block_seconds)
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
-        if t < self.start - 1e-12:
-            return current
-        return self.profile.block(self.base, t - self.start, t - self.start + self.dt)
+        return self.profile.block(self.base, t, t + self.dt)
 
 
 def _csv_rows(text: str, source: str) -> tuple[list[dict], list[int], int]:
