@@ -213,3 +213,49 @@ def test_order_tracking_turns_a_run_up_into_orders(ii_b):
     assert speeds[-1] < 4000 / 60
     peaks = o[np.argmax(spectra[:, o > 0.5], axis=1) + np.count_nonzero(o <= 0.5)]
     np.testing.assert_allclose(peaks % 28, 0.0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
+    """Each block's operating point is exact for its span: the stepper across three speed and
+    torque changes — the first at a block boundary in the last 1/256 of a mesh cycle, where a
+    switch once counted a cycle twice — against DOP853 on the same piecewise equations, switched
+    at the same grid nodes (the first node at or after the next sample) with the phase continuous."""
+    from geardyn_ros.core import Stepper
+    from geardyn_ros.core.reference import reference_solution
+
+    g, fs, n = ii_b.geometry, 51200.0, 128
+    speed1 = 2399.6 * g.base_pitch / g.r_bp  # 5.999 mesh cycles per block: the first switch at a cycle's end
+    base = OperatingCondition.from_config(ii_b.config, speed=speed1)
+    ops = [base] + [dataclasses.replace(base, speed=speed1 * f, torque=base.torque * m)
+                    for f, m in ((1.03, 1.0), (0.98, 1.2), (1.04, 0.9))]  # fmt: skip
+    st = Stepper(ii_b, base, sample_rate=fs)
+    z0 = st._z_cs[:-1].copy()
+    blocks = []
+    for op in ops:
+        if op is not base:
+            st.set_operating_point(op)
+        blocks.append(st.advance(n))
+    dte = np.concatenate([b["dte"] for b in blocks])
+    t = np.arange(dte.size) / fs
+    # the reference, segment by segment: each from the previous one's end state, at its own model
+    ref = np.empty_like(dte)
+    z, t_cs, t_from = z0, 0.0, 0.0  # state, the segment's (virtual) cycle start, its start
+    for k, op in enumerate(ops):
+        model = ii_b.model(op)
+        t_c = model.mesh_period
+        if k + 1 < len(ops):  # the next switch: the first grid node at or after the next block's first sample
+            cycles, frac = divmod(((k + 1) * n / fs - t_cs) / t_c, 1.0)
+            t_sw = t_cs + (cycles + math.ceil(frac * 256 - 1e-12) / 256) * t_c
+        else:
+            t_sw = t[-1] + 1.0 / fs
+        sel = (t >= t_from) & (t < t_sw)
+        grid = np.concatenate([t[sel], [t_sw]])
+        states = reference_solution(model, z, grid, rtol=1e-9, t_start=t_cs, t_from=t_from)
+        ref[sel] = states[:-1, : model.n_dof] @ model.g
+        if k + 1 < len(ops):
+            phase = ((t_sw - t_cs) / t_c) % 1.0
+            z, t_from = states[-1], t_sw
+            t_cs = t_sw - phase * ii_b.geometry.mesh_period(ops[k + 1].speed)
+    err = np.sqrt(np.mean((dte - ref) ** 2)) / np.sqrt(np.mean((dte - dte.mean()) ** 2))
+    assert err < 1e-5  # 1.6e-6 against a reference at rtol 1e-10

@@ -19,15 +19,18 @@ __all__ = ["reference_solution"]
 
 def reference_solution(model: LTVModel, z0: np.ndarray, t_eval: np.ndarray, *, rtol: float = 1e-10,
                        atol: np.ndarray | float | None = None, method: str = "DOP853",
-                       t_start: float = 0.0) -> np.ndarray:  # fmt: skip
-    """States (len(t_eval), n) from z0 (un-augmented) at t_start = the start of a mesh cycle."""
+                       t_start: float = 0.0, t_from: float | None = None) -> np.ndarray:  # fmt: skip
+    """States (len(t_eval), n) from z0 (un-augmented) at ``t_from`` (default ``t_start``), the
+    mesh phase measured from ``t_start``, the start of a mesh cycle (which may lie before
+    ``t_from``: a segment of a run that started mid-cycle)."""
+    t_from = t_start if t_from is None else t_from
     lam, t_c = model.system.geometry.base_pitch, model.mesh_period
     t_eval = np.asarray(t_eval, dtype=float)
     t_end = float(t_eval[-1])
     fr = np.asarray(model.breakpoints) / lam
     n_cyc = int(np.ceil((t_end - t_start) / t_c)) + 1
     cuts = (t_start + (np.arange(n_cyc)[:, None] + fr[None, :]) * t_c).ravel()
-    cuts = np.unique(np.concatenate([[t_start], cuts[(cuts > t_start) & (cuts < t_end)], [t_end]]))
+    cuts = np.unique(np.concatenate([[t_from], cuts[(cuts > t_from) & (cuts < t_end)], [t_end]]))
     if atol is None:
         atol = rtol * np.maximum(np.abs(z0), 1e-12)
     out = np.empty((t_eval.size, z0.size))
