@@ -208,7 +208,6 @@ class Stepper:
         self.sample_rate = float(sample_rate)
         self.min_points = min_points
         self._cache: dict[tuple, DiscreteCycle] = {}
-        self._natural: dict[OperatingCondition, tuple[float, ...]] = {}
         self._sequence = 0
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
@@ -324,11 +323,12 @@ class Stepper:
     def check_faults(self, op: OperatingCondition) -> tuple:
         """The tooth faults of ``op``, checked once per distinct set (see :func:`check_operating_point`)."""
         faults = tooth_faults(self.system.config.gear_errors, op)
-        if faults not in self._checked:
+        if faults in self._checked:  # the faults' checks do not depend on speed or torque
+            self.system.check_speed(op)
+            self.system.mesh_torque(op)
+        else:
             check_operating_point(self.system, op)
             self._checked.add(faults)
-        self.system.check_speed(op)
-        self.system.mesh_torque(op)
         return faults
 
     def _use(self, op: OperatingCondition) -> None:
@@ -356,18 +356,13 @@ class Stepper:
         pinion, gear = self.system.slot_teeth(int(channels["mesh_cycle"][0]))
         slots = len(pinion)
         on = tuple(bool(channels[f"pair{i}_normal_load"][0] > 0) for i in range(slots))
-        nat = self._natural.get(self._op)
-        if nat is None:
-            if len(self._natural) > 128:
-                self._natural.clear()
-            nat = self._natural[self._op] = tuple(float(f) for f in m.natural_frequencies())
         return BlockRecord(
             op=self._op, friction_law=m.friction.law, mu_mean=m.friction.mu_mean,
             mesh_frequency=1.0 / self._t_c, pinion_eccentricity_m=m.eccentricity[0],
             gear_eccentricity_m=m.eccentricity[1], faults=tuple(faults),
             mesh_cycle=int(channels["mesh_cycle"][0]),
             pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
-            pairs_in_contact=on, natural_frequencies=nat, static_mesh_load=float(m.table.total_load),
+            pairs_in_contact=on, ltv_model=m, static_mesh_load=float(m.table.total_load),
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
         )  # fmt: skip
 

@@ -254,9 +254,8 @@ class GearboxNode(Node):
         return profile
 
     def _check_ramp(self, op: OperatingCondition) -> None:
-        """ValueError if the target's speed is below the model's minimum, or if ramping to it at
-        ``speed_ramp`` decelerates the gear faster than the lower of the two loads can hold."""
-        self._checker.check_speed(op)
+        """ValueError if ramping to the target at ``speed_ramp`` decelerates the gear faster than
+        the lower of the two loads can hold."""
         current = self.engine.op
         if self.p["speed_ramp"] > 0 and op.speed != current.speed:
             alpha = self.p["speed_ramp"] * (1.0 if op.speed > current.speed else -1.0)
@@ -267,6 +266,7 @@ class GearboxNode(Node):
         try:
             values = {n: self.get_parameter(n).value for n in _RUNTIME} | {name: value}
             op = self._op_from(values)
+            self._checker.check_speed(op)
             self._check_ramp(op)
         except ValueError as err:
             self.get_logger().warning(f"ignored cmd: {err}")
