@@ -11,7 +11,7 @@ import numpy as np
 from .channels import unit_of
 
 if TYPE_CHECKING:
-    from .model import OperatingCondition
+    from .model import LTVModel, OperatingCondition
 
 __all__ = ["Block", "BlockRecord", "concatenate", "unit_of"]
 
@@ -26,7 +26,8 @@ class BlockRecord:
     ``gear_teeth`` name the physical tooth (0 ... z-1) of every pair slot, ``pairs_in_contact``
     which slots carry load. ``faults`` are ground-truth fault records (the fields of
     geardyn_msgs/Fault plus ``details``) at their current sizes. ``natural_frequencies`` are
-    those of the averaged model at ``op`` [Hz].
+    those of the averaged model at ``op`` [Hz], computed when first read (from ``ltv_model``: no
+    eigenproblem on the stepper's path).
     """
 
     op: OperatingCondition
@@ -40,10 +41,15 @@ class BlockRecord:
     pinion_teeth: tuple[int, ...] = ()
     gear_teeth: tuple[int, ...] = ()
     pairs_in_contact: tuple[bool, ...] = ()
-    natural_frequencies: tuple[float, ...] = ()
+    ltv_model: LTVModel | None = field(default=None, compare=False, repr=False)  # the model in force
     static_mesh_load: float = 0.0  # total static normal load of the mesh [N]
     mesh_torque: float = 0.0  # pinion-side torque the mesh carries: load + gear inertia x acceleration [N m]
     drive_torque: float = 0.0  # the drive's torque on the pinion shaft: mesh torque + J_p alpha [N m]
+
+    @property
+    def natural_frequencies(self) -> tuple[float, ...]:
+        """Undamped natural frequencies of the averaged model in force [Hz], ascending."""
+        return self.ltv_model.natural_frequency_tuple if self.ltv_model is not None else ()
 
     @property
     def speed(self) -> float:

@@ -492,6 +492,11 @@ class LTVModel:
         vec = vec / vec[np.abs(vec).argmax(axis=0), np.arange(vec.shape[1])]
         return np.sqrt(np.abs(lam.real[order])) / (2 * math.pi), vec
 
+    @cached_property
+    def natural_frequency_tuple(self) -> tuple[float, ...]:
+        """``natural_frequencies()`` as a tuple, computed once per model (the block records read it)."""
+        return tuple(float(f) for f in self.natural_frequencies())
+
     def natural_frequencies(self) -> np.ndarray:
         """Undamped natural frequencies [Hz] of the time-averaged elastic model (ascending)."""
         return self.modes()[0]

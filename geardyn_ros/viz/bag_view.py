@@ -111,7 +111,7 @@ def _block(entry: dict, signals, system: GearSystem, models: dict) -> tuple[Bloc
         pinion_eccentricity_m=0.0,
         gear_eccentricity_m=0.0,
         pairs_in_contact=tuple(bool(p) for p in pairs),
-        natural_frequencies=tuple(float(f) for f in model.natural_frequencies()),
+        ltv_model=model,
         static_mesh_load=float(table.total_load),
     )
     block = Block(t0=stamp * 1e-9, sample_rate=fs, channels=channels, sequence=state.sequence, record=record)
