@@ -96,7 +96,7 @@ def test_sidebands_are_those_of_an_independent_integration():
     f_s = op.speed / (2 * math.pi)
     b = st.advance(round(st.sample_rate / f_s))
     z0 = st.discretisation.steady_state(m.oscillator(0.0, 0.0))[:-1]
-    ref = reference_solution(m, z0, b.times, rtol=1e-7)
+    ref = reference_solution(m, z0, b.times, rtol=1e-9)
     dte_ref = ref[:, : m.n_dof] @ m.g
     f_m = b.record.mesh_frequency
     freqs = [f_s, *(k * f_m for k in range(1, 6)), f_m - f_s, f_m + f_s]

@@ -9,7 +9,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["BASE_CHANNELS", "channel_names", "cycle_starts", "hermite_states", "locate", "mesh_channels"]
+__all__ = [
+    "BASE_CHANNELS", "channel_names", "cycle_products", "cycle_starts", "hermite_states", "locate",
+    "mesh_channels",
+]
 
 BASE_CHANNELS = (
     "dte", "dte_velocity", "mesh_normal_force", "mesh_friction_force", "mesh_stiffness",
@@ -41,6 +44,22 @@ def cycle_starts(mono, z0, out):  # pragma: no cover - compiled
             for k in range(n):
                 acc += mono[r, k] * out[c, k]
             out[c + 1, r] = acc
+
+
+@njit(cache=True, nogil=True)
+def cycle_products(Phi, out):  # pragma: no cover - compiled
+    """out[0] = I, out[j + 1] = Phi[j] @ out[j]: transitions from the cycle start to every node."""
+    n = Phi.shape[1]
+    for r in range(n):
+        for c in range(n):
+            out[0, r, c] = 1.0 if r == c else 0.0
+    for j in range(Phi.shape[0]):
+        for r in range(n):
+            for c in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += Phi[j, r, k] * out[j, k, c]
+                out[j + 1, r, c] = acc
 
 
 @njit(cache=True, fastmath=True, nogil=True)

@@ -27,7 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ._kernels import channel_names, cycle_starts, hermite_states, locate, mesh_channels
+from ._kernels import channel_names, cycle_products, cycle_starts, hermite_states, locate, mesh_channels
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
 from .faults import FaultSchedule
@@ -46,26 +46,51 @@ class DivergenceError(RuntimeError):
 
 
 def _expm(X: np.ndarray) -> np.ndarray:
-    """Matrix exponentials of a batch (..., n, n): scaling and squaring with a degree-12
-    Taylor polynomial (error < 1e-15 relative after scaling the norm below 0.5); vectorised
-    over the batch, where scipy.linalg.expm loops."""
+    """Matrix exponentials of a batch (..., n, n): balanced (a diagonal similarity by powers of
+    two, the same for the whole batch: positions [m] and velocities [m/s] differ by orders of
+    magnitude), then scaling and squaring with the degree-12 Taylor polynomial (error < 1e-15
+    relative after scaling the norm below 0.5), evaluated by Paterson-Stockmeyer in X^4 (five
+    products instead of Horner's eleven); vectorised over the batch, where scipy.linalg.expm loops."""
+    if X.size:
+        mag = np.abs(X).max(axis=tuple(range(X.ndim - 2))) if X.ndim > 2 else np.abs(X)
+        off = mag * (1.0 - np.eye(X.shape[-1]))
+        col, row = off.max(axis=0), off.max(axis=1)
+        ok = (col > 0) & (row > 0)
+        d = np.ones(X.shape[-1])
+        d[ok] = np.exp2(np.round(0.5 * np.log2(row[ok] / col[ok])))
+        return _expm_balanced(X * (d[None, :] / d[:, None]), d)
+    return _expm_balanced(X, np.ones(X.shape[-1]))
+
+
+def _expm_balanced(X: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """D exp(X) D^-1, D = diag(d)."""
     norm = float(np.abs(X).sum(axis=-2).max()) if X.size else 0.0
     squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
     Y = X / 2.0**squarings
     eye = np.broadcast_to(np.eye(X.shape[-1]), X.shape)
-    E = eye + Y / 12.0
-    for k in range(11, 0, -1):  # Horner: I + Y/1 (I + Y/2 (... (I + Y/12)))
-        E = eye + (Y @ E) / k
+    Y2 = Y @ Y
+    Y3 = Y2 @ Y
+    Y4 = Y2 @ Y2
+    c = [1.0 / math.factorial(k) for k in range(13)]
+
+    def part(k: int) -> np.ndarray:  # c_k I + c_k+1 Y + c_k+2 Y^2 + c_k+3 Y^3
+        return c[k] * eye + c[k + 1] * Y + c[k + 2] * Y2 + c[k + 3] * Y3
+
+    E = part(0) + Y4 @ (part(4) + Y4 @ (part(8) + c[12] * Y4))
     for _ in range(squarings):
         E = E @ E
-    return E
+    return E * (d[:, None] / d[None, :])
 
 
 def _magnus(model: LTVModel, s_a: np.ndarray, s_b: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """Transition matrices of the augmented system over [s_a, s_b] (duration dt)."""
     ds = s_b - s_a
-    A1 = model.augmented(s_a + (0.5 - _G) * ds)
-    A2 = model.augmented(s_a + (0.5 + _G) * ds)
+    A = model.augmented(np.concatenate([s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]))
+    return _magnus_transitions(A[: s_a.size], A[s_a.size :], dt)
+
+
+def _magnus_transitions(A1: np.ndarray, A2: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """exp of the fourth-order Magnus exponent from A at the two Gauss points of each interval."""
     h = dt[:, None, None]
     omega = 0.5 * h * (A1 + A2) + (math.sqrt(3.0) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
     return _expm(omega)
@@ -102,27 +127,32 @@ class DiscreteCycle:
         nodes[-1] = lam
         s_a, s_b = nodes[:-1], nodes[1:]
         dt = (s_b - s_a) / lam * t_c
-        Phi = _magnus(model, s_a, s_b, dt)
+        ds = s_b - s_a
+        hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
+        # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
+        # its ends: one evaluation
+        at = [s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]
+        if hermite:
+            at += [s_a + _EPS * ds, s_b - _EPS * ds]
+        na = model.n_state + 1
+        A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
+        Phi = _magnus_transitions(A[0], A[1], dt)
         n = Phi.shape[-1]
         P = np.empty((nodes.size, n, n))
-        P[0] = np.eye(n)
-        for j in range(nodes.size - 1):
-            P[j + 1] = Phi[j] @ P[j]
-        h_max = float(dt.max())
-        ds = s_b - s_a
+        cycle_products(np.ascontiguousarray(Phi), P)
         C = None
-        if model.spectral_radius * h_max <= _HERMITE_LIMIT:
-            A_s = model.augmented(s_a + _EPS * ds)
-            A_e = model.augmented(s_b - _EPS * ds)
+        if hermite:
+            A_s, A_e = A[2], A[3]
             Za, Zb = P[:-1], P[1:]
             Da = dt[:, None, None] * (A_s @ Za)
             Db = dt[:, None, None] * (A_e @ Zb)
             C = np.stack([Za, Da, -3 * Za - 2 * Da + 3 * Zb - Db, 2 * Za + Da - 2 * Zb + Db], axis=1)
             # (P, nz, 4 na): drop the augmented row (always 0 ... 0 1), coefficients side by side
             C = np.ascontiguousarray(C[:, :, :-1, :].transpose(0, 2, 1, 3).reshape(len(dt), n - 1, 4 * n))
-        t_s, t_e = model.pair_terms(s_a + _EPS * ds), model.pair_terms(s_b - _EPS * ds)
+        t = model.pair_terms(np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds]))
+        k, mus = t["k"].reshape(2, ds.size, -1), t["mu_s"].reshape(2, ds.size, -1)
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
-                   kS=t_s["k"], kE=t_e["k"], musS=t_s["mu_s"], musE=t_e["mu_s"])  # fmt: skip
+                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1])  # fmt: skip
 
     @property
     def intervals(self) -> int:
