@@ -6,11 +6,13 @@ block. Channel columns are laid out as in ``channel_names``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 __all__ = [
-    "BASE_CHANNELS", "channel_names", "cycle_products", "cycle_starts", "hermite_states", "locate",
+    "BASE_CHANNELS", "build_cycle", "channel_names", "cycle_starts", "hermite_states", "locate",
     "mesh_channels",
 ]
 
@@ -44,22 +46,6 @@ def cycle_starts(mono, z0, out):  # pragma: no cover - compiled
             for k in range(n):
                 acc += mono[r, k] * out[c, k]
             out[c + 1, r] = acc
-
-
-@njit(cache=True, nogil=True)
-def cycle_products(Phi, out):  # pragma: no cover - compiled
-    """out[0] = I, out[j + 1] = Phi[j] @ out[j]: transitions from the cycle start to every node."""
-    n = Phi.shape[1]
-    for r in range(n):
-        for c in range(n):
-            out[0, r, c] = 1.0 if r == c else 0.0
-    for j in range(Phi.shape[0]):
-        for r in range(n):
-            for c in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += Phi[j, r, k] * out[j, k, c]
-                out[j + 1, r, c] = acc
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -180,3 +166,106 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, sp
                 out[s, col] = 0.0
                 out[s, col + 1] = 0.0
                 out[s, col + 2] = 0.0
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _mm(X, Y, out):  # pragma: no cover - compiled
+    n = X.shape[0]
+    for r in range(n):
+        for c in range(n):
+            out[r, c] = 0.0
+        for k in range(n):
+            x = X[r, k]
+            if x != 0.0:
+                for c in range(n):
+                    out[r, c] += x * Y[k, c]
+
+
+@njit(cache=True, nogil=True)
+def build_cycle(A1, A2, As, Ae, dt, d, P, C):  # pragma: no cover - compiled
+    """The exact discretisation of one cycle from the augmented A at the two Gauss points of every
+    interval (A1, A2) and just inside its ends (As, Ae; C is filled only if C.shape[0] > 0).
+
+    Per interval: the fourth-order Magnus exponent, balanced by D = diag(d) (positions and velocities
+    differ by orders of magnitude), its exponential by scaling and squaring with the degree-12 Taylor
+    polynomial in Paterson-Stockmeyer form, the product P[j + 1] = Phi_j P[j] and the cubic Hermite
+    coefficients between the node transitions (laid out as in ``hermite_states``)."""
+    n = A1.shape[1]
+    c3 = math.sqrt(3.0) / 12.0
+    fact = np.empty(13)
+    fact[0] = 1.0
+    for k in range(1, 13):
+        fact[k] = fact[k - 1] / k
+    Om = np.empty((n, n))
+    T1 = np.empty((n, n))
+    T2 = np.empty((n, n))
+    Y2 = np.empty((n, n))
+    Y3 = np.empty((n, n))
+    Y4 = np.empty((n, n))
+    E = np.empty((n, n))
+    W = np.empty((n, n))
+    Da = np.empty((n, n))
+    Db = np.empty((n, n))
+    for r in range(n):
+        for c in range(n):
+            P[0, r, c] = 1.0 if r == c else 0.0
+    hermite = C.shape[0] > 0
+    for j in range(dt.size):
+        h = dt[j]
+        _mm(A2[j], A1[j], T1)
+        _mm(A1[j], A2[j], T2)
+        norm = 0.0
+        for c in range(n):
+            col = 0.0
+            for r in range(n):
+                v = (0.5 * h * (A1[j, r, c] + A2[j, r, c]) + c3 * h * h * (T1[r, c] - T2[r, c])) * d[c] / d[r]
+                Om[r, c] = v
+                col += abs(v)
+            norm = max(norm, col)
+        sq = 0
+        if norm > 0.5:
+            sq = math.ceil(math.log2(norm / 0.5))
+        scale = 1.0 / 2.0**sq
+        for r in range(n):
+            for c in range(n):
+                Om[r, c] *= scale
+        _mm(Om, Om, Y2)
+        _mm(Y2, Om, Y3)
+        _mm(Y2, Y2, Y4)
+        # E = part0 + Y4 (part4 + Y4 (part8 + c12 Y4)), part_k = c_k I + c_k+1 Y + c_k+2 Y2 + c_k+3 Y3
+        for r in range(n):
+            for c in range(n):
+                T1[r, c] = fact[8] * (1.0 if r == c else 0.0) + fact[9] * Om[r, c] + fact[10] * Y2[r, c] \
+                    + fact[11] * Y3[r, c] + fact[12] * Y4[r, c]
+        _mm(Y4, T1, T2)
+        for r in range(n):
+            for c in range(n):
+                T2[r, c] += fact[4] * (1.0 if r == c else 0.0) + fact[5] * Om[r, c] + fact[6] * Y2[r, c] \
+                    + fact[7] * Y3[r, c]
+        _mm(Y4, T2, E)
+        for r in range(n):
+            for c in range(n):
+                E[r, c] += fact[0] * (1.0 if r == c else 0.0) + fact[1] * Om[r, c] + fact[2] * Y2[r, c] \
+                    + fact[3] * Y3[r, c]
+        for _ in range(sq):
+            _mm(E, E, W)
+            for r in range(n):
+                for c in range(n):
+                    E[r, c] = W[r, c]
+        for r in range(n):
+            for c in range(n):
+                E[r, c] *= d[r] / d[c]
+        _mm(E, P[j], P[j + 1])
+        if hermite:
+            _mm(As[j], P[j], Da)
+            _mm(Ae[j], P[j + 1], Db)
+            for r in range(n - 1):
+                for c in range(n):
+                    za = P[j, r, c]
+                    zb = P[j + 1, r, c]
+                    da = h * Da[r, c]
+                    db = h * Db[r, c]
+                    C[j, r, c] = za
+                    C[j, r, n + c] = da
+                    C[j, r, 2 * n + c] = -3.0 * za - 2.0 * da + 3.0 * zb - db
+                    C[j, r, 3 * n + c] = 2.0 * za + da - 2.0 * zb + db

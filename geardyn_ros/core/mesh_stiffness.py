@@ -300,6 +300,12 @@ class MeshStiffnessModel:
             table = self._tables[key] = self._analyse(float(torque), slot_faults)
         return table
 
+    def seed(self, table: CycleTable, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> None:
+        """Take a table computed elsewhere (another process) as ``cycle_table(table.torque, slot_faults)``."""
+        if len(self._tables) > 256:
+            self._tables.clear()
+        self._tables[(round(float(table.torque), 9), slot_faults)] = table
+
     def _analyse(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
         g = self.geometry
         lam, n = g.base_pitch, g.n

@@ -24,10 +24,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 
-from ._kernels import channel_names, cycle_products, cycle_starts, hermite_states, locate, mesh_channels
+from ._kernels import build_cycle, channel_names, cycle_starts, hermite_states, locate, mesh_channels
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
 from .faults import FaultSchedule
@@ -52,14 +53,19 @@ def _expm(X: np.ndarray) -> np.ndarray:
     relative after scaling the norm below 0.5), evaluated by Paterson-Stockmeyer in X^4 (five
     products instead of Horner's eleven); vectorised over the batch, where scipy.linalg.expm loops."""
     if X.size:
-        mag = np.abs(X).max(axis=tuple(range(X.ndim - 2))) if X.ndim > 2 else np.abs(X)
-        off = mag * (1.0 - np.eye(X.shape[-1]))
-        col, row = off.max(axis=0), off.max(axis=1)
-        ok = (col > 0) & (row > 0)
-        d = np.ones(X.shape[-1])
-        d[ok] = np.exp2(np.round(0.5 * np.log2(row[ok] / col[ok])))
-        return _expm_balanced(X * (d[None, :] / d[:, None]), d)
+        return _expm_balanced(X * (d := _balance(X))[None, :] / d[:, None], d)
     return _expm_balanced(X, np.ones(X.shape[-1]))
+
+
+def _balance(X: np.ndarray) -> np.ndarray:
+    """Powers of two d making D^-1 X D's off-diagonal row and column maxima alike (over a batch)."""
+    mag = np.abs(X).max(axis=tuple(range(X.ndim - 2))) if X.ndim > 2 else np.abs(X)
+    off = mag * (1.0 - np.eye(X.shape[-1]))
+    col, row = off.max(axis=0), off.max(axis=1)
+    ok = (col > 0) & (row > 0)
+    d = np.ones(X.shape[-1])
+    d[ok] = np.exp2(np.round(0.5 * np.log2(row[ok] / col[ok])))
+    return d
 
 
 def _expm_balanced(X: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -136,19 +142,10 @@ class DiscreteCycle:
             at += [s_a + _EPS * ds, s_b - _EPS * ds]
         na = model.n_state + 1
         A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
-        Phi = _magnus_transitions(A[0], A[1], dt)
-        n = Phi.shape[-1]
-        P = np.empty((nodes.size, n, n))
-        cycle_products(np.ascontiguousarray(Phi), P)
-        C = None
-        if hermite:
-            A_s, A_e = A[2], A[3]
-            Za, Zb = P[:-1], P[1:]
-            Da = dt[:, None, None] * (A_s @ Za)
-            Db = dt[:, None, None] * (A_e @ Zb)
-            C = np.stack([Za, Da, -3 * Za - 2 * Da + 3 * Zb - Db, 2 * Za + Da - 2 * Zb + Db], axis=1)
-            # (P, nz, 4 na): drop the augmented row (always 0 ... 0 1), coefficients side by side
-            C = np.ascontiguousarray(C[:, :, :-1, :].transpose(0, 2, 1, 3).reshape(len(dt), n - 1, 4 * n))
+        P = np.empty((nodes.size, na, na))
+        C = np.empty((ds.size if hermite else 0, na - 1, 4 * na))
+        build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, _balance(A[0]), P, C)
+        C = C if hermite else None
         t = model.pair_terms(np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds]))
         k, mus = t["k"].reshape(2, ds.size, -1), t["mu_s"].reshape(2, ds.size, -1)
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
@@ -157,6 +154,16 @@ class DiscreteCycle:
     @property
     def intervals(self) -> int:
         return self.s_nodes.size - 1
+
+    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE")
+
+    def arrays(self) -> dict:
+        """Everything but the model (what a builder in another process hands back)."""
+        return {name: getattr(self, name) for name in self._ARRAYS}
+
+    @classmethod
+    def from_arrays(cls, model: LTVModel, arrays: dict) -> DiscreteCycle:
+        return cls(model=model, monodromy=arrays["P"][-1], **arrays)
 
     def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
         """Augmented state at the cycle start of the steady-state response."""
@@ -221,22 +228,38 @@ def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = Non
     return np.concatenate([z0 + Z @ w, w, [1.0]])
 
 
+class DiscretisationBuilder(Protocol):
+    """Builds discretisations away from the stepping thread (see ``engine.prebuild``)."""
+
+    def request(self, op: OperatingCondition, keys: list[tuple]) -> None:
+        """Build the discretisations of ``op`` for these fault keys (the newest request next)."""
+
+    def newest(self) -> tuple[OperatingCondition, dict] | None:
+        """The newest finished operating point and :meth:`DiscreteCycle.arrays` by key, once;
+        each may carry ``tables``: the stiffness tables its model reads, by fault key."""
+
+
 class Stepper:
     """Streaming integrator: ``advance(n)`` returns the next n samples as a Block.
 
     The state carries across calls; ``set_operating_point`` takes effect at the next block.
     ``initial``: ``steady`` (periodic steady state, the default), ``static`` (static
     deflection at rest) or ``rest`` (undeformed, at rest: the load is applied suddenly).
+    With a ``builder`` (real time), a new operating point whose discretisations are not built yet
+    waits, the current one holding, until the builder has them: the blocks stay on time and the
+    change enters a block or two later (the records say what was in force).
     """
 
     def __init__(self, system: GearSystem, op: OperatingCondition, *, sample_rate: float = 51200.0,
-                 t0: float = 0.0, initial: str = "steady", min_points: int = 256) -> None:  # fmt: skip
+                 t0: float = 0.0, initial: str = "steady", min_points: int = 256,
+                 builder: DiscretisationBuilder | None = None) -> None:  # fmt: skip
         lo, hi = SAMPLE_RATE_RANGE_HZ
         if not (math.isfinite(sample_rate) and lo <= sample_rate <= hi):
             raise ValueError(f"sample_rate = {sample_rate!r} Hz is outside {lo:g} Hz to {hi:g} Hz")
         self.system = system
         self.sample_rate = float(sample_rate)
         self.min_points = min_points
+        self.builder = builder
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._sequence = 0
         self._k = 0  # index of the next sample
@@ -305,6 +328,12 @@ class Stepper:
         self.check_faults(op)
         self._pending = op
 
+    def prepare(self, op: OperatingCondition) -> None:
+        """Have the builder start on ``op`` now (any thread), ahead of ``set_operating_point``: for a
+        set-point that arrives between blocks. Without a builder, nothing."""
+        if self.builder is not None:
+            self.builder.request(op, self._keys(op))
+
     def advance(self, n_samples: int) -> Block:
         """The next ``n_samples`` samples."""
         if n_samples <= 0:
@@ -313,7 +342,11 @@ class Stepper:
         self._info_cycle = self._cycles_done  # the cycle of the block's first sample
         pieces: list[dict[str, np.ndarray]] = []
         k_stop = self._k + n_samples
-        if self._pending is not None:
+        target = self._pending
+        if target is not None and self.builder is not None:
+            target = self._prebuilt(target)
+        if target is not None:
+            wanted, self._pending = self._pending, target
             k_switch = self._switch_sample(self._pending)
             if k_switch >= k_stop:  # the switch node lies beyond this (very short) block
                 pieces.append(self._emit(k_stop))
@@ -321,6 +354,8 @@ class Stepper:
                 if k_switch > self._k:
                     pieces.append(self._emit(k_switch, t_keep=self._t_switch))
                 self._apply_pending()
+            if wanted != target:
+                self._pending = wanted  # still to come, once built
         if self._k < k_stop:
             pieces.append(self._emit(k_stop))
         channels = pieces[0]
@@ -341,6 +376,34 @@ class Stepper:
             model = self.system.model(op, key)
             disc = self._cache[(op, key)] = DiscreteCycle.build(model, min_points=self.min_points)
         return disc
+
+    def _keys(self, op: OperatingCondition) -> list[tuple]:
+        """The fault keys of the cycles ahead under ``op`` (one period of its faults)."""
+        faults = tooth_faults(self.system.config.gear_errors, op)
+        if not faults:
+            return [()]
+        schedule = self._faults if faults == self._faults.faults else FaultSchedule(faults, self.system)
+        return list(dict.fromkeys(schedule.keys(self._cycles_done + np.arange(schedule.period))))
+
+    def _prebuilt(self, op: OperatingCondition) -> OperatingCondition | None:
+        """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
+        newest one the builder finished (a step towards it), else None (the current one holds)."""
+        keys = self._keys(op)
+        if all((op, key) in self._cache for key in keys):
+            return op
+        self.builder.request(op, keys)
+        got = self.builder.newest()
+        if got is None:
+            return None
+        done, arrays = got
+        if len(self._cache) > 128:
+            self._cache.clear()
+        for key, a in arrays.items():
+            a = dict(a)
+            for k, table in a.pop("tables", {}).items():  # the loaded contact analysis, already done
+                self.system.stiffness.seed(table, k)
+            self._cache[(done, key)] = DiscreteCycle.from_arrays(self.system.model(done, key), a)
+        return done if done != self._op else None
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles."""

@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..core import Block, DivergenceError, GearSystem, OperatingCondition, SensorSuite, Stepper
+from ..core.stepper import DiscretisationBuilder
 from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
 
@@ -49,7 +50,7 @@ class RunBlock:
     stamp_ns: int  # ROS time of the block's first sample
     end_ns: int  # ROS time at its end: when its data is complete, and published
     rtf: float  # real-time factor achieved before this block (0: not reported)
-    op: OperatingCondition  # the source's operating point for this block (the record's from its switch node)
+    op: OperatingCondition  # the operating point in force from the block's switch node on (the record's)
 
     @property
     def record(self):
@@ -129,7 +130,8 @@ class Engine:
     time for a real-time node, 0 for simulated time)."""
 
     def __init__(self, system: GearSystem, settings: RunSettings, source: OperatingPointSource | None = None,
-                 *, time_origin_ns: int = 0) -> None:  # fmt: skip
+                 *, time_origin_ns: int = 0,
+                 builder: DiscretisationBuilder | None = None) -> None:  # fmt: skip
         if source is None:
             source = Constant(OperatingCondition.from_config(system.config, kind=settings.model))
         if source.initial.kind != settings.model:
@@ -139,7 +141,8 @@ class Engine:
         self.settings = settings
         self.source = source
         self.op = source.initial
-        self.stepper = Stepper(system, self.op, sample_rate=settings.sample_rate, initial=settings.initial)
+        self.stepper = Stepper(system, self.op, sample_rate=settings.sample_rate, initial=settings.initial,
+                               builder=builder)  # fmt: skip
         self.sensors = SensorSuite(system.config.sensors, settings.sample_rate, seed=settings.seed,
                                    tach_pulses_per_rev=settings.tach_pulses_per_rev,
                                    tach_duty=settings.tach_duty)  # fmt: skip
@@ -157,6 +160,11 @@ class Engine:
 
     def context(self, *, realtime: bool = False) -> RunContext:
         return RunContext(self.system, self.settings, self.source.initial, self.time_origin_ns, realtime)
+
+    def prepare(self, op: OperatingCondition) -> None:
+        """A set-point the source will return from the next block: with a builder (real time), its
+        discretisations are started now (any thread), not when the block asks for them."""
+        self.stepper.prepare(op)
 
     def request_reset(self, initial: str = "steady") -> None:
         """Reset the state before the next block (any thread)."""
@@ -186,7 +194,7 @@ class Engine:
         self.index += 1
         self._samples += n
         return RunBlock(index=k, block=block, tach_edges=edges, stamp_ns=self.stamp_ns(k0),
-                        end_ns=self.stamp_ns(k0 + n), rtf=self.rtf, op=op)  # fmt: skip
+                        end_ns=self.stamp_ns(k0 + n), rtf=self.rtf, op=physics.record.op)  # fmt: skip
 
     def run(self, sinks: Sequence[Sink], *, samples: int | None = None, pacer: Pacer | None = None,
             stop: threading.Event | None = None, status_period: float | None = None,

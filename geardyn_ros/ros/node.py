@@ -50,6 +50,7 @@ from ..core import (
 from ..core.config import parse_tooth_faults
 from ..core.stepper import check_operating_point
 from ..engine import Engine, Pacer, Profile, RunSettings, SetPoints, block_count
+from ..engine.prebuild import ProcessBuilder
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from .outputs import OutputSettings, RosEncoder
 from .publisher import RosPublisherSink
@@ -90,6 +91,8 @@ _STARTUP = {
     "rerun": ("", "log to Rerun: spawn, connect[:URL], serve[:HOST:PORT] or FILE.rrd (empty: off)"),
     "rerun_rate": (1000.0, "Rerun time-series decimation buckets per second [Hz]"),
     "rerun_decimation": ("minmax", "Rerun decimation: minmax, stride or none"),
+    "prebuild": (True, "realtime: build new operating points' discretisations in a second process; "
+                 "the current point holds until they are ready, so blocks stay on time"),
 }
 
 
@@ -140,10 +143,11 @@ class GearboxNode(Node):
             self.setpoints.play(profile, op)
         # Load the compiled kernels now, not in the first real-time block.
         Stepper(self.system, start, sample_rate=self.settings.sample_rate).advance(n)
-        self.engine = Engine(self.system, self.settings, self.setpoints)
+        sim = p["time_mode"] == "sim"
+        self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
+        self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        sim = p["time_mode"] == "sim"
         best_effort = p["qos_reliability"] == "best_effort"
         qos = QoSProfile(
             depth=p["qos_depth"],
@@ -242,8 +246,14 @@ class GearboxNode(Node):
         if profile:
             self.setpoints.play(loaded, op)
         else:
-            self.setpoints.set(op)
+            self._set(op)
         return SetParametersResult(successful=True)
+
+    def _set(self, op: OperatingCondition) -> None:
+        """A new target; without ramp limits it is the next block's operating point: start building it."""
+        self.setpoints.set(op)
+        if not (self.p["speed_ramp"] or self.p["torque_ramp"]):
+            self.engine.prepare(op)
 
     def _load_profile(self, path, base: OperatingCondition):
         """The profile file at ``path``, checked against the model at ``base``."""
@@ -271,7 +281,7 @@ class GearboxNode(Node):
         except ValueError as err:
             self.get_logger().warning(f"ignored cmd: {err}")
             return
-        self.setpoints.set(op)
+        self._set(op)
 
     def _on_reset(self, request, response):
         self.engine.request_reset("steady")
@@ -340,6 +350,9 @@ class GearboxNode(Node):
         if self._viz_server is not None:
             self._viz_server.terminate()
             self._viz_server = None
+        if self.builder is not None:
+            self.builder.close()
+            self.builder = None
 
     def _sinks(self) -> list:
         return [s for s in (self.publisher, self.recorder, self.viz) if s is not None]

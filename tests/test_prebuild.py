@@ -1,0 +1,60 @@
+"""Real time: new operating points' discretisations built in a second process (engine.prebuild)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+from geardyn_ros.core import GearSystem, OperatingCondition, load_example
+from geardyn_ros.core.config import ToothFault
+from geardyn_ros.engine import Engine, RunSettings, Schedule, SetPoints
+from geardyn_ros.engine.prebuild import ProcessBuilder
+
+CRACK = ToothFault(kind="root_crack", gear="pinion", tooth=3, crack_depth_m=0.001)
+
+
+def _run_with_builder(system, base, targets, settings):
+    """Blocks of an engine whose set-point moves to each target in turn, each held until in force."""
+    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
+    builder = ProcessBuilder(system.config)
+    try:
+        engine = Engine(system, settings, setpoints, builder=builder)
+        blocks = [engine.step()]
+        for target in targets:
+            setpoints.set(target)
+            blocks.append(engine.step())
+            assert blocks[-1].op == blocks[-2].op, "a build cannot be ready in the block that asks for it"
+            deadline = time.monotonic() + 60.0
+            while blocks[-1].op != target and time.monotonic() < deadline:
+                time.sleep(0.005)
+                blocks.append(engine.step())
+            assert blocks[-1].op == target
+        blocks += [engine.step() for _ in range(2)]
+    finally:
+        builder.close()
+    return blocks
+
+
+@pytest.mark.parametrize("faults", [(), (CRACK,)], ids=["healthy", "cracked"])
+def test_the_operating_point_holds_until_built_and_the_record_replays_the_run(faults):
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config, tooth_faults=faults)
+    settings = RunSettings(block_duration=0.005)
+    targets = [dataclasses.replace(base, speed=0.9 * base.speed, torque=1.2 * base.torque),
+               dataclasses.replace(base, speed=1.05 * base.speed)]  # fmt: skip
+    blocks = _run_with_builder(system, base, targets, settings)
+    ops = [b.op for b in blocks]
+    assert ops[0] == base
+    assert ops[-1] == targets[-1]
+    assert targets[0] in ops
+    # what was in force, block by block, is what a recording keeps; replayed offline it is the same run
+    history = [{"block": b.index, **b.op.as_dict()} for i, b in enumerate(blocks) if i and b.op != ops[i - 1]]
+    replay = Engine(GearSystem.from_config(system.config), settings, Schedule(base, history=history))
+    for b in blocks:
+        r = replay.step()
+        assert r.op == b.op
+        for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "gear_bearing_fy", "pinion_rotation_angle"):
+            np.testing.assert_allclose(r.block[name], b.block[name], rtol=1e-9, atol=1e-12 * np.abs(b.block[name]).max())
