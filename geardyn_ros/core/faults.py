@@ -53,6 +53,11 @@ class FaultSchedule:
     def __bool__(self) -> bool:
         return bool(self.faults)
 
+    @property
+    def growing(self) -> bool:
+        """Whether a fault grows with its load cycles (its cycles' keys then never repeat)."""
+        return self._growing
+
     def _teeth(self, gear: str) -> int:
         return self.z_p if gear == "pinion" else self.z_g
 

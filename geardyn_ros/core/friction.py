@@ -60,6 +60,7 @@ class FrictionModel:
 
     def __post_init__(self) -> None:
         self.viscosity = ViscosityLaw.from_config(self.config.lubricant)
+        self._states: dict[tuple, FrictionState] = {}
 
     def benedict_kelley(self, *, torque: float, speed: float, oil_temp_c: float,
                         points: int = 801) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
@@ -96,7 +97,19 @@ class FrictionModel:
 
     def state(self, *, torque: float, speed: float, oil_temp_c: float,
               law: str | None = None, mu: float | None = None) -> FrictionState:  # fmt: skip
-        """Friction in force at an operating point; ``law``/``mu`` override the config."""
+        """Friction in force at an operating point; ``law``/``mu`` override the config (cached: the
+        models of one operating point's fault keys share it)."""
+        key = (torque, speed, oil_temp_c, law, mu)
+        state = self._states.get(key)
+        if state is None:
+            if len(self._states) > 256:
+                self._states.clear()
+            state = self._state(torque=torque, speed=speed, oil_temp_c=oil_temp_c, law=law, mu=mu)
+            self._states[key] = state
+        return state
+
+    def _state(self, *, torque: float, speed: float, oil_temp_c: float, law: str | None,
+               mu: float | None) -> FrictionState:  # fmt: skip
         f = self.config.friction
         law = law or f.law
         empty = np.zeros(0)

@@ -261,6 +261,7 @@ class Stepper:
         self.min_points = min_points
         self.builder = builder
         self._cache: dict[tuple, DiscreteCycle] = {}
+        self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
@@ -383,7 +384,13 @@ class Stepper:
         if not faults:
             return [()]
         schedule = self._faults if faults == self._faults.faults else FaultSchedule(faults, self.system)
-        return list(dict.fromkeys(schedule.keys(self._cycles_done + np.arange(schedule.period))))
+        if schedule.growing:
+            return list(dict.fromkeys(schedule.keys(self._cycles_done + np.arange(schedule.period))))
+        # without growth the keys repeat with the period: the same set whichever cycle comes next
+        keys = self._period_keys.get(faults)
+        if keys is None:
+            keys = self._period_keys[faults] = list(dict.fromkeys(schedule.keys(np.arange(schedule.period))))
+        return keys
 
     def _prebuilt(self, op: OperatingCondition) -> OperatingCondition | None:
         """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
