@@ -8,7 +8,8 @@
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
   lateness p99 (its /diagnostics), then a torque step and the wall time until /gearbox/state
-  reports it (target: one block + 5 ms); without and with the tooth fault.
+  reports it (target: one block + 5 ms); without and with the tooth fault; and the same node at a
+  standing operating point (no set-points; the step at the end only), what messaging alone costs.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
 """
@@ -62,7 +63,7 @@ def offline(seconds: float, faults: tuple) -> dict:
             "ratio": wall["run_up"] / wall["constant"]}  # fmt: skip
 
 
-def hil(node, seconds: float, faults: str) -> dict:
+def hil(node, seconds: float, faults: str, moving: bool = True) -> dict:
     diags: list[DiagnosticArray] = []
     states: list[tuple[float, float]] = []  # (arrival, pinion torque)
     subs = [node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100),
@@ -86,7 +87,7 @@ def hil(node, seconds: float, faults: str) -> dict:
             now = time.monotonic()
             t0 = t0 or now
             t = now - t0
-            if t < seconds and now >= next_send:
+            if moving and t < seconds and now >= next_send:
                 next_send = now + 0.01  # 100 Hz
                 torque.publish(Float64(data=56.5 + 20.0 * math.sin(2 * math.pi * 1.0 * t)))
                 speed.publish(Float64(data=510.0 + 50.0 * math.sin(2 * math.pi * 0.5 * t)))
@@ -131,6 +132,9 @@ def main() -> None:
     node = rclpy.create_node("bench_trajectory_client")
     res["hil"] = {"healthy": hil(node, args.seconds, "configured"),
                   "cracked": hil(node, args.seconds, CRACK_PARAMETER)}  # fmt: skip
+    # the same node, recording, at a standing operating point: what messaging alone costs
+    res["standing"] = {"healthy": hil(node, args.seconds, "configured", moving=False),
+                       "cracked": hil(node, args.seconds, CRACK_PARAMETER, moving=False)}  # fmt: skip
     node.destroy_node()
     rclpy.shutdown()
     if args.json:
@@ -143,7 +147,9 @@ def main() -> None:
         print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f}")
     print(f"HIL, {args.seconds:g} s of sine set-points at 100 Hz, recording (targets: 0 misses, p99 < 2 ms, "
           "step < 15 ms):")  # fmt: skip
-    for name, r in res["hil"].items():
+    rows = [(name, r) for name, r in res["hil"].items()]
+    rows += [(f"{name}, standing (no set-points)", r) for name, r in res["standing"].items()]
+    for name, r in rows:
         step = "not seen" if r["step_to_state_ms"] is None else f"{r['step_to_state_ms']:.1f} ms"
         print(
             f"  {name}: {r['deadline_misses']} deadline misses, lateness p99 {r['lateness_p99_ms']:.1f} ms "

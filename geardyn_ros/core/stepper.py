@@ -58,13 +58,27 @@ def _expm(X: np.ndarray) -> np.ndarray:
 
 
 def _balance(X: np.ndarray) -> np.ndarray:
-    """Powers of two d making D^-1 X D's off-diagonal row and column maxima alike (over a batch)."""
+    """Powers of two d such that D^-1 X D (D = diag(d)) has its off-diagonal row and column maxima
+    alike, over a batch (the sweeps of LAPACK's gebal on the batch's largest magnitudes). Positions
+    [m] and velocities [m/s] differ by the mesh frequencies: unbalanced, the exponent's norm is
+    ~1e4 where the dynamics' is ~0.25."""
     mag = np.abs(X).max(axis=tuple(range(X.ndim - 2))) if X.ndim > 2 else np.abs(X)
-    off = mag * (1.0 - np.eye(X.shape[-1]))
-    col, row = off.max(axis=0), off.max(axis=1)
-    ok = (col > 0) & (row > 0)
+    M = mag * (1.0 - np.eye(X.shape[-1]))
     d = np.ones(X.shape[-1])
-    d[ok] = np.exp2(np.round(0.5 * np.log2(row[ok] / col[ok])))
+    for _ in range(40):
+        changed = False
+        for i in range(d.size):
+            c, r = M[:, i].max(), M[i, :].max()
+            if c == 0.0 or r == 0.0:
+                continue
+            f = 2.0 ** round(0.5 * math.log2(r / c))
+            if f != 1.0:
+                d[i] *= f
+                M[i, :] /= f
+                M[:, i] *= f
+                changed = True
+        if not changed:
+            break
     return d
 
 
@@ -372,10 +386,8 @@ class Stepper:
         """The discretisation at ``op`` of a cycle with the faulty teeth of ``key`` in mesh."""
         disc = self._cache.get((op, key))
         if disc is None:
-            if len(self._cache) > 128:
-                self._cache.clear()
-            model = self.system.model(op, key)
-            disc = self._cache[(op, key)] = DiscreteCycle.build(model, min_points=self.min_points)
+            disc = DiscreteCycle.build(self.system.model(op, key), min_points=self.min_points)
+            self._store(op, key, disc)
         return disc
 
     def _keys(self, op: OperatingCondition) -> list[tuple]:
@@ -403,14 +415,21 @@ class Stepper:
         if got is None:
             return None
         done, arrays = got
-        if len(self._cache) > 128:
-            self._cache.clear()
         for key, a in arrays.items():
             a = dict(a)
             for k, table in a.pop("tables", {}).items():  # the loaded contact analysis, already done
                 self.system.stiffness.seed(table, k)
-            self._cache[(done, key)] = DiscreteCycle.from_arrays(self.system.model(done, key), a)
+            self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key), a))
         return done if done != self._op else None
+
+    def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle) -> None:
+        """Cache a discretisation; beyond 128, the oldest of other operating points go first (never
+        the point in force: dropping it would rebuild it on the stepping path)."""
+        self._cache[(op, key)] = disc
+        if len(self._cache) > 128:
+            keep = {getattr(self, "_op", None), self._pending, op}
+            for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
+                del self._cache[k]
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles."""

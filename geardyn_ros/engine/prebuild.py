@@ -10,6 +10,7 @@ stream that moves on makes older requests moot.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -30,7 +31,11 @@ _MIN_POINTS = 256
 def _start(config: GearboxConfig, min_points: int, parent: int) -> None:
     global _SYSTEM, _MIN_POINTS
     _die_with(parent)
+    with contextlib.suppress(OSError):  # background work: the node's stepping thread wins the CPU
+        os.nice(10)
     _SYSTEM, _MIN_POINTS = GearSystem.from_config(config), min_points
+    # load the compiled kernels now (a first build from their disk cache takes a few hundred ms)
+    DiscreteCycle.build(_SYSTEM.model(OperatingCondition.from_config(config)), min_points=min_points)
 
 
 def _die_with(parent: int) -> None:
