@@ -50,12 +50,16 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def _build(op: OperatingCondition, key: tuple) -> dict:
-    model = _SYSTEM.model(op, key)
-    tables = {key: model.table}
-    if key:  # the friction law reads the healthy table at the same load
-        tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
-    return {**DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays(), "tables": tables}
+def _build(op: OperatingCondition, keys: tuple) -> dict:
+    """The arrays of ``op``'s discretisation for each fault key, with the stiffness tables read."""
+    out = {}
+    for key in keys:
+        model = _SYSTEM.model(op, key)
+        tables = {key: model.table}
+        if key:  # the friction law reads the healthy table at the same load
+            tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
+        out[key] = {**DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays(), "tables": tables}
+    return out
 
 
 def _warm() -> bool:
@@ -73,7 +77,7 @@ class ProcessBuilder:
                                          initargs=(config, min_points, os.getpid()))  # fmt: skip
         self._lock = threading.Lock()
         self._target: tuple[OperatingCondition, tuple] | None = None  # the newest request (op, keys)
-        self._work: tuple[OperatingCondition, list, dict] | None = None  # (op, keys left, arrays by key)
+        self._work: OperatingCondition | None = None  # the point being built
         self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished (op, arrays by key)
         self._started: OperatingCondition | None = None
         self._error: BaseException | None = None
@@ -102,14 +106,9 @@ class ProcessBuilder:
         if self._work is not None or self._target is None or self._target[0] == self._started:
             return
         op, keys = self._target
-        self._started = op
-        self._work = (op, list(keys), {})
-        self._submit()
-
-    def _submit(self) -> None:
-        op, keys, _ = self._work
+        self._started = self._work = op
         try:
-            future = self._pool.submit(_build, op, keys[0])
+            future = self._pool.submit(_build, op, keys)  # all keys in one round trip
         except RuntimeError:  # shut down
             self._work = None
             return
@@ -122,12 +121,7 @@ class ProcessBuilder:
             if future.exception() is not None:
                 self._error, self._work = future.exception(), None
                 return
-            op, keys, done = self._work
-            done[keys.pop(0)] = future.result()
-            if keys:
-                self._submit()
-                return
-            self._ready, self._work = (op, done), None
+            self._ready, self._work = (self._work, future.result()), None
             self._begin()
 
     def close(self) -> None:
