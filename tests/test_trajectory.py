@@ -95,9 +95,7 @@ def run(system, profile, seconds, **settings):
 
 def test_run_up_angle_is_the_integral_of_the_speed(ii_b):
     """The shaft's nominal angle at every block start equals the integral of the profile's speed
-    (each block's speed takes effect at the first grid node after its start, at most 1/256 of a
-    mesh cycle late: the angle lags by at most the total speed change times that); tach edges and
-    mesh cycles follow it."""
+    (each block's speed takes effect at its first sample); tach edges and mesh cycles follow it."""
     profile = Profile.ramp(rpm(1000), rpm(3000), 1.0, 56.49)
     block, keep = run(ii_b, profile, 1.0)
     fs, n = block.sample_rate, 512
@@ -105,10 +103,8 @@ def test_run_up_angle_is_the_integral_of_the_speed(ii_b):
     starts = np.arange(0, block.n, n)
     t = starts / fs
     exact = rpm(1000) * t + 0.5 * (rpm(3000) - rpm(1000)) / 1.0 * t**2
-    lag = (rpm(3000) - rpm(1000)) * ii_b.geometry.mesh_period(rpm(1000)) / 256
     err = np.abs(nominal[starts] - nominal[0] - exact)
-    assert err.max() <= lag
-    assert err.max() < 1e-4 * exact[-1]
+    assert err.max() < 1e-9 * exact[-1]
     revs = (nominal[-1] - nominal[0]) / (2 * math.pi)
     edges = keep.tach_edges()["pinion"]
     assert abs(edges.size - revs) <= 1
@@ -220,7 +216,7 @@ def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
     """Each block's operating point is exact for its span: the stepper across three speed and
     torque changes — the first at a block boundary in the last 1/256 of a mesh cycle, where a
     switch once counted a cycle twice — against DOP853 on the same piecewise equations, switched
-    at the same grid nodes (the first node at or after the next sample) with the phase continuous."""
+    at the same instants (each block's first sample, between grid nodes) with the phase continuous."""
     from geardyn_ros.core import Stepper
     from geardyn_ros.core.reference import reference_solution
 
@@ -244,9 +240,8 @@ def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
     for k, op in enumerate(ops):
         model = ii_b.model(op)
         t_c = model.mesh_period
-        if k + 1 < len(ops):  # the next switch: the first grid node at or after the next block's first sample
-            cycles, frac = divmod(((k + 1) * n / fs - t_cs) / t_c, 1.0)
-            t_sw = t_cs + (cycles + math.ceil(frac * 256 - 1e-12) / 256) * t_c
+        if k + 1 < len(ops):  # the next switch: the next block's first sample
+            t_sw = (k + 1) * n / fs
         else:
             t_sw = t[-1] + 1.0 / fs
         sel = (t >= t_from) & (t < t_sw)

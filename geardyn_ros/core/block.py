@@ -20,8 +20,8 @@ __all__ = ["Block", "BlockRecord", "concatenate", "unit_of"]
 class BlockRecord:
     """What was in force during a block (the stepper writes it; sinks only read it).
 
-    ``op`` is the operating point in force at the block's end (a change enters at a grid node
-    inside the block); friction, mesh frequency and eccentricities are the model's at ``op``.
+    ``op`` is the operating point in force during the block (a change enters at its first
+    sample); friction, mesh frequency and eccentricities are the model's at ``op``.
     ``mesh_cycle`` and the teeth are those of the block's first sample: ``pinion_teeth`` /
     ``gear_teeth`` name the physical tooth (0 ... z-1) of every pair slot, ``pairs_in_contact``
     which slots carry load. ``faults`` are ground-truth fault records (the fields of

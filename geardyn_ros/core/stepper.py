@@ -14,9 +14,9 @@ node are formed once. Then
   vectorised over all samples of a block. Where the grid cannot be made fine enough
   (very low speed), samples are propagated exactly from their node instead.
 
-Operating-point changes take effect at the first grid node at or after the next sample:
-the state there is exact, and the new discretisation continues from it with the mesh
-phase continuous, so run-ups and load steps give real transients.
+Operating-point changes take effect at the next sample (a block's first): the state there is
+exact (the node products, then the rest of its interval), and the new discretisation continues
+from it with the mesh phase continuous, so run-ups and load steps give real transients.
 """
 
 from __future__ import annotations
@@ -360,15 +360,9 @@ class Stepper:
         target = self._pending
         if target is not None and self.builder is not None:
             target = self._prebuilt(target)
-        if target is not None:
+        if target is not None:  # the change enters at the block's first sample
             wanted, self._pending = self._pending, target
-            k_switch = self._switch_sample(self._pending)
-            if k_switch >= k_stop:  # the switch node lies beyond this (very short) block
-                pieces.append(self._emit(k_stop))
-            else:
-                if k_switch > self._k:
-                    pieces.append(self._emit(k_switch, t_keep=self._t_switch))
-                self._apply_pending()
+            self._apply_pending()
             if wanted != target:
                 self._pending = wanted  # still to come, once built
         if self._k < k_stop:
@@ -485,18 +479,16 @@ class Stepper:
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
         )  # fmt: skip
 
-    def _emit(self, k_stop: int, t_keep: float | None = None) -> dict[str, np.ndarray]:
+    def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
         """Samples self._k ... k_stop-1 with the current discretisation; advances the state (the
-        anchor to the cycle containing the next sample, or ``t_keep``, if earlier: a pending
-        switch node, whose state comes from the cycle it lies in)."""
+        anchor to the cycle containing the next sample)."""
         k = np.arange(self._k, k_stop)
         t = self._t0 + k / self.sample_rate
         rel = (t - self._t_cs) / self._t_c
         cyc = np.maximum(np.floor(rel).astype(np.int64), 0)
         frac = np.clip(rel - cyc, 0.0, 1.0)
         t_next = self._t0 + k_stop / self.sample_rate
-        t_anchor = t_next if t_keep is None else min(t_next, t_keep)
-        adv = max(math.floor((t_anchor - self._t_cs) / self._t_c), 0)
+        adv = max(math.floor((t_next - self._t_cs) / self._t_c), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
         s = frac * self._lam
         if not self._faults:
@@ -544,26 +536,26 @@ class Stepper:
         self._k = k_stop
         return out
 
-    def _switch_sample(self, op: OperatingCondition) -> int:
-        """Index of the first sample at or after the switch node (the node is set up here)."""
-        t_next = self.time
-        s_next = min((t_next - self._t_cs) / self._t_c, 1.0) * self._lam
-        stride = self.min_points  # every discretisation (M = min_points 2^k) has these nodes
-        j = math.ceil(s_next / self._lam * stride - 1e-12)
-        self._s_switch = j * self._lam / stride
-        self._t_switch = self._t_cs + self._s_switch / self._lam * self._t_c
-        return math.ceil((self._t_switch - self._t0) * self.sample_rate - 1e-9)
+    @staticmethod
+    def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
+        """Transition of the augmented state from the cycle start to roll distance s."""
+        j = min(max(int(np.searchsorted(disc.s_nodes, s, side="right")) - 1, 0), disc.intervals - 1)
+        s_j = disc.s_nodes[j]
+        if s - s_j <= 1e-12 * disc.s_nodes[-1]:
+            return disc.P[j]
+        m = disc.model
+        dt = np.array([(s - s_j) / m.system.geometry.base_pitch * m.mesh_period])
+        return _magnus(m, np.array([s_j]), np.array([s]), dt)[0] @ disc.P[j]
 
     def _apply_pending(self) -> None:
+        """Switch to the pending operating point at the next sample, where the anchor's cycle is in
+        progress: the state there exactly, the new model continuing from it, the phase continuous."""
         op, self._pending = self._pending, None
-        if self._s_switch > 0 and abs(self._t_switch - self._t_cs) <= 1e-9 * self._t_c:
-            # the switch node was the end of the cycle, and the samples before it moved the anchor
-            # to the cycle that starts there: switch at its start (node 0), not a cycle later
-            self._s_switch = 0.0
-        # Exact state at the switch node (from the old discretisation's node products).
+        self._t_switch = self.time
+        self._s_switch = min((self._t_switch - self._t_cs) / self._t_c, 1.0) * self._lam
+        # Exact state at the switch (the old discretisation's node products, then the rest of the interval).
         old = self._current_disc()
-        j_old = int(np.argmin(np.abs(old.s_nodes - self._s_switch)))
-        z = old.P[j_old] @ self._z_cs
+        z = self._partial(old, self._s_switch) @ self._z_cs
         self._rot0 += self._op.speed * (self._t_switch - self._t_cs)
         old_model = self._model
         self._use(op)
@@ -573,9 +565,8 @@ class Stepper:
             N = m.n_dof
             w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
             z = np.concatenate([z[: 2 * N], w, [1.0]])
-        j_new = int(np.argmin(np.abs(new.s_nodes - self._s_switch)))
-        # Virtual cycle start that reaches z at node j_new under the new model.
-        self._z_cs = np.linalg.solve(new.P[j_new], z)
+        # Virtual cycle start that reaches z at s_switch under the new model.
+        self._z_cs = np.linalg.solve(self._partial(new, self._s_switch), z)
         self._z_cs[-1] = 1.0
         self._anchor(self._t_switch - self._s_switch / self._lam * self._t_c)
         self._rot0 -= self._op.speed * (self._t_switch - self._t_cs)

@@ -50,7 +50,7 @@ class RunBlock:
     stamp_ns: int  # ROS time of the block's first sample
     end_ns: int  # ROS time at its end: when its data is complete, and published
     rtf: float  # real-time factor achieved before this block (0: not reported)
-    op: OperatingCondition  # the operating point in force from the block's switch node on (the record's)
+    op: OperatingCondition  # the operating point in force during the block (the record's)
 
     @property
     def record(self):
