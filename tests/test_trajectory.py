@@ -240,10 +240,7 @@ def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
     for k, op in enumerate(ops):
         model = ii_b.model(op)
         t_c = model.mesh_period
-        if k + 1 < len(ops):  # the next switch: the next block's first sample
-            t_sw = (k + 1) * n / fs
-        else:
-            t_sw = t[-1] + 1.0 / fs
+        t_sw = (k + 1) * n / fs if k + 1 < len(ops) else t[-1] + 1.0 / fs  # the next block's first sample
         sel = (t >= t_from) & (t < t_sw)
         grid = np.concatenate([t[sel], [t_sw]])
         states = reference_solution(model, z, grid, rtol=1e-9, t_start=t_cs, t_from=t_from)
