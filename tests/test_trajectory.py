@@ -211,18 +211,59 @@ def test_order_tracking_turns_a_run_up_into_orders(ii_b):
     np.testing.assert_allclose(peaks % 28, 0.0, atol=1e-9)
 
 
+def _piecewise_reference(system, ops, z0, n, fs, total):
+    """DTE of DOP853 on the piecewise equations: op k from sample k n on, each mesh cycle with the
+    model of the faulty teeth it has in mesh, the state and the phase continuous at each switch."""
+    from geardyn_ros.core.faults import FaultSchedule
+    from geardyn_ros.core.model import tooth_faults
+    from geardyn_ros.core.reference import reference_solution
+
+    t = np.arange(total) / fs
+    ref = np.empty(total)
+    z, t_cs, t_from, cycle0 = z0, 0.0, 0.0, 0  # state, (virtual) cycle start, start, its cycle's index
+    for k, op in enumerate(ops):
+        faults = tooth_faults(system.config.gear_errors, op)
+        schedule = FaultSchedule(faults, system)
+        t_c = system.geometry.mesh_period(op.speed)
+        t_sw = (k + 1) * n / fs if k + 1 < len(ops) else t[-1] + 1.0 / fs  # the next block's first sample
+        c = math.floor((t_from - t_cs) / t_c + 1e-12)
+        while True:  # cycle by cycle: each with its own model
+            c_start = t_cs + c * t_c
+            a, b = max(t_from, c_start), min(t_sw, c_start + t_c)
+            if b - a > 1e-12 * t_c:
+                key = schedule.keys(np.array([cycle0 + c]))[0] if faults else ()
+                model = system.model(op, key)
+                sel = (t >= a) & (t < b)
+                states = reference_solution(model, z, np.concatenate([t[sel], [b]]), rtol=1e-9,
+                                            t_start=c_start, t_from=a)  # fmt: skip
+                ref[sel] = states[:-1, : model.n_dof] @ model.g
+                z = states[-1]
+            if b >= t_sw:
+                break
+            c += 1
+        if k + 1 < len(ops):
+            phase = ((t_sw - t_cs) / t_c) % 1.0
+            cycle0 += math.floor((t_sw - t_cs) / t_c)  # the cycle in progress keeps its index
+            t_from = t_sw
+            t_cs = t_sw - phase * system.geometry.mesh_period(ops[k + 1].speed)
+    return ref
+
+
 @pytest.mark.slow
-def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
+@pytest.mark.parametrize("cracked", [False, True], ids=["healthy", "cracked"])
+def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b, cracked):
     """Each block's operating point is exact for its span: the stepper across three speed and
     torque changes — the first at a block boundary in the last 1/256 of a mesh cycle, where a
     switch once counted a cycle twice — against DOP853 on the same piecewise equations, switched
-    at the same instants (each block's first sample, between grid nodes) with the phase continuous."""
+    at the same instants (each block's first sample, between grid nodes) with the phase continuous;
+    with a root crack, every cycle with the cracked tooth in mesh on its own equations."""
     from geardyn_ros.core import Stepper
-    from geardyn_ros.core.reference import reference_solution
+    from geardyn_ros.core.config import ToothFault
 
     g, fs, n = ii_b.geometry, 51200.0, 128
     speed1 = 2399.6 * g.base_pitch / g.r_bp  # 5.999 mesh cycles per block: the first switch at a cycle's end
-    base = OperatingCondition.from_config(ii_b.config, speed=speed1)
+    faults = (ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001),) if cracked else None
+    base = OperatingCondition.from_config(ii_b.config, speed=speed1, tooth_faults=faults)
     ops = [base] + [dataclasses.replace(base, speed=speed1 * f, torque=base.torque * m)
                     for f, m in ((1.03, 1.0), (0.98, 1.2), (1.04, 0.9))]  # fmt: skip
     st = Stepper(ii_b, base, sample_rate=fs)
@@ -233,21 +274,8 @@ def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b):
             st.set_operating_point(op)
         blocks.append(st.advance(n))
     dte = np.concatenate([b["dte"] for b in blocks])
-    t = np.arange(dte.size) / fs
-    # the reference, segment by segment: each from the previous one's end state, at its own model
-    ref = np.empty_like(dte)
-    z, t_cs, t_from = z0, 0.0, 0.0  # state, the segment's (virtual) cycle start, its start
-    for k, op in enumerate(ops):
-        model = ii_b.model(op)
-        t_c = model.mesh_period
-        t_sw = (k + 1) * n / fs if k + 1 < len(ops) else t[-1] + 1.0 / fs  # the next block's first sample
-        sel = (t >= t_from) & (t < t_sw)
-        grid = np.concatenate([t[sel], [t_sw]])
-        states = reference_solution(model, z, grid, rtol=1e-9, t_start=t_cs, t_from=t_from)
-        ref[sel] = states[:-1, : model.n_dof] @ model.g
-        if k + 1 < len(ops):
-            phase = ((t_sw - t_cs) / t_c) % 1.0
-            z, t_from = states[-1], t_sw
-            t_cs = t_sw - phase * ii_b.geometry.mesh_period(ops[k + 1].speed)
+    if cracked:  # the cracked tooth meets the mesh inside the run: cycles on their own discretisations
+        assert any(key for _, key in st._cache)
+    ref = _piecewise_reference(ii_b, ops, z0, n, fs, dte.size)
     err = np.sqrt(np.mean((dte - ref) ** 2)) / np.sqrt(np.mean((dte - dte.mean()) ** 2))
     assert err < 1e-5  # 1.6e-6 against a reference at rtol 1e-10
