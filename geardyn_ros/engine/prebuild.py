@@ -125,4 +125,4 @@ class ProcessBuilder:
             self._begin()
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool.shutdown(wait=True, cancel_futures=True)  # joined: nothing left for the exit hooks
