@@ -106,11 +106,7 @@ def _magnus(model: LTVModel, s_a: np.ndarray, s_b: np.ndarray, dt: np.ndarray) -
     """Transition matrices of the augmented system over [s_a, s_b] (duration dt)."""
     ds = s_b - s_a
     A = model.augmented(np.concatenate([s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]))
-    return _magnus_transitions(A[: s_a.size], A[s_a.size :], dt)
-
-
-def _magnus_transitions(A1: np.ndarray, A2: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """exp of the fourth-order Magnus exponent from A at the two Gauss points of each interval."""
+    A1, A2 = A[: s_a.size], A[s_a.size :]
     h = dt[:, None, None]
     omega = 0.5 * h * (A1 + A2) + (math.sqrt(3.0) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
     return _expm(omega)
@@ -355,7 +351,6 @@ class Stepper:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
         t_first = self.time
         self._info_cycle = self._cycles_done  # the cycle of the block's first sample
-        pieces: list[dict[str, np.ndarray]] = []
         k_stop = self._k + n_samples
         target = self._pending
         if target is not None and self.builder is not None:
@@ -365,11 +360,7 @@ class Stepper:
             self._apply_pending()
             if wanted != target:
                 self._pending = wanted  # still to come, once built
-        if self._k < k_stop:
-            pieces.append(self._emit(k_stop))
-        channels = pieces[0]
-        if len(pieces) > 1:
-            channels = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+        channels = self._emit(k_stop)
         block = Block(t0=t_first, sample_rate=self.sample_rate, channels=channels, sequence=self._sequence,
                       record=self._record(channels))  # fmt: skip
         self._sequence += 1
