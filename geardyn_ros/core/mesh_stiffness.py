@@ -292,19 +292,21 @@ class MeshStiffnessModel:
         """Static loaded contact analysis at pinion torque ``torque`` [N*m] (cached); with
         ``slot_faults`` ((slot, fault), ...), of a cycle in which those pair slots hold a
         faulty tooth (the load shares out again among the pairs in contact)."""
-        key = (round(float(torque), 9), slot_faults)
+        key = _table_key(torque, slot_faults)
         table = self._tables.get(key)
         if table is None:
-            if len(self._tables) > 256:
-                self._tables.clear()
-            table = self._tables[key] = self._analyse(float(torque), slot_faults)
+            table = self._remember(key, self._analyse(float(torque), slot_faults))
         return table
 
     def seed(self, table: CycleTable, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> None:
         """Take a table computed elsewhere (another process) as ``cycle_table(table.torque, slot_faults)``."""
+        self._remember(_table_key(table.torque, slot_faults), table)
+
+    def _remember(self, key: tuple, table: CycleTable) -> CycleTable:
         if len(self._tables) > 256:
             self._tables.clear()
-        self._tables[(round(float(table.torque), 9), slot_faults)] = table
+        self._tables[key] = table
+        return table
 
     def _analyse(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
         g = self.geometry
@@ -391,6 +393,10 @@ def tip_corner_gap(r_b1: float, rho_tip: float, r_b2: float, L: float, d) -> np.
     fy = -r_b2 * np.cos(gam) - rho_r * np.sin(gam)
     ang = np.arctan2(ry, rx) - np.arctan2(fy, fx)
     return np.abs(r_b2 * ((ang + np.pi) % (2 * np.pi) - np.pi))
+
+
+def _table_key(torque: float, slot_faults: tuple) -> tuple:
+    return (round(float(torque), 9), slot_faults)
 
 
 def _compatible_deflection(W: float, k: np.ndarray, e: np.ndarray) -> np.ndarray:

@@ -542,12 +542,12 @@ class Stepper:
         """Switch to the pending operating point at the next sample, where the anchor's cycle is in
         progress: the state there exactly, the new model continuing from it, the phase continuous."""
         op, self._pending = self._pending, None
-        self._t_switch = self.time
-        self._s_switch = min((self._t_switch - self._t_cs) / self._t_c, 1.0) * self._lam
+        t_sw = self.time
+        s_sw = min((t_sw - self._t_cs) / self._t_c, 1.0) * self._lam
         # Exact state at the switch (the old discretisation's node products, then the rest of the interval).
         old = self._current_disc()
-        z = self._partial(old, self._s_switch) @ self._z_cs
-        self._rot0 += self._op.speed * (self._t_switch - self._t_cs)
+        z = self._partial(old, s_sw) @ self._z_cs
+        self._rot0 += self._op.speed * (t_sw - self._t_cs)
         old_model = self._model
         self._use(op)
         new = self._current_disc()
@@ -556,11 +556,11 @@ class Stepper:
             N = m.n_dof
             w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
             z = np.concatenate([z[: 2 * N], w, [1.0]])
-        # Virtual cycle start that reaches z at s_switch under the new model.
-        self._z_cs = np.linalg.solve(self._partial(new, self._s_switch), z)
+        # Virtual cycle start that reaches z at s_sw under the new model.
+        self._z_cs = np.linalg.solve(self._partial(new, s_sw), z)
         self._z_cs[-1] = 1.0
-        self._anchor(self._t_switch - self._s_switch / self._lam * self._t_c)
-        self._rot0 -= self._op.speed * (self._t_switch - self._t_cs)
+        self._anchor(t_sw - s_sw / self._lam * self._t_c)
+        self._rot0 -= self._op.speed * (t_sw - self._t_cs)
 
 
 def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
