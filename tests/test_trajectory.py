@@ -211,21 +211,22 @@ def test_order_tracking_turns_a_run_up_into_orders(ii_b):
     np.testing.assert_allclose(peaks % 28, 0.0, atol=1e-9)
 
 
-def _piecewise_reference(system, ops, z0, n, fs, total):
-    """DTE of DOP853 on the piecewise equations: op k from sample k n on, each mesh cycle with the
-    model of the faulty teeth it has in mesh, the state and the phase continuous at each switch."""
+def _piecewise_reference(system, ops, starts, z0, t, *, t_cs=0.0, cycle0=0, rtol=1e-9):
+    """States (len(t), 2 N) of DOP853 on the piecewise equations from z0 at t[0]: ops[k] in force
+    from starts[k] on (starts[0] == t[0]), each mesh cycle with the model of the faulty teeth it has
+    in mesh, the state and the phase continuous at each switch. ``t_cs`` is the start of the mesh
+    cycle in progress at t[0] (under ops[0]) and ``cycle0`` its index since the start of the run."""
     from geardyn_ros.core.faults import FaultSchedule
     from geardyn_ros.core.model import tooth_faults
     from geardyn_ros.core.reference import reference_solution
 
-    t = np.arange(total) / fs
-    ref = np.empty(total)
-    z, t_cs, t_from, cycle0 = z0, 0.0, 0.0, 0  # state, (virtual) cycle start, start, its cycle's index
+    out = np.empty((t.size, z0.size))
+    z, t_from = z0, t[0]
     for k, op in enumerate(ops):
         faults = tooth_faults(system.config.gear_errors, op)
         schedule = FaultSchedule(faults, system)
         t_c = system.geometry.mesh_period(op.speed)
-        t_sw = (k + 1) * n / fs if k + 1 < len(ops) else t[-1] + 1.0 / fs  # the next block's first sample
+        t_sw = starts[k + 1] if k + 1 < len(ops) else t[-1] + 1e-3 * t_c  # where the next op enters
         c = math.floor((t_from - t_cs) / t_c + 1e-12)
         while True:  # cycle by cycle: each with its own model
             c_start = t_cs + c * t_c
@@ -234,9 +235,9 @@ def _piecewise_reference(system, ops, z0, n, fs, total):
                 key = schedule.keys(np.array([cycle0 + c]))[0] if faults else ()
                 model = system.model(op, key)
                 sel = (t >= a) & (t < b)
-                states = reference_solution(model, z, np.concatenate([t[sel], [b]]), rtol=1e-9,
+                states = reference_solution(model, z, np.concatenate([t[sel], [b]]), rtol=rtol,
                                             t_start=c_start, t_from=a)  # fmt: skip
-                ref[sel] = states[:-1, : model.n_dof] @ model.g
+                out[sel] = states[:-1]
                 z = states[-1]
             if b >= t_sw:
                 break
@@ -246,7 +247,28 @@ def _piecewise_reference(system, ops, z0, n, fs, total):
             cycle0 += math.floor((t_sw - t_cs) / t_c)  # the cycle in progress keeps its index
             t_from = t_sw
             t_cs = t_sw - phase * system.geometry.mesh_period(ops[k + 1].speed)
-    return ref
+    return out
+
+
+_OBSERVED = ("dte", "pinion_bearing_fx", "gear_bearing_fx", "pinion_bearing_fy", "gear_bearing_fy")
+
+
+def _observed_blocks(blocks, sl=slice(None)):
+    return np.column_stack([np.concatenate([b[c] for b in blocks])[sl] for c in _OBSERVED])
+
+
+def _relative_rms(x, ref):
+    """Per column: RMS of the error over the standard deviation of the reference (its mean is not
+    signal: the DTE's static part would flatter the error)."""
+    return np.sqrt(np.mean((x - ref) ** 2, axis=0)) / np.std(ref, axis=0)
+
+
+def _observed(system, states):
+    """DTE [m] and the four bearing forces [N] (pinion x, gear x, pinion y, gear y) from states."""
+    m = system.model(OperatingCondition.from_config(system.config), ())
+    n = m.n_dof
+    q, v = states[:, :n], states[:, n : 2 * n]
+    return np.column_stack([q @ m.g, -(m.K_bear * q + m.C_bear * v)[:, 1:]])
 
 
 @pytest.mark.slow
@@ -273,9 +295,90 @@ def test_held_blocks_are_exact_against_a_reference_across_switches(ii_b, cracked
         if op is not base:
             st.set_operating_point(op)
         blocks.append(st.advance(n))
-    dte = np.concatenate([b["dte"] for b in blocks])
     if cracked:  # the cracked tooth meets the mesh inside the run: cycles on their own discretisations
         assert any(key for _, key in st._cache)
-    ref = _piecewise_reference(ii_b, ops, z0, n, fs, dte.size)
-    err = np.sqrt(np.mean((dte - ref) ** 2)) / np.sqrt(np.mean((dte - dte.mean()) ** 2))
-    assert err < 1e-5  # 1.6e-6 against a reference at rtol 1e-10
+    t = np.arange(n * len(ops)) / fs
+    ref = _observed(ii_b, _piecewise_reference(ii_b, ops, t[::n], z0, t, rtol=1e-8))
+    assert _relative_rms(_observed_blocks(blocks), ref).max() < 1e-5  # 1.6e-6 against rtol 1e-10
+
+
+_POSITIONS = ("pinion_x", "gear_x", "pinion_y", "gear_y")
+_VELOCITIES = ("pinion_x_velocity", "gear_x_velocity", "pinion_y_velocity", "gear_y_velocity")
+
+
+def _switch_errors(system, before, after, half, rtol=1e-8):
+    """Relative RMS errors of the DTE and the bearing forces over the ``half`` samples either side of
+    the switch between two consecutive blocks, against DOP853 started from the state published at
+    the window's first sample (its phase and cycle index from the block's channels)."""
+    pair = (before, after)
+    ia = before.n - half
+    ch = {c: np.concatenate([b[c] for b in pair])[ia : before.n + half]
+          for c in ("pinion_angle", "pinion_speed", "mesh_phase", "mesh_cycle", *_POSITIONS, *_VELOCITIES)}  # fmt: skip
+    t = np.concatenate([b.times for b in pair])[ia : before.n + half]
+    a = system.split[0]
+    z0 = np.array([ch["pinion_angle"][0] / a, *(ch[c][0] for c in _POSITIONS),
+                   ch["pinion_speed"][0] / a, *(ch[c][0] for c in _VELOCITIES)])  # fmt: skip
+    ops = [before.record.op, after.record.op]
+    t_cs = t[0] - ch["mesh_phase"][0] * system.geometry.mesh_period(ops[0].speed)
+    states = _piecewise_reference(system, ops, [t[0], after.t0], z0, t, t_cs=t_cs,
+                                  cycle0=int(ch["mesh_cycle"][0]), rtol=rtol)  # fmt: skip
+    return _relative_rms(_observed_blocks(pair, slice(ia, before.n + half)), _observed(system, states))
+
+
+def _trajectory_ops(ii_b, case, base, block_seconds):
+    """Per-block operating points of the issue's three trajectories (ProfileSource: each block the
+    profile's mean over its span) and the candidate block boundaries to check."""
+    w0, torque0 = base.speed, base.torque
+    if case == "run_up":  # 10 % to 100 % of the default speed in 2 s
+        profile, seconds, near = Profile.ramp(0.1 * w0, w0, 2.0, torque0), 2.0, (1, 100, 160)
+    elif case == "torque_sine":  # +-40 % at 5 Hz
+        tt = np.linspace(0.0, 0.2, 201)
+        torque = torque0 * (1 + 0.4 * np.sin(2 * np.pi * 5.0 * tt))
+        profile, seconds, near = Profile(time=tt, speed=np.full_like(tt, w0), torque=torque), 0.2, (1, 10)
+    else:  # a step of +40 % in torque: from the first boundary checked on
+        return None, (5,)
+    source = ProfileSource(profile, base, block_seconds=block_seconds)
+    n_blocks = round(seconds / block_seconds)
+    return [source.at(k, k * block_seconds, base) for k in range(n_blocks)], near
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cracked", [False, True], ids=["healthy", "cracked"])
+@pytest.mark.parametrize("case", ["run_up", "torque_sine", "torque_step"])
+def test_trajectories_against_an_independent_reference(ii_b, case, cracked):
+    """The issue's accuracy cases at the node's defaults (51.2 kHz, 10 ms blocks): a run-up from 10 %
+    to 100 % of the default speed in 2 s, a torque sine of +-40 % at 5 Hz and a torque step, healthy
+    and with a root crack. Each block holds the profile's mean over its span (the documented
+    zero-order hold); the DTE and the four bearing forces around block switches along the run — with
+    the crack, switches inside a cycle the cracked tooth is in mesh — are within 1e-4 relative RMS of
+    DOP853 on the same piecewise equations started from the published state."""
+    from geardyn_ros.core import Stepper
+    from geardyn_ros.core.config import ToothFault
+    from geardyn_ros.core.faults import FaultSchedule
+    from geardyn_ros.core.model import tooth_faults
+
+    fs, n = 51200.0, 512
+    faults = (ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001),) if cracked else None
+    base = OperatingCondition.from_config(ii_b.config, tooth_faults=faults)
+    ops, near = _trajectory_ops(ii_b, case, base, n / fs)
+    schedule = FaultSchedule(tooth_faults(ii_b.config.gear_errors, base), ii_b)
+
+    st = Stepper(ii_b, ops[0] if ops else base, sample_rate=fs)
+    blocks, checked, near = [st.advance(n)], [], list(near)
+    while len(checked) < len(near):
+        k = len(blocks)
+        assert ops is None or k < len(ops), f"no boundary to check after block {near[len(checked)]}"
+        # a candidate boundary; with the crack, one inside a cycle with the cracked tooth in mesh
+        found = k >= near[len(checked)] and (not cracked or bool(schedule.keys(blocks[-1]["mesh_cycle"][-1:])[0]))
+        if found:
+            checked.append(k)
+        if ops is not None:
+            st.set_operating_point(ops[k])
+        elif found:  # the step enters at the boundary found
+            st.set_operating_point(dataclasses.replace(base, torque=1.4 * base.torque))
+        blocks.append(st.advance(n))
+    for k in checked:
+        before, after = blocks[k - 1], blocks[k]
+        assert before.record.op != after.record.op
+        err = _switch_errors(ii_b, before, after, half=64)
+        assert err.max() < 1e-4, (k, err)
