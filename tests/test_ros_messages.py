@@ -22,17 +22,29 @@ def block(systems):
     return Stepper(sysm, OperatingCondition(speed=510.5, torque=56.5)).advance(5120)
 
 
-def test_signal_block_is_channel_major(block):
-    names = ("dte", "pinion_y")
-    msg = conv.signal_block(
-        block.channels, names, stamp_ns=3_250_000_000, frame_id="f", sequence=9, sample_rate=51200.0
+@pytest.mark.parametrize("frame_id", ["", "f", "gearbox_loa"])
+def test_signal_block_is_channel_major_cdr_that_rclpy_reads(block, frame_id):
+    from geardyn_msgs.msg import SignalBlock
+    from rclpy.serialization import serialize_message
+
+    names = ("dte", "pinion_y", "pair0_normal_load")
+    data = conv.signal_block(
+        block.channels, names, stamp_ns=3_250_000_000, frame_id=frame_id, sequence=9, sample_rate=51200.0
     )
+    msg = deserialize_message(data, SignalBlock)
     s = np.asarray(msg.samples)
-    assert msg.n_samples == 5120
+    assert (msg.n_samples, msg.sequence, msg.sample_rate) == (5120, 9, 51200.0)
     assert np.array_equal(s[:5120], block["dte"])
-    assert np.array_equal(s[5120:], block["pinion_y"])
+    assert np.array_equal(s[5120:10240], block["pinion_y"])
+    assert np.array_equal(s[10240:], block["pair0_normal_load"])
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 250_000_000)
-    assert list(msg.channel_units) == ["m", "m"]
+    assert msg.header.frame_id == frame_id
+    assert list(msg.channel_names) == list(names)
+    assert list(msg.channel_units) == ["m", "m", "N"]
+    assert len(data) == len(serialize_message(msg))  # the same layout (rclpy leaves its padding undefined)
+    short = conv.signal_block({c: block[c][:7] for c in names}, names, stamp_ns=5, frame_id=frame_id,
+                              sequence=10, sample_rate=51200.0)  # fmt: skip
+    assert deserialize_message(short, SignalBlock).n_samples == 7
 
 
 @pytest.mark.parametrize("frame_id", ["", "a", "gearbox_loa", "frame_of_seven_x"])

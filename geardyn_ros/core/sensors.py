@@ -63,7 +63,7 @@ class SensorSuite:
         self.reset()
 
     def reset(self) -> None:
-        self._probe_zi: dict[str, np.ndarray] = {}
+        self._probe_zi: np.ndarray | None = None  # (sections, probes, 2)
         self._tach_count: dict[str, float] = {}
         self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
 
@@ -82,15 +82,17 @@ class SensorSuite:
         """The sensor channels of ``block``, whose first sample has index ``k0`` in the run."""
         p = self.spec.probes
         out: dict[str, np.ndarray] = {}
+        volts = np.empty((len(PROBES), block.n))
         for i, name in enumerate(PROBES):
             shaft = name.split("_")[0]
             gap = p.gap_m - block[name] + self.runout(block[f"{shaft}_rotation_angle"])
-            v = -p.sensitivity_v_per_m * gap
-            if self._sos is not None:
-                zi = self._probe_zi.get(name)
-                if zi is None:
-                    zi = signal.sosfilt_zi(self._sos) * v[0]
-                v, self._probe_zi[name] = signal.sosfilt(self._sos, v, zi=zi)
+            volts[i] = -p.sensitivity_v_per_m * gap
+        if self._sos is not None:  # the four probes' drivers in one call
+            if self._probe_zi is None:
+                self._probe_zi = signal.sosfilt_zi(self._sos)[:, None, :] * volts[None, :, :1]
+            volts, self._probe_zi = signal.sosfilt(self._sos, volts, axis=-1, zi=self._probe_zi)
+        for i, name in enumerate(PROBES):
+            v = volts[i]
             if p.noise_rms_v > 0:
                 v = v + self._rng(k0, i).normal(0.0, p.noise_rms_v, v.size)
             if p.adc_bits:

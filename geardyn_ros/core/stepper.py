@@ -22,6 +22,7 @@ from it with the mesh phase continuous, so run-ups and load steps give real tran
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Protocol
@@ -244,9 +245,10 @@ class DiscretisationBuilder(Protocol):
     def request(self, op: OperatingCondition, keys: list[tuple]) -> None:
         """Build the discretisations of ``op`` for these fault keys (the newest request next)."""
 
-    def newest(self) -> tuple[OperatingCondition, dict] | None:
-        """The newest finished operating point and :meth:`DiscreteCycle.arrays` by key, once;
-        each may carry ``tables``: the stiffness tables its model reads, by fault key."""
+    def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
+        """The newest finished operating point and :meth:`DiscreteCycle.arrays` by key, once
+        (waiting up to ``wait`` s for the one in progress when none is ready); each may carry
+        ``tables``: the stiffness tables its model reads, by fault key."""
 
 
 class Stepper:
@@ -273,6 +275,7 @@ class Stepper:
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
+        self.waited = 0.0  # how long the last block waited for the builder [s]
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
         self._pending: OperatingCondition | None = None
@@ -345,16 +348,18 @@ class Stepper:
         if self.builder is not None:
             self.builder.request(op, self._keys(op))
 
-    def advance(self, n_samples: int) -> Block:
-        """The next ``n_samples`` samples."""
+    def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
+        """The next ``n_samples`` samples. With a builder, the block may wait up to ``wait`` seconds
+        for a pending operating point's discretisations (``waited`` says how long it did)."""
         if n_samples <= 0:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
         t_first = self.time
         self._info_cycle = self._cycles_done  # the cycle of the block's first sample
         k_stop = self._k + n_samples
         target = self._pending
+        self.waited = 0.0
         if target is not None and self.builder is not None:
-            target = self._prebuilt(target)
+            target = self._prebuilt(target, wait)
         if target is not None:  # the change enters at the block's first sample
             wanted, self._pending = self._pending, target
             self._apply_pending()
@@ -389,14 +394,17 @@ class Stepper:
             keys = self._period_keys[faults] = list(dict.fromkeys(schedule.keys(np.arange(schedule.period))))
         return keys
 
-    def _prebuilt(self, op: OperatingCondition) -> OperatingCondition | None:
+    def _prebuilt(self, op: OperatingCondition, wait: float = 0.0) -> OperatingCondition | None:
         """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
-        newest one the builder finished (a step towards it), else None (the current one holds)."""
+        newest one the builder finished (a step towards it; waiting up to ``wait`` s for the one in
+        progress), else None (the current one holds)."""
         keys = self._keys(op)
         if all((op, key) in self._cache for key in keys):
             return op
         self.builder.request(op, keys)
-        got = self.builder.newest()
+        t0 = time.monotonic()
+        got = self.builder.newest(wait)
+        self.waited = time.monotonic() - t0
         if got is None:
             return None
         done, arrays = got

@@ -2,10 +2,10 @@
 
 ``Engine.step()`` computes the next block: the operating point from the source, the physics
 (the stepper), the virtual sensors (once per block) and the typed record, stamped with its ROS
-time. ``Engine.run(sinks)`` is the loop: step, wait until the block is due (when paced), hand
-the same :class:`RunBlock` to every sink, and every ``status_period`` of run time a
-:class:`RunStatus` to the sinks that take one. The node is "engine + pacing + ROS sinks", an
-offline run "engine + file sinks, as fast as possible".
+time. ``Engine.run(sinks)`` is the loop: step (when paced, as late as is safe), hand the same
+:class:`RunBlock` to every sink (to those that publish, when it is due), and every
+``status_period`` of run time a :class:`RunStatus` to the sinks that take one. The node is
+"engine + pacing + ROS sinks", an offline run "engine + file sinks, as fast as possible".
 """
 
 from __future__ import annotations
@@ -74,7 +74,9 @@ class RunStatus:
 @runtime_checkable
 class Sink(Protocol):
     """Takes the blocks of one run: ``open`` once, ``write`` every block, ``close`` once (also
-    after an error)."""
+    after an error). A sink whose ``write`` publishes sets ``paced = True``: in a paced run it is
+    written at the block's due instant, after ``stage(block)`` prepared it (for example encoded
+    its messages) right after the block was computed."""
 
     def open(self, run: RunContext) -> None: ...
 
@@ -91,8 +93,13 @@ class StatusSink(Sink, Protocol):
 
 
 class Pacer:
-    """Holds each block back until its data would be complete in real time (``rate`` simulated s
-    per wall s), and measures how late it went out."""
+    """Paces a run at ``rate`` simulated s per wall s: each block goes out when its data would be
+    complete in real time (its due instant), and is computed as late as is safe before that, so
+    a set-point that arrives meanwhile is in it. Measures how late blocks went out.
+
+    The lead (how long before its due instant a block is computed) follows the work of recent
+    blocks: 1.5 times the longest of the last 100 (computing and preparing them, without the time
+    spent waiting for a discretisation) plus 1 ms, at least 1.5 ms and at most 40 % of a block."""
 
     def __init__(
         self, block_seconds: float, rate: float = 1.0, *, stop: threading.Event | None = None
@@ -103,16 +110,41 @@ class Pacer:
         self.wall0 = time.monotonic()
         self.misses = 0
         self.latency_ms: deque[float] = deque(maxlen=2000)
+        self.work_s: deque[float] = deque(maxlen=100)
         self._due = 0.0
 
     def start(self) -> None:
         self.wall0 = time.monotonic()
 
+    def due(self, k: int) -> float:
+        """Monotonic time at which block ``k`` (counted from the start) goes out."""
+        return self.wall0 + (k + 1) * self.t_block / self.rate
+
+    @property
+    def lead(self) -> float:
+        """How long before its due instant a block is computed [s]."""
+        work = max(self.work_s, default=1e-3)
+        return min(max(1.5 * work + 1e-3, 1.5e-3), 0.4 * self.t_block / self.rate)
+
+    def wait_compute(self, k: int) -> float:
+        """Sleep until block ``k`` is to be computed; returns how long its computation may wait
+        for a discretisation being built, beyond its expected work [s]."""
+        self._sleep_until(self.due(k) - self.lead)
+        work = max(self.work_s, default=1e-3)
+        return max(self.due(k) - time.monotonic() - 1.5 * work - 0.5e-3, 0.0)
+
+    def worked(self, seconds: float) -> None:
+        """Note the work of a block (computing and preparing it) [s]."""
+        self.work_s.append(seconds)
+
     def wait(self, k: int) -> None:
         """Sleep until block ``k`` is due."""
-        self._due = self.wall0 + (k + 1) * self.t_block / self.rate
+        self._due = self.due(k)
+        self._sleep_until(self._due)
+
+    def _sleep_until(self, t: float) -> None:
         while not self.stop.is_set():
-            left = self._due - time.monotonic()
+            left = t - time.monotonic()
             if left <= 0:
                 return
             time.sleep(min(left, 0.05))
@@ -174,8 +206,9 @@ class Engine:
         """ROS time [ns] of run sample ``sample``."""
         return self.time_origin_ns + round(sample * 1e9 / self.settings.sample_rate)
 
-    def step(self, n: int | None = None) -> RunBlock:
-        """The next block (``n`` samples; default the settings' block)."""
+    def step(self, n: int | None = None, *, wait: float = 0.0) -> RunBlock:
+        """The next block (``n`` samples; default the settings' block). ``wait``: how long it may
+        wait for the builder to finish a new operating point's discretisations [s]."""
         n = self.settings.block_samples if n is None else n
         if self._reset is not None:
             initial, self._reset = self._reset, None
@@ -186,11 +219,12 @@ class Engine:
             self.stepper.set_operating_point(op)
             self.op = op
         c0 = time.perf_counter()
-        physics = self.stepper.advance(n)
+        physics = self.stepper.advance(n, wait=wait)
         sensed = self.sensors.process(physics, k0)
         waves, edges = self.sensors.tach(physics, k0)
         block = dataclasses.replace(physics, channels={**physics.channels, **waves, **sensed}, sequence=k)
-        self.compute_rtf = n / self.settings.sample_rate / max(time.perf_counter() - c0, 1e-9)
+        busy = time.perf_counter() - c0 - self.stepper.waited
+        self.compute_rtf = n / self.settings.sample_rate / max(busy, 1e-9)
         self.index += 1
         self._samples += n
         return RunBlock(index=k, block=block, tach_edges=edges, stamp_ns=self.stamp_ns(k0),
@@ -227,16 +261,27 @@ class Engine:
             pacer.start()
         wall0 = time.monotonic()
         next_status = 0.0
+        # sinks that publish go out at the due instant (prepared before it); the others take the
+        # block as soon as it is computed (their threads work while the loop sleeps)
+        paced = [s for s in sinks if getattr(s, "paced", False)] if pacer is not None else []
+        early = [s for s in sinks if s not in paced]
         while not stop.is_set() and (samples is None or self._samples < samples):
             n = None if samples is None else min(self.settings.block_samples, samples - self._samples)
+            wait = pacer.wait_compute(self.index - start) if pacer is not None else 0.0
+            t_work = time.monotonic()
             try:
-                rb = self.step(n)
+                rb = self.step(n, wait=wait)
             except DivergenceError as err:
                 self._status(statuses, pacer, healthy=False, message=str(err), realtime=realtime)
                 raise
+            for s in paced:
+                s.stage(rb)
+            for s in early:
+                s.write(rb)
             if pacer is not None:
+                pacer.worked(time.monotonic() - t_work - self.stepper.waited)
                 pacer.wait(rb.index - start)
-            for s in sinks:
+            for s in paced:
                 s.write(rb)
             if pacer is not None:
                 pacer.sent()

@@ -76,6 +76,7 @@ class ProcessBuilder:
         self._pool = ProcessPoolExecutor(1, mp_context=ctx, initializer=_start,
                                          initargs=(config, min_points, os.getpid()))  # fmt: skip
         self._lock = threading.Lock()
+        self._done = threading.Condition(self._lock)
         self._target: tuple[OperatingCondition, tuple] | None = None  # the newest request (op, keys)
         self._work: OperatingCondition | None = None  # the point being built
         self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished (op, arrays by key)
@@ -91,9 +92,12 @@ class ProcessBuilder:
             self._target = (op, tuple(keys))
             self._begin()
 
-    def newest(self) -> tuple[OperatingCondition, dict] | None:
-        """The newest finished operating point and its arrays by key (once), or None."""
+    def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
+        """The newest finished operating point and its arrays by key (once), or None; waits up to
+        ``wait`` s for the point in progress to finish if none is ready."""
         with self._lock:
+            if self._ready is None and self._work is not None and wait > 0:
+                self._done.wait_for(lambda: self._ready is not None or self._work is None, wait)
             if self._error is not None:
                 raise self._error
             ready, self._ready = self._ready, None
@@ -120,9 +124,10 @@ class ProcessBuilder:
                 return
             if future.exception() is not None:
                 self._error, self._work = future.exception(), None
-                return
-            self._ready, self._work = (self._work, future.result()), None
-            self._begin()
+            else:
+                self._ready, self._work = (self._work, future.result()), None
+                self._begin()
+            self._done.notify_all()
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)  # joined: nothing left for the exit hooks

@@ -7,14 +7,14 @@ published with the configured ``frame_id``.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
-from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, SignalBlock, TachPulses
+from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, TachPulses
 
 from ..core.block import Block, BlockRecord, unit_of
 from ..engine import RunStatus
@@ -52,22 +52,37 @@ def signal_block(
     sequence: int,
     sample_rate: float,
     units: dict[str, str] | None = None,
-) -> SignalBlock:
-    """A SignalBlock (channel-major samples) of ``names`` from a dict of equal-length arrays."""
-    msg = SignalBlock()
-    msg.header.stamp = time_msg(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.sequence = sequence
-    msg.sample_rate = float(sample_rate)
+) -> bytes:
+    """A serialised SignalBlock (channel-major samples) of ``names`` from a dict of equal-length
+    arrays, written straight from the arrays into its CDR layout (the layout of a topic is built
+    once: its frame, channels and units do not change from block to block)."""
+    names = tuple(names)
+    unit_list = _units(names) if not units else tuple(units.get(c) or unit_of(c) for c in names)
     n = len(channels[names[0]])
-    msg.n_samples = n
-    msg.channel_names = list(names)
-    msg.channel_units = [(units or {}).get(c) or unit_of(c) for c in names]
-    data = np.ascontiguousarray(np.concatenate([channels[c] for c in names]), dtype=np.float64)
-    buf = array("d")
-    buf.frombytes(data.tobytes())
-    msg.samples = buf  # an array.array fills float64[] ~50x faster than a numpy array
-    return msg
+    tpl = _signal_layout(frame_id, names, unit_list, n)
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    fields = {"stamp_sec": sec, "stamp_nanosec": nsec, "sequence": sequence, "sample_rate": sample_rate,
+              "n_samples": n, "samples": [channels[c] for c in names]}  # fmt: skip
+    return tpl.one(fields)
+
+
+@functools.lru_cache(maxsize=256)
+def _units(names: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(unit_of(c) for c in names)
+
+
+@functools.lru_cache(maxsize=64)
+def _signal_layout(frame_id: str, names: tuple[str, ...], units: tuple[str, ...], n: int) -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("stamp")
+    tpl.string(frame_id)
+    tpl.scalar("sequence", "<u8")
+    tpl.scalar("sample_rate", "<f8")
+    tpl.scalar("n_samples", "<u4")
+    tpl.strings(names)
+    tpl.strings(units)
+    tpl.doubles("samples", len(names) * n, sequence=True)
+    return tpl
 
 
 def tach_pulses(shaft: str, times_ns: np.ndarray, *, stamp_ns: int, frame_id: str, ppr: int) -> TachPulses:
@@ -117,6 +132,12 @@ class _CdrTemplate:
         for t in texts:
             self.string(t)
 
+    def scalar(self, name: str, dtype: str) -> None:
+        size = np.dtype(dtype).itemsize
+        self._align(size)
+        self.fields[name] = (len(self.buf), dtype, 1)
+        self.buf += b"\0" * size
+
     def doubles(self, name: str, count: int, *, sequence: bool) -> None:
         if sequence:
             self._align(4)
@@ -131,8 +152,23 @@ class _CdrTemplate:
         for name, (off, dtype, count) in self.fields.items():
             width = np.dtype(dtype).itemsize * count
             view = raw[:, off : off + width].view(dtype)
-            view[:] = np.asarray(values[name]).reshape(n, count)
+            view[:] = np.broadcast_to(np.asarray(values[name]).reshape(-1, count), (n, count))
         return [row.tobytes() for row in raw]
+
+    def one(self, values: dict) -> bytes:
+        """One message; a field's value may be a list of arrays, its rows in order (no copy
+        into one array first)."""
+        raw = np.frombuffer(bytearray(self.buf), dtype=np.uint8)
+        for name, value in values.items():
+            off, dtype, count = self.fields[name]
+            view = raw[off : off + np.dtype(dtype).itemsize * count].view(dtype)
+            if isinstance(value, list):
+                view = view.reshape(len(value), -1)
+                for i, row in enumerate(value):
+                    view[i] = row
+            else:
+                view[:] = value
+        return raw.tobytes()
 
 
 def _stamps(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,29 +179,31 @@ def joint_states(block: Block, idx: np.ndarray, *, stamp0_ns: int, speeds: tuple
                  torques: tuple[float, float]) -> list[bytes]:  # fmt: skip
     """Serialised sensor_msgs/JointState of the two shafts at the decimated samples (angle
     rad, speed rad/s = nominal + vibratory, effort = applied torque N m)."""
+    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
+    n = idx.size
+    return _joint_state_layout().fill(n, {
+        "stamp_sec": sec, "stamp_nanosec": nsec,
+        "position": np.column_stack([block["pinion_rotation_angle"][idx], block["gear_rotation_angle"][idx]]),
+        "velocity": np.column_stack([speeds[0] + block["pinion_speed"][idx],
+                                     speeds[1] + block["gear_speed"][idx]]),
+        "effort": np.array([float(torques[0]), float(torques[1])]),
+    })  # fmt: skip
+
+
+@functools.cache
+def _joint_state_layout() -> _CdrTemplate:
     tpl = _CdrTemplate()
     tpl.stamp("stamp")
     tpl.string("")
     tpl.strings(["pinion", "gear"])
     for name in ("position", "velocity", "effort"):
         tpl.doubles(name, 2, sequence=True)
-    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
-    n = idx.size
-    return tpl.fill(n, {
-        "stamp_sec": sec, "stamp_nanosec": nsec,
-        "position": np.column_stack([block["pinion_rotation_angle"][idx], block["gear_rotation_angle"][idx]]),
-        "velocity": np.column_stack([speeds[0] + block["pinion_speed"][idx],
-                                     speeds[1] + block["gear_speed"][idx]]),
-        "effort": np.tile([float(torques[0]), float(torques[1])], (n, 1)),
-    })  # fmt: skip
+    return tpl
 
 
 def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) -> dict[str, list[bytes]]:
     """Serialised geometry_msgs/WrenchStamped of each bearing's force on its shaft (Eq. 18) [N]."""
-    tpl = _CdrTemplate()
-    tpl.stamp("stamp")
-    tpl.string(frame_id)
-    tpl.doubles("wrench", 6, sequence=False)  # force x y z, torque x y z
+    tpl = _wrench_layout(frame_id)
     sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
     out = {}
     for body in ("pinion", "gear"):
@@ -173,6 +211,15 @@ def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) ->
         w[:, 0], w[:, 1] = block[f"{body}_bearing_fx"][idx], block[f"{body}_bearing_fy"][idx]
         out[body] = tpl.fill(idx.size, {"stamp_sec": sec, "stamp_nanosec": nsec, "wrench": w})
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _wrench_layout(frame_id: str) -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("stamp")
+    tpl.string(frame_id)
+    tpl.doubles("wrench", 6, sequence=False)  # force x y z, torque x y z
+    return tpl
 
 
 def gearbox_state(

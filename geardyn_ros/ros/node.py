@@ -387,6 +387,19 @@ class GearboxNode(Node):
                         realtime=not sim)  # fmt: skip
 
 
+def _executor():
+    """The executor of the node's commands, parameters and services: one for the whole run
+    (``rclpy.spin_once(node)`` builds and tears down the global executor's node list every call:
+    a few % of a core at 20 Hz), event-driven where this rclpy has it."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def _configured_if_negative(value: float) -> float | None:
     return None if value < 0 else float(value)
 
@@ -413,9 +426,11 @@ def main(argv: list[str] | None = None) -> int:
     node = None
     try:
         node = GearboxNode(namespace="/gearbox")
+        executor = _executor()
+        executor.add_node(node)
         node.start()
         while not stop.is_set() and not node.finished.is_set():
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
     except (ConfigError, ValueError, RuntimeError) as err:  # RuntimeError: e.g. no Rerun viewer to spawn
         print(f"geardyn node: error: {err}", file=sys.stderr)
         return 2

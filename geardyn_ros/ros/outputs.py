@@ -84,6 +84,8 @@ class RosEncoder:
         g = system.geometry
         self.hunting_period = hunting_period(g.z_p, g.z_g)
         self._last: tuple[RunBlock, list] | None = None
+        self._group_keys: tuple[str, ...] = ()
+        self._groups: dict[str, tuple[str, ...]] = {}
         self._last_status: tuple[RunStatus, bytes] | None = None
 
     def messages(self, rb: RunBlock) -> list[tuple[str, bytes]]:
@@ -97,13 +99,16 @@ class RosEncoder:
         out: list[tuple[str, bytes]] = []
         if self.settings.clock:
             out.append((CLOCK_TOPIC[0], ser(Clock(clock=conv.time_msg(stamp_ns)))))
-        groups = topic_groups(block.channels)
+        keys = tuple(block.channels)
+        if keys != self._group_keys:  # the channel set of a run is fixed: its grouping too
+            self._group_keys, self._groups = keys, topic_groups(keys)
+        groups = self._groups
 
         def signal(group: str) -> tuple[str, bytes]:
-            msg = conv.signal_block(
+            data = conv.signal_block(
                 block.channels, groups[group], stamp_ns=stamp_ns, frame_id=fid, sequence=k, sample_rate=fs
             )
-            return group, ser(msg)
+            return group, data
 
         out += [signal(g) for g in groups if not g.startswith("sensors/")]
         for shaft, times in rb.tach_edges.items():

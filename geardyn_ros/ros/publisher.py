@@ -13,7 +13,10 @@ __all__ = ["RosPublisherSink"]
 
 
 class RosPublisherSink:
-    """Publishes the encoder's bytes (serialised once, shared with the bag sink)."""
+    """Publishes the encoder's bytes (serialised once, shared with the bag sink): encoded when the
+    block is computed (``stage``), published when it is due (``write``)."""
+
+    paced = True
 
     def __init__(self, node: Node, encoder: RosEncoder, qos: QoSProfile) -> None:
         self.encoder = encoder
@@ -33,6 +36,9 @@ class RosPublisherSink:
 
     def open(self, run: RunContext) -> None:
         pass
+
+    def stage(self, rb: RunBlock) -> None:
+        self.encoder.messages(rb)
 
     def write(self, rb: RunBlock) -> None:
         for rel, data in self.encoder.messages(rb):
