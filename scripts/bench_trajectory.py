@@ -7,9 +7,10 @@
 * hardware in the loop: the node in real time with recording on, for ``--seconds``, while an
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
-  lateness p99 (its /diagnostics), then a torque step and the wall time until /gearbox/state
-  reports it (target: one block + 5 ms); without and with the tooth fault; and the same node at a
-  standing operating point (no set-points; the step at the end only), what messaging alone costs.
+  lateness p99 (its /diagnostics), then ten torque steps and the wall time from each to the first
+  /gearbox/state that reports it, median and max (target: one block + 5 ms); without and with the
+  tooth fault; and the same node at a standing operating point (no set-points; the steps at the end
+  only), what messaging alone costs.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
 """
@@ -26,9 +27,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geardyn_msgs.msg import GearboxState
+from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float64
 
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
@@ -63,7 +66,10 @@ def offline(seconds: float, faults: tuple) -> dict:
             "ratio": wall["run_up"] / wall["constant"]}  # fmt: skip
 
 
-def hil(node, seconds: float, faults: str, moving: bool = True) -> dict:
+STEPS = 10  # torque steps at the end of a HIL run, 0.25 s apart (at random phases of the blocks)
+
+
+def hil(node, executor, seconds: float, faults: str, moving: bool = True) -> dict:
     diags: list[DiagnosticArray] = []
     states: list[tuple[float, float]] = []  # (arrival, pinion torque)
     subs = [node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100),
@@ -71,17 +77,17 @@ def hil(node, seconds: float, faults: str, moving: bool = True) -> dict:
                 (time.monotonic(), m.pinion_torque)), 1000)]  # fmt: skip
     torque = node.create_publisher(Float64, "/gearbox/cmd/torque", 10)
     speed = node.create_publisher(Float64, "/gearbox/cmd/speed", 10)
+    steps: list[tuple[float, float]] = []  # (sent, torque)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "hil.mcap"
         args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--ros-args",
-                "-p", f"max_duration:={seconds + 2.0}", "-p", "wait_for_subscribers:=1",
+                "-p", f"max_duration:={seconds + 0.5 + 0.25 * STEPS + 1.0}", "-p", "wait_for_subscribers:=1",
                 "-p", f"tooth_faults:={faults}"]  # fmt: skip
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         t0 = None
-        step_sent = step_seen = None
         next_send = 0.0
         while proc.poll() is None:
-            rclpy.spin_once(node, timeout_sec=0.002)
+            executor.spin_once(timeout_sec=0.005)  # arrivals are stamped in the callback: exact anyway
             if not states:
                 continue
             now = time.monotonic()
@@ -91,26 +97,28 @@ def hil(node, seconds: float, faults: str, moving: bool = True) -> dict:
                 next_send = now + 0.01  # 100 Hz
                 torque.publish(Float64(data=56.5 + 20.0 * math.sin(2 * math.pi * 1.0 * t)))
                 speed.publish(Float64(data=510.0 + 50.0 * math.sin(2 * math.pi * 0.5 * t)))
-            elif t >= seconds + 0.5 and step_sent is None:
-                torque.publish(Float64(data=100.0))
-                step_sent = time.monotonic()
-            if step_sent is not None and step_seen is None:
-                seen = [a for a, m in states if a >= step_sent and abs(m - 100.0) < 1e-9]
-                step_seen = seen[0] if seen else None
+            elif t >= seconds + 0.5 + 0.25 * len(steps) and len(steps) < STEPS:
+                value = 100.0 if len(steps) % 2 == 0 else 60.0
+                torque.publish(Float64(data=value))
+                steps.append((time.monotonic(), value))
         err = proc.stderr.read()
         for _ in range(50):
-            rclpy.spin_once(node, timeout_sec=0.01)
+            executor.spin_once(timeout_sec=0.01)
     for s in subs:
         node.destroy_subscription(s)
     if not diags:
         raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
     values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    delays = []
+    for sent, value in steps:  # the first state after the command that reports it
+        seen = [a for a, m in states if a >= sent and abs(m - value) < 1e-9]
+        delays.append((seen[0] - sent) * 1e3 if seen else math.inf)
     return {
         "deadline_misses": int(values["deadline_misses"]),
         "lateness_p99_ms": float(values["block_latency_p99_ms"]),
         "lateness_max_ms": float(values["block_latency_max_ms"]),
-        "compute_rtf": float(values["compute_real_time_factor"]),
-        "step_to_state_ms": None if step_seen is None else (step_seen - step_sent) * 1e3,
+        "step_to_state_ms_median": float(np.median(delays)) if delays else None,
+        "step_to_state_ms_max": max(delays) if delays else None,
         "states_received": len(states),
         "exit_status": proc.returncode,
     }
@@ -130,11 +138,13 @@ def main() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
     rclpy.init()
     node = rclpy.create_node("bench_trajectory_client")
-    res["hil"] = {"healthy": hil(node, args.seconds, "configured"),
-                  "cracked": hil(node, args.seconds, CRACK_PARAMETER)}  # fmt: skip
+    executor = SingleThreadedExecutor()  # one for the run: rclpy.spin_once(node) rebuilds one per call
+    executor.add_node(node)
+    res["hil"] = {"healthy": hil(node, executor, args.seconds, "configured"),
+                  "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER)}  # fmt: skip
     # the same node, recording, at a standing operating point: what messaging alone costs
-    res["standing"] = {"healthy": hil(node, args.seconds, "configured", moving=False),
-                       "cracked": hil(node, args.seconds, CRACK_PARAMETER, moving=False)}  # fmt: skip
+    res["standing"] = {"healthy": hil(node, executor, args.seconds, "configured", moving=False),
+                       "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, moving=False)}
     node.destroy_node()
     rclpy.shutdown()
     if args.json:
@@ -150,11 +160,10 @@ def main() -> None:
     rows = [(name, r) for name, r in res["hil"].items()]
     rows += [(f"{name}, standing (no set-points)", r) for name, r in res["standing"].items()]
     for name, r in rows:
-        step = "not seen" if r["step_to_state_ms"] is None else f"{r['step_to_state_ms']:.1f} ms"
         print(
             f"  {name}: {r['deadline_misses']} deadline misses, lateness p99 {r['lateness_p99_ms']:.1f} ms "
-            f"(max {r['lateness_max_ms']:.1f}), compute RTF {r['compute_rtf']:.2f}, torque step -> "
-            f"state {step}"
+            f"(max {r['lateness_max_ms']:.1f}), {STEPS} torque steps -> state median "
+            f"{r['step_to_state_ms_median']:.1f} ms, max {r['step_to_state_ms_max']:.1f} ms"
         )
 
 

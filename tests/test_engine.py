@@ -192,3 +192,24 @@ def test_npz_and_csv_carry_every_channel_the_node_publishes(tmp_path, capsys):
     rows = np.loadtxt(csv, delimiter=",", skiprows=1)
     col = header.index("housing_acceleration_m_per_s^2")
     np.testing.assert_allclose(rows[:, col], data["housing_acceleration"], rtol=1e-9)
+
+
+def test_statuses_carry_the_process_cpu_and_diagnostics_publish_it(ii_b):
+    from geardyn_ros.ros.messages import diagnostics
+
+    class Statuses(Collector):
+        def __init__(self):
+            super().__init__(keep=1)
+            self.seen = []
+
+        def status(self, st):
+            self.seen.append(st)
+
+    sink = Statuses()
+    settings = RunSettings()
+    Engine(ii_b, settings).run([sink], samples=30 * settings.block_samples, status_period=0.1)
+    assert len(sink.seen) >= 3
+    cpu = [st.cpu_percent for st in sink.seen[1:]]  # the first covers the time since the engine began
+    assert all(np.isfinite(c) and c > 0 for c in cpu)  # an unpaced run is busy
+    values = {kv.key: kv.value for kv in diagnostics(sink.seen[-1], name="x").status[0].values}
+    assert float(values["process_cpu_percent"]) == pytest.approx(sink.seen[-1].cpu_percent, abs=0.05)

@@ -102,11 +102,20 @@ class FrictionModel:
         key = (torque, speed, oil_temp_c, law, mu)
         state = self._states.get(key)
         if state is None:
-            if len(self._states) > 256:
-                self._states.clear()
             state = self._state(torque=torque, speed=speed, oil_temp_c=oil_temp_c, law=law, mu=mu)
-            self._states[key] = state
+            self._remember(key, state)
         return state
+
+    def seed(self, state: FrictionState, *, torque: float, speed: float, oil_temp_c: float,
+             law: str | None = None, mu: float | None = None) -> None:  # fmt: skip
+        """Take the state of an operating point computed elsewhere (a builder process), so that
+        ``state`` with the same arguments returns it."""
+        self._remember((torque, speed, oil_temp_c, law, mu), state)
+
+    def _remember(self, key: tuple, state: FrictionState) -> None:
+        if len(self._states) > 256:
+            self._states.clear()
+        self._states[key] = state
 
     def _state(self, *, torque: float, speed: float, oil_temp_c: float, law: str | None,
                mu: float | None) -> FrictionState:  # fmt: skip

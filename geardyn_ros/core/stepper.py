@@ -127,6 +127,7 @@ class DiscreteCycle:
     kE: np.ndarray  # (P, n+1) ... at its end (left limit)
     musS: np.ndarray  # (P, n+1) signed friction coefficient mu_i s_i, start and end
     musE: np.ndarray
+    balance: np.ndarray  # (n,) the powers of two that balance the cycle's Magnus exponents
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
@@ -155,18 +156,19 @@ class DiscreteCycle:
         A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
         P = np.empty((nodes.size, na, na))
         C = np.empty((ds.size if hermite else 0, na - 1, 4 * na))
-        build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, _balance(A[0]), P, C)
+        d = _balance(A[0])
+        build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, d, P, C)
         C = C if hermite else None
         t = model.pair_terms(np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds]))
         k, mus = t["k"].reshape(2, ds.size, -1), t["mu_s"].reshape(2, ds.size, -1)
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
-                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1])  # fmt: skip
+                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d)  # fmt: skip
 
     @property
     def intervals(self) -> int:
         return self.s_nodes.size - 1
 
-    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE")
+    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE", "balance")
 
     def arrays(self) -> dict:
         """Everything but the model (what a builder in another process hands back)."""
@@ -412,6 +414,10 @@ class Stepper:
             a = dict(a)
             for k, table in a.pop("tables", {}).items():  # the loaded contact analysis, already done
                 self.system.stiffness.seed(table, k)
+            if "friction" in a:  # and the friction state (Benedict-Kelley along the path of contact)
+                torque, state = a.pop("friction")
+                self.system.friction.seed(state, torque=torque, speed=done.speed, oil_temp_c=done.oil_temp_c,
+                                          law=done.friction_law, mu=done.mu)  # fmt: skip
             self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key), a))
         return done if done != self._op else None
 
@@ -537,14 +543,19 @@ class Stepper:
 
     @staticmethod
     def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
-        """Transition of the augmented state from the cycle start to roll distance s."""
+        """Transition of the augmented state from the cycle start to roll distance s: the node
+        product, then one Magnus step over the rest of the interval (the cycle's compiled kernel)."""
         j = min(max(int(np.searchsorted(disc.s_nodes, s, side="right")) - 1, 0), disc.intervals - 1)
         s_j = disc.s_nodes[j]
         if s - s_j <= 1e-12 * disc.s_nodes[-1]:
             return disc.P[j]
         m = disc.model
-        dt = np.array([(s - s_j) / m.system.geometry.base_pitch * m.mesh_period])
-        return _magnus(m, np.array([s_j]), np.array([s]), dt)[0] @ disc.P[j]
+        ds = s - s_j
+        A = m.augmented(np.array([s_j + (0.5 - _G) * ds, s_j + (0.5 + _G) * ds]))
+        step = np.empty((2, *A.shape[1:]))
+        build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
+                    disc.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
+        return step[1] @ disc.P[j]
 
     def _apply_pending(self) -> None:
         """Switch to the pending operating point at the next sample, where the anchor's cycle is in

@@ -69,6 +69,7 @@ class RunStatus:
     healthy: bool
     message: str
     realtime: bool
+    cpu_percent: float = 0.0  # the process's CPU since the previous status, % of one core
 
 
 @runtime_checkable
@@ -184,6 +185,7 @@ class Engine:
         self._reset: str | None = None
         self.rtf = 0.0
         self.compute_rtf = 0.0
+        self._cpu_mark = (time.monotonic(), time.process_time())
 
     @property
     def time(self) -> float:
@@ -261,10 +263,10 @@ class Engine:
             pacer.start()
         wall0 = time.monotonic()
         next_status = 0.0
-        # sinks that publish go out at the due instant (prepared before it); the others take the
-        # block as soon as it is computed (their threads work while the loop sleeps)
+        # sinks that publish go out at the due instant (prepared before it), the others after them:
+        # their threads then work while the loop sleeps, not around the instant
         paced = [s for s in sinks if getattr(s, "paced", False)] if pacer is not None else []
-        early = [s for s in sinks if s not in paced]
+        rest = [s for s in sinks if s not in paced]
         while not stop.is_set() and (samples is None or self._samples < samples):
             n = None if samples is None else min(self.settings.block_samples, samples - self._samples)
             wait = pacer.wait_compute(self.index - start) if pacer is not None else 0.0
@@ -276,8 +278,6 @@ class Engine:
                 raise
             for s in paced:
                 s.stage(rb)
-            for s in early:
-                s.write(rb)
             if pacer is not None:
                 pacer.worked(time.monotonic() - t_work - self.stepper.waited)
                 pacer.wait(rb.index - start)
@@ -285,6 +285,8 @@ class Engine:
                 s.write(rb)
             if pacer is not None:
                 pacer.sent()
+            for s in rest:
+                s.write(rb)
             if report_rtf:
                 self.rtf = (self._samples / fs - start * self.settings.block_seconds) / max(
                     time.monotonic() - wall0, 1e-9
@@ -297,9 +299,13 @@ class Engine:
 
     def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool) -> None:
         lat = np.array(pacer.latency_ms) if pacer is not None and pacer.latency_ms else np.zeros(0)
+        wall, cpu = time.monotonic(), time.process_time()
+        last_wall, last_cpu = self._cpu_mark
+        self._cpu_mark = (wall, cpu)
+        cpu_percent = 100.0 * (cpu - last_cpu) / max(wall - last_wall, 1e-9)
         st = RunStatus(stamp_ns=self.stamp_ns(self._samples), rtf=self.rtf, compute_rtf=self.compute_rtf,
                        misses=pacer.misses if pacer else 0, latency_ms=lat, healthy=healthy, message=message,
-                       realtime=realtime)  # fmt: skip
+                       realtime=realtime, cpu_percent=cpu_percent)  # fmt: skip
         for s in sinks:
             s.status(st)
 

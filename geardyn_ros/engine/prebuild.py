@@ -51,14 +51,16 @@ def _die_with(parent: int) -> None:
 
 
 def _build(op: OperatingCondition, keys: tuple) -> dict:
-    """The arrays of ``op``'s discretisation for each fault key, with the stiffness tables read."""
+    """The arrays of ``op``'s discretisation for each fault key, with the stiffness tables and the
+    friction state its model read (the stepping process need not repeat them)."""
     out = {}
     for key in keys:
         model = _SYSTEM.model(op, key)
         tables = {key: model.table}
         if key:  # the friction law reads the healthy table at the same load
             tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
-        out[key] = {**DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays(), "tables": tables}
+        out[key] = {**DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays(), "tables": tables,
+                    "friction": (model.torque, model.friction)}  # fmt: skip
     return out
 
 

@@ -289,6 +289,7 @@ def diagnostics(st: RunStatus, *, name: str) -> DiagnosticArray:
         "block_latency_p99_ms": f"{np.percentile(lat, 99):.3f}",
         "block_latency_max_ms": f"{lat.max():.3f}",
         "model_healthy": str(st.healthy).lower(),
+        "process_cpu_percent": f"{st.cpu_percent:.1f}",
     }
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     arr = DiagnosticArray(status=[status])

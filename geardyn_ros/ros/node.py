@@ -20,6 +20,7 @@ gear system of their own, never on the one the worker steps.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import os
 import signal
@@ -96,6 +97,8 @@ _STARTUP = {
 }
 
 
+_SWITCH_INTERVAL_S = 5e-4
+
 _RUN_SETTINGS = ("sample_rate", "block_duration", "decimated_rate", "tach_pulses_per_rev", "tach_duty",
                  "seed", "model")  # fmt: skip
 
@@ -141,8 +144,12 @@ class GearboxNode(Node):
                                    speed_ramp=p["speed_ramp"], torque_ramp=p["torque_ramp"])  # fmt: skip
         if profile is not None:  # from block 0, as `geardyn simulate --profile` runs it
             self.setpoints.play(profile, op)
-        # Load the compiled kernels now, not in the first real-time block.
-        Stepper(self.system, start, sample_rate=self.settings.sample_rate).advance(n)
+        # Load the compiled kernels now, not in the first real-time block (a switch of operating
+        # point too: it has kernels of its own).
+        warm = Stepper(self.system, start, sample_rate=self.settings.sample_rate)
+        warm.advance(n)
+        warm.set_operating_point(dataclasses.replace(start, speed=1.01 * start.speed))
+        warm.advance(n)
         sim = p["time_mode"] == "sim"
         self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
         self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
@@ -334,6 +341,14 @@ class GearboxNode(Node):
 
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:
+        if self.p["time_mode"] == "realtime":
+            # A thread that wakes for its due instant waits for the GIL until a busy thread (the bag
+            # writer, Rerun) yields it: at most the switch interval, 5 ms by default, a block's lateness.
+            sys.setswitchinterval(_SWITCH_INTERVAL_S)
+        # what start-up made stays (the model, tables, messages' classes): the collector need not
+        # walk it again in the block loop
+        gc.collect()
+        gc.freeze()
         self._worker.start()
 
     def stop(self) -> None:
