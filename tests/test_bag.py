@@ -88,7 +88,7 @@ def test_independent_readers_decode_every_message(sim_bag):
     info = Bag(sim_bag).info()
     counts = {t.name: t.count for t in info.topics.values()}
     assert counts["/gearbox/probes"] == 30
-    assert counts["/gearbox/joint_states"] == 300
+    assert counts["/gearbox/joint_states"] == 30  # the default 100 Hz: one per block
     got: dict[str, int] = {}
     with AnyReader([sim_bag]) as reader:
         for conn, _, raw in reader.messages():
@@ -134,6 +134,17 @@ def test_bag_samples_equal_the_offline_model(sim_bag):
     # messages are logged when the block is complete (its end), in order
     lt = log_times(sim_bag, "/gearbox/probes")
     assert lt == [round((k + 1) * 0.01 * 1e9) for k in range(30)]
+
+
+def test_decimated_topics_above_the_block_rate_come_in_bursts(tmp_path, capsys):
+    out = tmp_path / "k.mcap"
+    assert main(["simulate", "--duration", "0.1", "--decimated-rate", "1000", "--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    res = run_cli(capsys, "bag", "info", str(out))
+    topics = {t["name"]: t for t in res["topics"]}
+    assert topics["/gearbox/joint_states"]["count"] == 100
+    assert topics["/gearbox/joint_states"]["rate_hz"] == pytest.approx(1000.0)  # ten per block, published together
+    assert topics["/gearbox/gear_bearing/wrench"]["rate_hz"] == pytest.approx(1000.0)
 
 
 @pytest.mark.parametrize("compression", ["lz4", "none"])
@@ -280,10 +291,10 @@ def test_bag_info_on_a_damaged_file(tmp_path, capsys, sim_bag):
 
 def test_bag_info_json_and_the_embedded_configuration_reproduces_the_run(tmp_path, capsys, sim_bag):
     res = run_cli(capsys, "bag", "info", str(sim_bag), "--config-out", str(tmp_path / "cfg.yaml"))
-    assert res["message_count"] == 30 * 10 + 300 * 3
+    assert res["message_count"] == 30 * 10 + 30 * 3
     assert res["duration_s"] == pytest.approx(0.29)
     rates = {t["name"]: t["rate_hz"] for t in res["topics"]}
-    assert rates["/gearbox/joint_states"] == pytest.approx(1000.0)  # ten per block, published together
+    assert rates["/gearbox/joint_states"] == pytest.approx(100.0)
     probes = next(t for t in res["topics"] if t["name"] == "/gearbox/probes")
     assert probes["count"] == 30
     assert probes["rate_hz"] == pytest.approx(100.0)

@@ -102,7 +102,7 @@ def test_signal_during_real_time_recording_leaves_a_finished_file(ros, tmp_path,
     assert blocks > 50
     for topic in ("probes", "bearing_forces", "mesh", "tach", "tach/pinion_pulses"):
         assert counts[f"/gearbox/{topic}"] == blocks
-    assert counts["/gearbox/joint_states"] == 10 * blocks
+    assert counts["/gearbox/joint_states"] == blocks  # the default 100 Hz: one per block
     assert "geardyn.operating_points" in info.metadata
     seq = [m.sequence for m in decoded(path)["/gearbox/probes"]]
     assert seq == list(range(blocks))  # nothing lost, nothing out of order

@@ -87,7 +87,8 @@ def test_every_block_of_every_topic_in_order(ros):
     decimated = collect(
         node, {"/gearbox/joint_states": JointState, "/gearbox/gear_bearing/wrench": WrenchStamped}
     )
-    proc = start_node("max_duration:=1.5", f"wait_for_subscribers:={len(topics) + len(decimated)}")
+    proc = start_node("max_duration:=1.5", f"wait_for_subscribers:={len(topics) + len(decimated)}",
+                      "decimated_rate:=1000.0")  # fmt: skip
     spin_until(ex, lambda: proc.poll() is not None, 40)
     spin_until(ex, lambda: False, 0.5)
     assert proc.wait(timeout=30) == 0

@@ -77,3 +77,42 @@ def test_tach_pulses_once_per_revolution(block):
     assert abs(edges["pinion"].size - revs) <= 1
     assert set(np.unique(waves["pinion_tach"])) <= {0.0, 5.0}
     assert np.all(np.diff(edges["pinion"]) == pytest.approx(2 * math.pi / 510.5, rel=1e-2))
+
+
+@pytest.mark.parametrize("faulty", [False, True], ids=["healthy", "root crack"])
+def test_state_truth_and_pulses_cdr_decode_with_rclpy(systems, faulty):
+    from geardyn_msgs.msg import GearboxState, GroundTruth, TachPulses
+    from rclpy.serialization import serialize_message
+
+    from geardyn_ros.core.config import ToothFault
+
+    sysm = systems["example_ii_b"]
+    faults = (ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001),) if faulty else None
+    b = Stepper(sysm, OperatingCondition.from_config(sysm.config, tooth_faults=faults)).advance(512)
+    rec = b.record
+    st = deserialize_message(conv.gearbox_state(b, stamp_ns=7_000_000_123, frame_id="loa", sequence=4,
+                                                ratio=2.0, rtf=1.5), GearboxState)  # fmt: skip
+    assert (st.header.stamp.sec, st.header.stamp.nanosec, st.header.frame_id) == (7, 123, "loa")
+    assert (st.sequence, st.pinion_speed, st.gear_speed) == (4, rec.speed, rec.speed / 2.0)
+    assert (st.pinion_torque, st.gear_torque, st.oil_temperature) == (rec.torque, rec.torque * 2.0, rec.oil_temp_c)
+    assert (st.friction_law, st.model, st.real_time_factor) == (rec.friction_law, rec.model, 1.5)
+    assert st.friction_coefficient_mean == rec.mu_mean
+    assert st.friction_coefficient_in_force == b["mu_in_force"][0]
+    assert (st.mesh_frequency, st.mesh_phase) == (rec.mesh_frequency, b["mesh_phase"][0])
+    assert list(st.pairs_in_contact) == list(rec.pairs_in_contact)
+    assert len(serialize_message(st)) == len(conv.gearbox_state(b, stamp_ns=7_000_000_123, frame_id="loa",
+                                                                  sequence=4, ratio=2.0, rtf=1.5))  # fmt: skip
+    gt = deserialize_message(conv.ground_truth(b, stamp_ns=5, sequence=4, hunting_period=77), GroundTruth)
+    on = [i for i, c in enumerate(rec.pairs_in_contact) if c]
+    assert (gt.header.stamp.nanosec, gt.sequence, gt.mesh_cycle, gt.hunting_period) == (5, 4, rec.mesh_cycle, 77)
+    assert list(gt.pinion_teeth_in_contact) == [rec.pinion_teeth[i] for i in on]
+    assert list(gt.gear_teeth_in_contact) == [rec.gear_teeth[i] for i in on]
+    assert list(gt.pair_normal_loads) == [b[f"pair{i}_normal_load"][0] for i in on]
+    assert (gt.mesh_stiffness, gt.static_transmission_error) == (b["mesh_stiffness"][0], b["ste"][0])
+    assert [f.kind for f in gt.faults] == (["root_crack"] if faulty else [])
+    times = np.array([3_999_999_999, 4_000_000_001, 12_500_000_000])
+    for n in (0, 3):
+        tp = deserialize_message(conv.tach_pulses("gear", times[:n], stamp_ns=3_000_000_000, frame_id="f", ppr=2),
+                                 TachPulses)  # fmt: skip
+        assert (tp.shaft, tp.pulses_per_revolution, tp.header.stamp.sec, tp.header.frame_id) == ("gear", 2, 3, "f")
+        assert [t.sec * 1_000_000_000 + t.nanosec for t in tp.pulse_times] == times[:n].tolist()

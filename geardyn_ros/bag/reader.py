@@ -63,7 +63,8 @@ class TopicInfo:
     @property
     def rate_hz(self) -> float:
         """Mean message rate [Hz]. Messages published in bursts of ``burst`` at one log time
-        (the 1 kHz topics: ten per 10 ms block) count as ``burst`` per burst interval."""
+        (the decimated topics above the block rate, e.g. ten per 10 ms block at 1 kHz) count as
+        ``burst`` per burst interval."""
         if self.count < 2 or self.first_ns is None or self.last_ns == self.first_ns:
             return 0.0
         span = (self.last_ns - self.first_ns) * 1e-9

@@ -17,6 +17,7 @@ from pathlib import Path
 from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 from ..engine import (
+    DECIMATED_RATE_HZ,
     ArraysSink,
     Collector,
     Engine,
@@ -73,7 +74,7 @@ def arguments(ps) -> None:
     )
     ps.add_argument("--seed", type=int, default=0, help="seed of the sensors' noise (same seed, same data)")
     ps.add_argument(
-        "--decimated-rate", type=positive(float), default=1000.0, help="JointState/Wrench rate [Hz]"
+        "--decimated-rate", type=positive(float), default=DECIMATED_RATE_HZ, help="JointState/Wrench rate Hz"
     )
     ps.add_argument("--tach-pulses-per-rev", type=positive(int), default=1, help="tachometer pulses per rev")
     ps.add_argument("--tach-duty", type=positive(float), default=0.1, help="TTL high fraction of a pulse")

@@ -16,12 +16,13 @@ force) to sinks behind one small protocol (``open``, ``write``, ``close``)::
 
 from .engine import Engine, Pacer, RunBlock, RunContext, RunStatus, Sink, StatusSink, block_count
 from .profile import Profile, ProfileError, ProfileSource
-from .settings import RunSettings, SettingsError
+from .settings import DECIMATED_RATE_HZ, RunSettings, SettingsError
 from .simulate import simulate
 from .sinks import ArraysSink, Collector
 from .sources import Constant, OperatingPointSource, Ramp, Schedule, SetPoints
 
 __all__ = [
+    "DECIMATED_RATE_HZ",
     "ArraysSink",
     "Collector",
     "Constant",

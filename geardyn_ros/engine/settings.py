@@ -27,6 +27,12 @@ def _open_unit(value: float) -> float:
     return value
 
 
+# The standard-type topics' default rate: one message per default block. At 1 kHz they were 30 of the
+# node's 40 messages a block and most of its messaging cost; the full-rate signals are on the
+# SignalBlock topics, and a consumer that wants them faster sets decimated_rate (up to sample_rate).
+DECIMATED_RATE_HZ = 100.0
+
+
 class RunSettings(Frozen):
     """How a run is sampled and cut into blocks, and what its sensors emit.
 
@@ -40,7 +46,7 @@ class RunSettings(Frozen):
 
     sample_rate: bounded(*SAMPLE_RATE_RANGE_HZ, "Hz") = 51200.0
     block_duration: bounded(1e-4, 10.0, "s") = 0.01
-    decimated_rate: bounded(1e-3, SAMPLE_RATE_RANGE_HZ[1], "Hz") = 1000.0
+    decimated_rate: bounded(1e-3, SAMPLE_RATE_RANGE_HZ[1], "Hz") = DECIMATED_RATE_HZ
     tach_pulses_per_rev: Annotated[int, Field(ge=1, le=1000)] = 1
     tach_duty: Annotated[float, AfterValidator(_open_unit)] = 0.1
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 from ..core import Block, GearSystem, OperatingCondition
 from .engine import Engine
-from .settings import RunSettings
+from .settings import DECIMATED_RATE_HZ, RunSettings
 from .sinks import Collector
 from .sources import Constant
 
@@ -36,7 +36,7 @@ def simulate(
         model=op.kind,
         initial=initial,
         seed=seed,
-        decimated_rate=min(1000.0, sample_rate),
+        decimated_rate=min(DECIMATED_RATE_HZ, sample_rate),
     )
     keep = Collector()
     Engine(system, settings, Constant(op)).run([keep], samples=total, report_rtf=False, progress=progress)

@@ -14,7 +14,8 @@ import struct
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geardyn_msgs.msg import Fault, GearboxState, GroundTruth, TachPulses
+from geardyn_msgs.msg import Fault, GroundTruth
+from rclpy.serialization import serialize_message
 
 from ..core.block import Block, BlockRecord, unit_of
 from ..engine import RunStatus
@@ -81,17 +82,30 @@ def _signal_layout(frame_id: str, names: tuple[str, ...], units: tuple[str, ...]
     tpl.scalar("n_samples", "<u4")
     tpl.strings(names)
     tpl.strings(units)
-    tpl.doubles("samples", len(names) * n, sequence=True)
+    tpl.array("samples", "<f8", len(names) * n)
     return tpl
 
 
-def tach_pulses(shaft: str, times_ns: np.ndarray, *, stamp_ns: int, frame_id: str, ppr: int) -> TachPulses:
-    """Rising-edge times [ns of ROS time] of one shaft's tachometer in one block."""
-    msg = TachPulses(shaft=shaft, pulses_per_revolution=ppr)
-    msg.header.stamp = time_msg(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.pulse_times = [time_msg(x) for x in times_ns]
-    return msg
+def tach_pulses(shaft: str, times_ns: np.ndarray, *, stamp_ns: int, frame_id: str, ppr: int) -> bytes:
+    """A serialised TachPulses: the rising-edge times [ns of ROS time] of one shaft's tachometer in
+    one block."""
+    times_ns = np.asarray(times_ns, dtype=np.int64)
+    sec, nsec = _stamps(times_ns)
+    tpl = _tach_layout(frame_id, shaft, times_ns.size)
+    s0, n0 = divmod(int(stamp_ns), 1_000_000_000)
+    return tpl.one({"stamp_sec": s0, "stamp_nanosec": n0, "ppr": ppr,
+                    "pulse_times": np.column_stack([sec, nsec]).astype(np.uint32)})  # fmt: skip
+
+
+@functools.lru_cache(maxsize=64)
+def _tach_layout(frame_id: str, shaft: str, pulses: int) -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("stamp")
+    tpl.string(frame_id)
+    tpl.string(shaft)
+    tpl.scalar("ppr", "<u4")
+    tpl.array("pulse_times", "<u4", 2 * pulses, length=pulses)  # builtin_interfaces/Time[]: (sec, nanosec)
+    return tpl
 
 
 def decimation_indices(block: Block, rate: float) -> np.ndarray:
@@ -138,36 +152,48 @@ class _CdrTemplate:
         self.fields[name] = (len(self.buf), dtype, 1)
         self.buf += b"\0" * size
 
-    def doubles(self, name: str, count: int, *, sequence: bool) -> None:
+    def array(self, name: str, dtype: str, count: int, *, sequence: bool = True,
+              length: int | None = None) -> None:  # fmt: skip
+        """``count`` values of ``dtype``: a sequence (its ``length`` first, default ``count``: a
+        sequence of structs of several values each has fewer elements) or a fixed array."""
         if sequence:
             self._align(4)
-            self.buf += struct.pack("<I", count)
-        self._align(8)
-        self.fields[name] = (len(self.buf), "<f8", count)
-        self.buf += b"\0" * (8 * count)
+            self.buf += struct.pack("<I", count if length is None else length)
+        size = np.dtype(dtype).itemsize
+        self._align(size)
+        self.fields[name] = (len(self.buf), dtype, count)
+        self.buf += b"\0" * (size * count)
 
     def fill(self, n: int, values: dict[str, np.ndarray]) -> list[bytes]:
-        """n messages: each field gets values[name] of shape (n,) or (n, count)."""
-        raw = np.tile(np.frombuffer(bytes(self.buf), dtype=np.uint8), (n, 1))
-        for name, (off, dtype, count) in self.fields.items():
-            width = np.dtype(dtype).itemsize * count
-            view = raw[:, off : off + width].view(dtype)
-            view[:] = np.broadcast_to(np.asarray(values[name]).reshape(-1, count), (n, count))
-        return [row.tobytes() for row in raw]
+        """n messages: each field gets values[name], broadcast to shape (n,) or (n, count)."""
+        raw = np.tile(np.frombuffer(bytes(self.buf), dtype=np.uint8), n)  # bytes: the strings stay
+        rows = raw.view(self._records)
+        for name, value in values.items():
+            rows[name] = value
+        data, size = raw.tobytes(), len(self.buf)
+        return [data[i * size : (i + 1) * size] for i in range(n)]
+
+    @functools.cached_property
+    def _records(self) -> np.dtype:
+        """The message as a numpy record: its fields at their offsets (the rest: the constant bytes)."""
+        fields = {name: (np.dtype((dtype, (count,))) if count > 1 else np.dtype(dtype), off)
+                  for name, (off, dtype, count) in self.fields.items()}  # fmt: skip
+        return np.dtype({"names": list(fields), "formats": [f for f, _ in fields.values()],
+                         "offsets": [o for _, o in fields.values()], "itemsize": len(self.buf)})  # fmt: skip
 
     def one(self, values: dict) -> bytes:
         """One message; a field's value may be a list of arrays, its rows in order (no copy
-        into one array first)."""
+        into one array first), else anything numpy ravels to the field's values."""
         raw = np.frombuffer(bytearray(self.buf), dtype=np.uint8)
         for name, value in values.items():
             off, dtype, count = self.fields[name]
             view = raw[off : off + np.dtype(dtype).itemsize * count].view(dtype)
-            if isinstance(value, list):
+            if isinstance(value, list) and value and isinstance(value[0], np.ndarray):
                 view = view.reshape(len(value), -1)
                 for i, row in enumerate(value):
                     view[i] = row
             else:
-                view[:] = value
+                view[:] = np.ravel(value)
         return raw.tobytes()
 
 
@@ -197,7 +223,7 @@ def _joint_state_layout() -> _CdrTemplate:
     tpl.string("")
     tpl.strings(["pinion", "gear"])
     for name in ("position", "velocity", "effort"):
-        tpl.doubles(name, 2, sequence=True)
+        tpl.array(name, "<f8", 2)
     return tpl
 
 
@@ -218,32 +244,38 @@ def _wrench_layout(frame_id: str) -> _CdrTemplate:
     tpl = _CdrTemplate()
     tpl.stamp("stamp")
     tpl.string(frame_id)
-    tpl.doubles("wrench", 6, sequence=False)  # force x y z, torque x y z
+    tpl.array("wrench", "<f8", 6, sequence=False)  # force x y z, torque x y z
     return tpl
 
 
 def gearbox_state(
     block: Block, *, stamp_ns: int, frame_id: str, sequence: int, ratio: float, rtf: float
-) -> GearboxState:
+) -> bytes:
+    """A serialised GearboxState of a block (its record, and its first sample)."""
     rec: BlockRecord = block.record
-    msg = GearboxState()
-    msg.header.stamp = time_msg(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.sequence = sequence
-    msg.pinion_speed = rec.speed
-    msg.gear_speed = rec.speed / ratio
-    msg.pinion_torque = rec.torque
-    msg.gear_torque = rec.torque * ratio
-    msg.oil_temperature = rec.oil_temp_c
-    msg.friction_law = rec.friction_law
-    msg.friction_coefficient_mean = rec.mu_mean
-    msg.friction_coefficient_in_force = float(block["mu_in_force"][0])
-    msg.mesh_frequency = rec.mesh_frequency
-    msg.mesh_phase = float(block["mesh_phase"][0])
-    msg.pairs_in_contact = list(rec.pairs_in_contact)
-    msg.model = rec.model
-    msg.real_time_factor = float(rtf)
-    return msg
+    tpl = _state_layout(frame_id, rec.friction_law, rec.model, len(rec.pairs_in_contact))
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return tpl.one({
+        "stamp_sec": sec, "stamp_nanosec": nsec, "sequence": sequence,
+        "op": [rec.speed, rec.speed / ratio, rec.torque, rec.torque * ratio, rec.oil_temp_c],
+        "mesh": [rec.mu_mean, block["mu_in_force"][0], rec.mesh_frequency, block["mesh_phase"][0]],
+        "pairs_in_contact": np.array(rec.pairs_in_contact, dtype=np.uint8), "real_time_factor": float(rtf),
+    })  # fmt: skip
+
+
+@functools.lru_cache(maxsize=64)
+def _state_layout(frame_id: str, friction_law: str, model: str, pairs: int) -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("stamp")
+    tpl.string(frame_id)
+    tpl.scalar("sequence", "<u8")
+    tpl.array("op", "<f8", 5, sequence=False)  # pinion/gear speed, pinion/gear torque, oil temperature
+    tpl.string(friction_law)
+    tpl.array("mesh", "<f8", 4, sequence=False)  # mu mean, mu in force, mesh frequency, mesh phase
+    tpl.array("pairs_in_contact", "<u1", pairs)
+    tpl.string(model)
+    tpl.scalar("real_time_factor", "<f8")
+    return tpl
 
 
 def faults_in_force(rec: BlockRecord) -> list[Fault]:
@@ -252,21 +284,44 @@ def faults_in_force(rec: BlockRecord) -> list[Fault]:
     return [Fault(**{k: v for k, v in f.items() if k in fields}) for f in rec.faults]
 
 
-def ground_truth(block: Block, *, stamp_ns: int, sequence: int, hunting_period: int) -> GroundTruth:
-    """What the model did at the block's first sample: the physical teeth of the pairs carrying
-    load, their loads, k, the STE and the faults in force (from the block's record)."""
+def ground_truth(block: Block, *, stamp_ns: int, sequence: int, hunting_period: int) -> bytes:
+    """A serialised GroundTruth: what the model did at the block's first sample, the physical teeth
+    of the pairs carrying load, their loads, k, the STE and the faults in force (from the block's
+    record). Written straight into its CDR layout; with faults in force, by rclpy (nested types)."""
     rec: BlockRecord = block.record
-    msg = GroundTruth(sequence=sequence, hunting_period=hunting_period)
-    msg.header.stamp = time_msg(stamp_ns)
-    msg.mesh_cycle = rec.mesh_cycle
     on = [i for i, c in enumerate(rec.pairs_in_contact) if c]
-    msg.pinion_teeth_in_contact = [rec.pinion_teeth[i] for i in on]
-    msg.gear_teeth_in_contact = [rec.gear_teeth[i] for i in on]
-    msg.pair_normal_loads = [float(block[f"pair{i}_normal_load"][0]) for i in on]
-    msg.mesh_stiffness = float(block["mesh_stiffness"][0])
-    msg.static_transmission_error = float(block["ste"][0])
-    msg.faults = faults_in_force(rec)
-    return msg
+    pinion = [rec.pinion_teeth[i] for i in on]
+    gear = [rec.gear_teeth[i] for i in on]
+    loads = [float(block[f"pair{i}_normal_load"][0]) for i in on]
+    k, ste = float(block["mesh_stiffness"][0]), float(block["ste"][0])
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    if rec.faults:
+        msg = GroundTruth(sequence=sequence, hunting_period=hunting_period, mesh_cycle=rec.mesh_cycle,
+                          pinion_teeth_in_contact=pinion, gear_teeth_in_contact=gear, pair_normal_loads=loads,
+                          mesh_stiffness=k, static_transmission_error=ste,
+                          faults=faults_in_force(rec))  # fmt: skip
+        msg.header.stamp = TimeMsg(sec=sec, nanosec=nsec)
+        return serialize_message(msg)
+    return _truth_layout(len(on)).one({
+        "stamp_sec": sec, "stamp_nanosec": nsec, "sequence": sequence, "mesh_cycle": rec.mesh_cycle,
+        "hunting_period": hunting_period, "pinion": pinion, "gear": gear, "loads": loads, "k_ste": [k, ste],
+    })  # fmt: skip
+
+
+@functools.lru_cache(maxsize=16)
+def _truth_layout(pairs: int) -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("stamp")
+    tpl.string("")
+    tpl.scalar("sequence", "<u8")
+    tpl.scalar("mesh_cycle", "<u8")
+    tpl.scalar("hunting_period", "<u4")
+    tpl.array("pinion", "<i4", pairs)
+    tpl.array("gear", "<i4", pairs)
+    tpl.array("loads", "<f8", pairs)
+    tpl.array("k_ste", "<f8", 2, sequence=False)  # mesh stiffness, static transmission error
+    tpl.array("faults", "<u1", 0)  # Fault[]: none
+    return tpl
 
 
 def diagnostics(st: RunStatus, *, name: str) -> DiagnosticArray:

@@ -5,7 +5,7 @@ Topics (relative to the node's namespace, default ``/gearbox``):
 * ``probes``, ``bearing_forces``, ``mesh``, ``tach`` - geardyn_msgs/SignalBlock, one per block
 * ``tach/pinion_pulses``, ``tach/gear_pulses`` - geardyn_msgs/TachPulses
 * ``joint_states`` - sensor_msgs/JointState, ``pinion_bearing/wrench``, ``gear_bearing/wrench``
-  - geometry_msgs/WrenchStamped, decimated (``decimated_rate``, default 1 kHz)
+  - geometry_msgs/WrenchStamped, decimated (``decimated_rate``, default 100 Hz)
 * ``state`` - geardyn_msgs/GearboxState, one per block; ``/diagnostics`` at 1 Hz
 * subscribed: ``cmd/speed`` [rad/s] and ``cmd/torque`` [N m] (std_msgs/Float64)
 * services: ``reset`` and ``get_config`` (std_srvs/Trigger)
@@ -50,7 +50,7 @@ from ..core import (
 )
 from ..core.config import parse_tooth_faults
 from ..core.stepper import check_operating_point
-from ..engine import Engine, Pacer, Profile, RunSettings, SetPoints, block_count
+from ..engine import DECIMATED_RATE_HZ, Engine, Pacer, Profile, RunSettings, SetPoints, block_count
 from ..engine.prebuild import ProcessBuilder
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from .outputs import OutputSettings, RosEncoder
@@ -75,7 +75,7 @@ _STARTUP = {
     "frame_id": ("gearbox_loa", "frame of vector channels (x along the LOA)"),
     "qos_depth": (10, "publisher history depth"),
     "qos_reliability": ("reliable", "reliable or best_effort"),
-    "decimated_rate": (1000.0, "rate of JointState / WrenchStamped [Hz]"),
+    "decimated_rate": (DECIMATED_RATE_HZ, "rate of JointState / WrenchStamped [Hz]"),
     "tach_pulses_per_rev": (1, "tachometer pulses per shaft revolution"),
     "tach_duty": (0.1, "fraction of a pulse period the TTL signal is high"),
     "time_mode": ("realtime", "realtime (wall clock) or sim (publish /clock)"),

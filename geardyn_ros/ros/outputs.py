@@ -116,7 +116,7 @@ class RosEncoder:
             pulses = conv.tach_pulses(
                 shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=self.run.tach_pulses_per_rev
             )
-            out.append((f"tach/{shaft}_pulses", ser(pulses)))
+            out.append((f"tach/{shaft}_pulses", pulses))
         rec = block.record
         idx = conv.decimation_indices(block, self.run.decimated_rate)
         ratio = self.system.geometry.gear_ratio
@@ -134,9 +134,9 @@ class RosEncoder:
         state = conv.gearbox_state(
             block, stamp_ns=stamp_ns, frame_id=fid, sequence=k, ratio=ratio, rtf=rb.rtf
         )
-        out.append(("state", ser(state)))
+        out.append(("state", state))
         truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=k, hunting_period=self.hunting_period)
-        out.append(("truth", ser(truth)))
+        out.append(("truth", truth))
         self._last = (rb, out)
         return out
 

@@ -43,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..core import OperatingCondition
 from ..core.config import EXAMPLES
 from ..core.loading import load_example
+from ..engine.settings import DECIMATED_RATE_HZ
 from ..engine.settings import RunSettings as EngineSettings
 
 __all__ = ["RunPoint", "SweepError", "SweepSpec", "load_sweep", "parse_sweep"]
@@ -109,7 +110,7 @@ class SweepRun(_Strict):
         return EngineSettings.make(origin="run", sample_rate=self.sample_rate_hz,
                                    block_duration=self.block_duration_s, model=model or self.model,
                                    initial=self.initial, seed=seed,
-                                   decimated_rate=min(1000.0, self.sample_rate_hz))  # fmt: skip
+                                   decimated_rate=min(DECIMATED_RATE_HZ, self.sample_rate_hz))  # fmt: skip
 
 
 class Outputs(_Strict):

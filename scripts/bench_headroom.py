@@ -1,0 +1,235 @@
+#!/usr/bin/env python3
+"""Real-time headroom of the node (issue 15): its cost beside the physics-only cost, in one run.
+
+Every figure is measured in this one run, on this host, so the ratios hold whatever the host's
+speed (hosts of one kind differ 2-3x):
+
+* physics only: the stepper alone on the node's defaults (Example II-B, 51.2 kHz, 10 ms blocks), in
+  this process: CPU per simulated second, as a fraction of one core in real time, and its
+  real-time factor;
+* the node in real time with no subscriber on its topics (this client reads /diagnostics only):
+  the node process's CPU (/proc) over the steady part, and its ratio to the physics (target <= 5);
+* a bare publisher: another process that publishes the node's own messages (one block's, already
+  serialised) at the node's rates, paced per block: the floor of the transport itself;
+* the same two with one subscriber process on every topic (raw, nothing deserialised); target: node
+  <= 1.5 x (physics + bare publisher);
+* the node with recording and Rerun to a file both on: deadline misses and lateness p99
+  (target 0, < 2 ms);
+* the node in simulated time, as fast as it goes: its real-time factor against the physics'
+  (target >= 1/2), and ``geardyn simulate --out run.mcap`` the same (target >= 1/3).
+
+    python scripts/bench_headroom.py [--seconds 10] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+_SUBSCRIBER = """
+import sys, time, rclpy
+from rclpy.executors import SingleThreadedExecutor
+from geardyn_ros.ros.outputs import block_topics, message_class
+rclpy.init()
+node = rclpy.create_node("headroom_subscriber")
+subs = [node.create_subscription(message_class(t), f"/gearbox/{rel}", lambda m: None, 10, raw=True)
+        for rel, t in block_topics().items()]
+ex = SingleThreadedExecutor()
+ex.add_node(node)
+print("ready", flush=True)
+while True:
+    ex.spin_once(timeout_sec=0.1)
+"""
+
+_PUBLISHER = """
+import sys, time, rclpy
+from rclpy.qos import QoSProfile
+from geardyn_ros.core import GearSystem, load_example
+from geardyn_ros.engine import Engine, RunSettings
+from geardyn_ros.ros.outputs import RosEncoder, block_topics, message_class
+seconds = float(sys.argv[1])
+system = GearSystem.from_config(load_example("example_ii_b"))
+settings = RunSettings()
+engine = Engine(system, settings)
+encoder = RosEncoder(system, settings)
+blocks = [encoder.messages(engine.step()) for _ in range(3)]  # the node's messages, serialised once
+rclpy.init()
+node = rclpy.create_node("headroom_bare_publisher", namespace="/gearbox")
+qos = QoSProfile(depth=10)
+pubs = {rel: node.create_publisher(message_class(t), rel, qos) for rel, t in block_topics().items()}
+print("ready", flush=True)
+t0 = time.monotonic()
+k = 0
+while time.monotonic() - t0 < seconds:
+    for rel, data in blocks[k % 3]:
+        pubs[rel].publish(data)
+    k += 1
+    left = t0 + k * settings.block_seconds - time.monotonic()
+    if left > 0:
+        time.sleep(left)
+"""
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _steady_cpu(proc: subprocess.Popen, start: float, stop: float) -> float:
+    """The process's CPU (fraction of one core) between ``start`` and ``stop`` s after now."""
+    t_end = time.monotonic() + stop
+    time.sleep(start)
+    t1, c1 = time.monotonic(), _cpu_seconds(proc.pid)
+    time.sleep(max(t_end - time.monotonic(), 0.1))
+    t2, c2 = time.monotonic(), _cpu_seconds(proc.pid)
+    return (c2 - c1) / (t2 - t1)
+
+
+def _spawn(code: str, *args: str) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE, text=True)
+    proc.stdout.readline()  # "ready"
+    return proc
+
+
+def physics_only(seconds: float) -> dict:
+    """The stepper alone on the node's defaults: CPU per simulated second and real-time factor."""
+    from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example
+    from geardyn_ros.engine import RunSettings
+
+    cfg = load_example("example_ii_b")
+    settings = RunSettings()
+    system = GearSystem.from_config(cfg)
+    st = Stepper(system, OperatingCondition.from_config(cfg), sample_rate=settings.sample_rate)
+    st.advance(settings.block_samples)  # compiled kernels loaded
+    blocks = round(seconds / settings.block_seconds)
+    c0 = time.thread_time()
+    for _ in range(blocks):
+        st.advance(settings.block_samples)
+    cpu = time.thread_time() - c0
+    return {"cpu_fraction": cpu / seconds, "rtf": seconds / cpu}
+
+
+def node_run(seconds: float, *params: str, options: tuple[str, ...] = (), sim: bool = False) -> dict:
+    """The node as its own process for ``seconds`` of simulated time: its steady CPU, and its last
+    /diagnostics (lateness, misses; in simulated time, the real-time factor from its stamps)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    diags: list[tuple[float, dict]] = []
+    node = rclpy.create_node("headroom_client")
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(
+        (time.monotonic(), {kv.key: kv.value for kv in m.status[0].values})), 100)  # fmt: skip
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    args = [sys.executable, "-m", "geardyn_ros", "node", *options, "--ros-args",
+            "-p", f"max_duration:={seconds}"]  # fmt: skip
+    if sim:
+        args += ["-p", "time_mode:=sim"]
+    for p in params:
+        args += ["-p", p]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    cpu = {}
+    while proc.poll() is None:
+        ex.spin_once(timeout_sec=0.05)
+        if not sim and diags and "t1" not in cpu and time.monotonic() - diags[0][0] > 1.0:
+            cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+        if "t1" in cpu and time.monotonic() - cpu["t1"] < seconds - 2.5:
+            cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+    err = proc.stderr.read()
+    for _ in range(20):
+        ex.spin_once(timeout_sec=0.02)
+    node.destroy_node()
+    if not diags:
+        raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
+    last = diags[-1][1]
+    out = {
+        "deadline_misses": int(last["deadline_misses"]),
+        "lateness_p99_ms": float(last["block_latency_p99_ms"]),
+        "lateness_max_ms": float(last["block_latency_max_ms"]),
+        "rtf": float(last["real_time_factor"]),
+    }
+    if "t2" in cpu:
+        out["cpu_fraction"] = (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"])
+    return out
+
+
+def simulate_rtf(seconds: float) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.monotonic()
+        subprocess.run([sys.executable, "-m", "geardyn_ros", "simulate", "--duration", str(seconds), "--out",
+                        str(Path(tmp) / "run.mcap")], check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+        return seconds / (time.monotonic() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per node run (default 10)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    s = args.seconds
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
+    import rclpy
+
+    rclpy.init()
+    res: dict = {"physics": physics_only(min(s, 10.0))}
+    res["node"] = node_run(s)
+    bare = _spawn(_PUBLISHER, str(s))
+    res["bare_publisher"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
+    bare.wait()
+    sub = _spawn(_SUBSCRIBER)
+    try:
+        res["node_subscribed"] = node_run(s)
+        bare = _spawn(_PUBLISHER, str(s))
+        res["bare_publisher_subscribed"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
+        bare.wait()
+    finally:
+        sub.kill()
+        sub.wait()
+    with tempfile.TemporaryDirectory() as tmp:
+        res["node_record_rerun"] = node_run(s, options=("--record", str(Path(tmp) / "r.mcap"),
+                                                        "--rerun", str(Path(tmp) / "r.rrd")))  # fmt: skip
+    res["node_sim_time"] = node_run(s, sim=True)
+    res["simulate_out_rtf"] = simulate_rtf(min(s, 5.0))
+    rclpy.shutdown()
+    phys = res["physics"]["cpu_fraction"]
+    res["ratios"] = {
+        "node_over_physics": res["node"]["cpu_fraction"] / phys,
+        "node_subscribed_over_physics_plus_bare": res["node_subscribed"]["cpu_fraction"]
+        / (phys + res["bare_publisher_subscribed"]["cpu_fraction"]),
+        "sim_rtf_over_physics_rtf": res["node_sim_time"]["rtf"] / res["physics"]["rtf"],
+        "simulate_out_rtf_over_physics_rtf": res["simulate_out_rtf"] / res["physics"]["rtf"],
+    }
+    if args.json:
+        print(json.dumps(res))
+        return
+    r = res["ratios"]
+    pct = lambda x: f"{100 * x:.1f} %"  # noqa: E731
+    print(f"node at defaults (Example II-B, 51.2 kHz, 10 ms blocks), {s:g} s per run, one host, one run")
+    print(f"  physics only: {pct(phys)} of a core, real-time factor {res['physics']['rtf']:.1f}")
+    print(f"  node, no subscriber: {pct(res['node']['cpu_fraction'])}; "
+          f"{r['node_over_physics']:.1f} x physics (target <= 5)")
+    print(f"  bare publisher of the node's messages: {pct(res['bare_publisher']['cpu_fraction'])}; "
+          f"with a subscriber {pct(res['bare_publisher_subscribed']['cpu_fraction'])}")
+    print(f"  node, one subscriber on every topic: {pct(res['node_subscribed']['cpu_fraction'])}; "
+          f"{r['node_subscribed_over_physics_plus_bare']:.2f} x (physics + bare publisher) (target <= 1.5)")
+    rr = res["node_record_rerun"]
+    print(f"  node, recording + Rerun to a file: {rr['deadline_misses']} deadline misses, lateness p99 "
+          f"{rr['lateness_p99_ms']:.2f} ms, max {rr['lateness_max_ms']:.2f} ms (targets 0, < 2 ms); CPU "
+          f"{pct(rr.get('cpu_fraction', float('nan')))}")
+    print(f"  node in simulated time: real-time factor {res['node_sim_time']['rtf']:.1f}, "
+          f"{r['sim_rtf_over_physics_rtf']:.2f} of the physics' (target >= 0.5)")
+    print(f"  geardyn simulate --out run.mcap: real-time factor {res['simulate_out_rtf']:.1f}, "
+          f"{r['simulate_out_rtf_over_physics_rtf']:.2f} of the physics' (target >= 0.33)")
+
+
+if __name__ == "__main__":
+    main()

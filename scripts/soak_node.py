@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""Soak test of the node: a long real-time run with recording split by duration and Rerun to a
+file, then every bag part checked.
+
+Runs the node at its defaults for ``--seconds`` (default one hour) with ``record_split_duration``
+``--split-seconds`` (default 600) and ``--rerun FILE.rrd``, and reports:
+
+* resident memory of the node process (VmRSS, sampled every second): the first minute's and the
+  last value, and the largest growth over the first-minute value (target: within 5 %);
+* deadline misses and lateness p99 / max from its last /diagnostics (target: 0 misses);
+* the bag: every part opens through its index with rosbags (an independent reader), every block
+  topic's sequence numbers are gap-free across the parts, and the parts' message counts.
+
+Exit status 1 if a check fails (memory, misses, an incomplete bag or a gap).
+
+    python scripts/soak_node.py [--seconds 3600] [--split-seconds 600] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+SEQUENCED = ("probes", "bearing_forces", "mesh", "tach", "state", "truth")  # topics with a sequence field
+
+
+def _rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def soak(seconds: float, split_seconds: float, out: Path) -> dict:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    bag, rrd = out / "soak.mcap", out / "soak.rrd"
+    rclpy.init()
+    node = rclpy.create_node("soak_client")
+    diags: list[dict] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(
+        {kv.key: kv.value for kv in m.status[0].values}), 10)  # fmt: skip
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--rerun", str(rrd),
+            "--ros-args", "-p", f"max_duration:={seconds}",
+            "-p", f"record_split_duration:={split_seconds}"]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rss: list[tuple[float, float]] = []
+    t0 = time.monotonic()
+    next_sample = t0
+    while proc.poll() is None:
+        ex.spin_once(timeout_sec=0.1)
+        if time.monotonic() >= next_sample and diags:
+            try:
+                rss.append((time.monotonic() - t0, _rss_mb(proc.pid)))
+            except (FileNotFoundError, ProcessLookupError):
+                break
+            next_sample += 1.0
+    err = proc.stderr.read()
+    proc.wait()
+    for _ in range(20):
+        ex.spin_once(timeout_sec=0.02)
+    node.destroy_node()
+    rclpy.shutdown()
+    if not diags:
+        raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
+    res = {"seconds": seconds, "split_seconds": split_seconds, "exit_status": proc.returncode}
+    res |= _memory(rss, settle=min(60.0, seconds / 3))
+    last = diags[-1]
+    res |= {"deadline_misses": int(last["deadline_misses"]),
+            "lateness_p99_ms": float(last["block_latency_p99_ms"]),
+            "lateness_max_ms": float(last["block_latency_max_ms"])}  # fmt: skip
+    res |= _check_bag(sorted(out.glob("soak_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])))
+    res["rrd_mb"] = rrd.stat().st_size / 1e6 if rrd.exists() else 0.0
+    res["ok"] = bool(res["exit_status"] == 0 and res["memory_growth"] <= 0.05 and res["deadline_misses"] == 0
+                     and res["bag_complete"] and not res["sequence_gaps"])  # fmt: skip
+    return res
+
+
+def _memory(rss: list[tuple[float, float]], settle: float) -> dict:
+    """RSS after the first ``settle`` seconds (the start-up's allocations) and its largest growth."""
+    after = [m for t, m in rss if t >= settle]
+    if not after:
+        return {"rss_settled_mb": float("nan"), "rss_last_mb": float("nan"), "memory_growth": float("inf")}
+    base = after[0]
+    step = max(len(rss) // 30, 1)
+    return {"rss_settled_mb": base, "rss_last_mb": after[-1], "rss_max_mb": max(after),
+            "memory_growth": (max(after) - base) / base, "rss_samples": len(rss),
+            "rss_trace_mb": [(round(t), round(m, 1)) for t, m in rss[::step]]}  # fmt: skip
+
+
+def _check_bag(parts: list[Path]) -> dict:
+    """Every part opens with rosbags (through its summary); sequence numbers gap-free across parts."""
+    from rosbags.highlevel import AnyReader
+
+    counts, complete = [], bool(parts)
+    seqs: dict[str, list[int]] = {}
+    for part in parts:
+        try:
+            with AnyReader([part]) as reader:
+                conns = [c for c in reader.connections if c.topic.rsplit("/", 1)[-1] in SEQUENCED
+                         and c.topic.startswith("/gearbox/")]  # fmt: skip
+                n = 0
+                for conn, _, raw in reader.messages(connections=conns):
+                    seqs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype).sequence)
+                    n += 1
+                counts.append(n)
+        except Exception as exc:  # any reader error means an incomplete part
+            complete = False
+            counts.append(f"unreadable: {exc}")
+    gaps = {t: [a for a, b in itertools.pairwise(s) if b != a + 1][:5] for t, s in seqs.items()}
+    gaps = {t: g for t, g in gaps.items() if g or seqs[t][0] != 0}
+    return {"bag_parts": len(parts), "bag_complete": complete, "part_sequenced_messages": counts,
+            "blocks_recorded": len(seqs.get("/gearbox/probes", [])), "sequence_gaps": gaps}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3600.0)
+    ap.add_argument("--split-seconds", type=float, default=600.0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
+    with tempfile.TemporaryDirectory(prefix="geardyn-soak-") as tmp:
+        res = soak(args.seconds, args.split_seconds, Path(tmp))
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"soak: {args.seconds:g} s in real time, recording split every {args.split_seconds:g} s, "
+              "Rerun to a file")
+        print(f"  resident memory: {res['rss_settled_mb']:.1f} MB after start-up, last "
+              f"{res['rss_last_mb']:.1f} MB, largest growth {100 * res['memory_growth']:.1f} % (target 5 %)")
+        print(f"  deadline misses {res['deadline_misses']}, lateness p99 {res['lateness_p99_ms']:.2f} ms, "
+              f"max {res['lateness_max_ms']:.2f} ms")
+        print(f"  bag: {res['bag_parts']} parts, complete: {res['bag_complete']}, "
+              f"{res['blocks_recorded']} blocks, sequence gaps: {res['sequence_gaps'] or 'none'}")
+        print(f"  {'OK' if res['ok'] else 'FAILED'}")
+    sys.exit(0 if res["ok"] else 1)
+
+
+if __name__ == "__main__":
+    main()
