@@ -6,7 +6,7 @@ speed (hosts of one kind differ 2-3x):
 
 * physics only: the stepper alone on the node's defaults (Example II-B, 51.2 kHz, 10 ms blocks), in
   this process: CPU per simulated second, as a fraction of one core in real time, and its
-  real-time factor;
+  real-time factor; and the same paced at one block per block duration, as the node runs it;
 * the node in real time with no subscriber on its topics (this client reads /diagnostics only):
   the node process's CPU (/proc) over the steady part, and its ratio to the physics (target <= 5);
 * a bare publisher: another process that publishes the node's own messages (one block's, already
@@ -18,7 +18,7 @@ speed (hosts of one kind differ 2-3x):
 * the node in simulated time, as fast as it goes: its real-time factor against the physics'
   (target >= 1/2), and ``geardyn simulate --out run.mcap`` the same (target >= 1/3).
 
-    python scripts/bench_headroom.py [--seconds 10] [--json]
+    python scripts/bench_headroom.py [--seconds 10] [--param cpu_affinity:=1] [--json]
 """
 
 from __future__ import annotations
@@ -98,8 +98,10 @@ def _spawn(code: str, *args: str) -> subprocess.Popen:
     return proc
 
 
-def physics_only(seconds: float) -> dict:
-    """The stepper alone on the node's defaults: CPU per simulated second and real-time factor."""
+def physics_only(seconds: float, *, paced: bool = False) -> dict:
+    """The stepper alone on the node's defaults: CPU per simulated second and real-time factor.
+    ``paced``: one block per block duration, sleeping in between as the node does (on these
+    machines the same work then costs 2-3x: caches and the core's state go cold between blocks)."""
     from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example
     from geardyn_ros.engine import RunSettings
 
@@ -109,9 +111,11 @@ def physics_only(seconds: float) -> dict:
     st = Stepper(system, OperatingCondition.from_config(cfg), sample_rate=settings.sample_rate)
     st.advance(settings.block_samples)  # compiled kernels loaded
     blocks = round(seconds / settings.block_seconds)
-    c0 = time.thread_time()
-    for _ in range(blocks):
+    c0, w0 = time.thread_time(), time.monotonic()
+    for k in range(blocks):
         st.advance(settings.block_samples)
+        if paced:
+            time.sleep(max(w0 + (k + 1) * settings.block_seconds - time.monotonic(), 0.0))
     cpu = time.thread_time() - c0
     return {"cpu_fraction": cpu / seconds, "rtf": seconds / cpu}
 
@@ -172,6 +176,8 @@ def simulate_rtf(seconds: float) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per node run (default 10)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a node parameter for every node run, e.g. cpu_affinity:=1 (repeatable)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     s = args.seconds
@@ -181,13 +187,15 @@ def main() -> None:
 
     rclpy.init()
     res: dict = {"physics": physics_only(min(s, 10.0))}
-    res["node"] = node_run(s)
+    res["physics_paced"] = physics_only(min(s, 10.0), paced=True)
+    params = tuple(args.param)
+    res["node"] = node_run(s, *params)
     bare = _spawn(_PUBLISHER, str(s))
     res["bare_publisher"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
     bare.wait()
     sub = _spawn(_SUBSCRIBER)
     try:
-        res["node_subscribed"] = node_run(s)
+        res["node_subscribed"] = node_run(s, *params)
         bare = _spawn(_PUBLISHER, str(s))
         res["bare_publisher_subscribed"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
         bare.wait()
@@ -195,14 +203,15 @@ def main() -> None:
         sub.kill()
         sub.wait()
     with tempfile.TemporaryDirectory() as tmp:
-        res["node_record_rerun"] = node_run(s, options=("--record", str(Path(tmp) / "r.mcap"),
+        res["node_record_rerun"] = node_run(s, *params, options=("--record", str(Path(tmp) / "r.mcap"),
                                                         "--rerun", str(Path(tmp) / "r.rrd")))  # fmt: skip
-    res["node_sim_time"] = node_run(s, sim=True)
+    res["node_sim_time"] = node_run(s, *params, sim=True)
     res["simulate_out_rtf"] = simulate_rtf(min(s, 5.0))
     rclpy.shutdown()
     phys = res["physics"]["cpu_fraction"]
     res["ratios"] = {
         "node_over_physics": res["node"]["cpu_fraction"] / phys,
+        "node_over_paced_physics": res["node"]["cpu_fraction"] / res["physics_paced"]["cpu_fraction"],
         "node_subscribed_over_physics_plus_bare": res["node_subscribed"]["cpu_fraction"]
         / (phys + res["bare_publisher_subscribed"]["cpu_fraction"]),
         "sim_rtf_over_physics_rtf": res["node_sim_time"]["rtf"] / res["physics"]["rtf"],
@@ -214,9 +223,11 @@ def main() -> None:
     r = res["ratios"]
     pct = lambda x: f"{100 * x:.1f} %"  # noqa: E731
     print(f"node at defaults (Example II-B, 51.2 kHz, 10 ms blocks), {s:g} s per run, one host, one run")
-    print(f"  physics only: {pct(phys)} of a core, real-time factor {res['physics']['rtf']:.1f}")
+    print(f"  physics only: {pct(phys)} of a core, real-time factor {res['physics']['rtf']:.1f}; paced as "
+          f"the node is: {pct(res['physics_paced']['cpu_fraction'])}")
     print(f"  node, no subscriber: {pct(res['node']['cpu_fraction'])}; "
-          f"{r['node_over_physics']:.1f} x physics (target <= 5)")
+          f"{r['node_over_physics']:.1f} x physics (target <= 5), "
+          f"{r['node_over_paced_physics']:.1f} x paced physics")
     print(f"  bare publisher of the node's messages: {pct(res['bare_publisher']['cpu_fraction'])}; "
           f"with a subscriber {pct(res['bare_publisher_subscribed']['cpu_fraction'])}")
     print(f"  node, one subscriber on every topic: {pct(res['node_subscribed']['cpu_fraction'])}; "

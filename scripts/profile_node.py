@@ -11,7 +11,7 @@ process that subscribes to every topic (raw, no deserialisation), as a consumer 
 
 Prints microseconds per block and percent of one core in real time (the block's duration):
 
-    python scripts/profile_node.py [--seconds 5] [--record] [--rerun] [--subscriber] [--json]
+    python scripts/profile_node.py [--seconds 5] [--record] [--rerun] [--subscriber] [--paced] [--json]
 """
 
 from __future__ import annotations
@@ -79,6 +79,8 @@ def main() -> None:
     ap.add_argument("--record", action="store_true", help="record every topic (zstd)")
     ap.add_argument("--rerun", action="store_true", help="log to Rerun, to a .rrd file")
     ap.add_argument("--subscriber", action="store_true", help="a second process subscribes to every topic")
+    ap.add_argument("--paced", action="store_true", help="one block per block duration (sleeping between"
+                    " blocks, as the node does): the cost with caches gone cold")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
 
@@ -139,6 +141,8 @@ def main() -> None:
             with st.time(f"sink: {name}"):
                 sink.write(rb)
         per_block.append(time.thread_time() - t0)
+        if args.paced:
+            time.sleep(max(wall0 + len(per_block) * node.settings.block_seconds - time.monotonic(), 0.0))
     cpu, wall = time.thread_time() - cpu0, time.monotonic() - wall0
     for s in sinks.values():
         s.close()

@@ -351,3 +351,33 @@ def test_node_plays_a_profile_and_equals_the_offline_run(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert f"{bad} line 3: speed = -0.10472 rad/s" in err
+
+
+def test_scheduling_parameters_are_checked_and_applied(ros, monkeypatch):
+    """cpu_affinity must name a CPU this process may use; realtime_priority is refused, with the
+    reason, where the OS does not permit SCHED_FIFO; where it does, the node runs with both."""
+    from geardyn_ros.core import ConfigError
+    from geardyn_ros.ros import node as node_module
+
+    proc = start_node("cpu_affinity:=999")
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "cpu_affinity = 999" in err
+    with pytest.raises(ConfigError, match="realtime_priority = 100 is not allowed; allowed: 0 to 99"):
+        node_module._check_scheduling(-1, 100)
+
+    def refused(*_):
+        raise PermissionError(1, "Operation not permitted")
+
+    with monkeypatch.context() as m:
+        m.setattr(node_module.os, "sched_setscheduler", refused)
+        with pytest.raises(ConfigError, match="realtime_priority = 10 is not permitted here"):
+            node_module._check_scheduling(-1, 10)
+    try:
+        node_module._check_scheduling(min(os.sched_getaffinity(0)), 10)
+    except ConfigError:
+        pytest.skip("SCHED_FIFO is not permitted on this machine")
+    cpu = min(os.sched_getaffinity(0))
+    proc = start_node(f"cpu_affinity:={cpu}", "realtime_priority:=10", "max_duration:=0.3")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err

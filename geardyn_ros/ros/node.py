@@ -94,6 +94,9 @@ _STARTUP = {
     "rerun_decimation": ("minmax", "Rerun decimation: minmax, stride or none"),
     "prebuild": (True, "realtime: build new operating points' discretisations in a second process; "
                  "the current point holds until they are ready, so blocks stay on time"),
+    "cpu_affinity": (-1, "pin the stepping thread to this CPU (-1: no pinning)"),
+    "realtime_priority": (0, "run the stepping thread under SCHED_FIFO at this priority, 1 to 99 "
+                          "(0: the normal scheduler); needs CAP_SYS_NICE or an rtprio limit"),
 }
 
 
@@ -204,6 +207,7 @@ class GearboxNode(Node):
         for name, ok, allowed in checks:
             if not ok:
                 raise ConfigError(f"parameter {name} = {p[name]!r} is not allowed; allowed: {allowed}")
+        _check_scheduling(p["cpu_affinity"], p["realtime_priority"])
 
     def _op_from(self, values: dict) -> OperatingCondition:
         mu = values["mu"]
@@ -374,6 +378,7 @@ class GearboxNode(Node):
 
     def _run(self) -> None:
         sinks = self._sinks()
+        _schedule_this_thread(self.p["cpu_affinity"], self.p["realtime_priority"])
         try:
             self._loop(sinks)
         except DivergenceError as err:
@@ -413,6 +418,39 @@ def _executor():
 
         return SingleThreadedExecutor()
     return EventsExecutor()
+
+
+def _check_scheduling(cpu: int, priority: int) -> None:
+    """ConfigError naming the parameter if the stepping thread cannot be scheduled as asked here."""
+    if not hasattr(os, "sched_setaffinity"):
+        if cpu != -1 or priority != 0:
+            raise ConfigError("parameters cpu_affinity and realtime_priority need Linux scheduling calls, "
+                              "which this OS does not have; allowed here: -1 and 0")  # fmt: skip
+        return
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu != -1 and cpu not in allowed:
+        raise ConfigError(f"parameter cpu_affinity = {cpu!r} is not allowed; allowed: -1 or one of the CPUs "
+                          f"this process may use: {', '.join(map(str, allowed))}")  # fmt: skip
+    if not 0 <= priority <= 99:
+        raise ConfigError(f"parameter realtime_priority = {priority!r} is not allowed; allowed: 0 to 99")
+    if priority:
+        try:  # try it on this thread, then put it back
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as err:
+            raise ConfigError(
+                f"parameter realtime_priority = {priority!r} is not permitted here ({err.strerror}): "
+                "SCHED_FIFO needs CAP_SYS_NICE or an rtprio limit (ulimit -r) of at least the priority; "
+                "allowed here: 0"
+            ) from None
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def _schedule_this_thread(cpu: int, priority: int) -> None:
+    """Pin the calling thread to ``cpu`` and run it under SCHED_FIFO at ``priority`` (as checked)."""
+    if cpu != -1:
+        os.sched_setaffinity(0, {cpu})  # 0: the calling thread
+    if priority:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 
 
 def _configured_if_negative(value: float) -> float | None:
