@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 MODULES := $(shell find geardyn_ros -name '*.py' -not -path '*/__pycache__/*' | sort | cksum | cut -d' ' -f1)
 STAMP := $(VENV)/.installed-$(MODULES)
 
-.PHONY: run test lint bench validate bags clean
+.PHONY: run test lint bench soak validate bags clean
 
 $(STAMP): pyproject.toml msg_defs/geardyn_msgs/CMakeLists.txt $(wildcard msg_defs/geardyn_msgs/msg/*.msg)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -29,6 +29,10 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_replay.py
 	$(BIN)/python scripts/bench_sweep.py
 	$(BIN)/python scripts/bench_trajectory.py
+	$(BIN)/python scripts/bench_headroom.py
+
+soak: $(STAMP)
+	$(BIN)/python scripts/soak_node.py
 
 validate: $(STAMP)
 	$(BIN)/geardyn validate --out docs/validation
