@@ -118,9 +118,11 @@ def decimation_indices(block: Block, rate: float) -> np.ndarray:
 
 
 class _CdrTemplate:
-    """The CDR bytes (little endian, as rclpy serialises) of a message whose layout is fixed,
-    with the offsets of its variable float64 / time fields, so many messages can be filled
-    at once with numpy. Padding is zeroed (rclpy's own serialiser leaves it undefined)."""
+    """The CDR bytes (little endian, as rclpy serialises) of a message layout: its constant parts
+    (strings, sequence lengths) written once, and the offsets of its value fields, which numpy
+    fills for one message (``one``) or many at once (``fill``). A layout fixes the lengths of its
+    strings and sequences, so the callers cache one per distinct set of them. Padding is zeroed
+    (rclpy's own serialiser leaves it undefined)."""
 
     def __init__(self) -> None:
         self.buf = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation

@@ -95,20 +95,18 @@ class RosEncoder:
             return self._last[1]
         block, stamp_ns, k = rb.block, rb.stamp_ns, rb.index
         fs, fid = block.sample_rate, self.settings.frame_id
-        ser = serialize_message
         out: list[tuple[str, bytes]] = []
         if self.settings.clock:
-            out.append((CLOCK_TOPIC[0], ser(Clock(clock=conv.time_msg(stamp_ns)))))
+            out.append((CLOCK_TOPIC[0], serialize_message(Clock(clock=conv.time_msg(stamp_ns)))))
         keys = tuple(block.channels)
         if keys != self._group_keys:  # the channel set of a run is fixed: its grouping too
             self._group_keys, self._groups = keys, topic_groups(keys)
         groups = self._groups
 
         def signal(group: str) -> tuple[str, bytes]:
-            data = conv.signal_block(
+            return group, conv.signal_block(
                 block.channels, groups[group], stamp_ns=stamp_ns, frame_id=fid, sequence=k, sample_rate=fs
             )
-            return group, data
 
         out += [signal(g) for g in groups if not g.startswith("sensors/")]
         for shaft, times in rb.tach_edges.items():

@@ -355,7 +355,7 @@ class RerunSink:
         for c in SPECTRUM_CHANNELS:
             if c in block.channels:
                 buf = self._spec.setdefault(c, deque())
-                buf.append(np.asarray(block[c], dtype=float))
+                buf.append(np.array(block[c], dtype=float))  # a copy: a view keeps the whole block table
                 total = sum(x.size for x in buf)
                 while buf and total - buf[0].size >= keep:
                     total -= buf.popleft().size
