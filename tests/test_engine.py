@@ -213,3 +213,47 @@ def test_statuses_carry_the_process_cpu_and_diagnostics_publish_it(ii_b):
     assert all(np.isfinite(c) and c > 0 for c in cpu)  # an unpaced run is busy
     values = {kv.key: kv.value for kv in diagnostics(sink.seen[-1], name="x").status[0].values}
     assert float(values["process_cpu_percent"]) == pytest.approx(sink.seen[-1].cpu_percent, abs=0.05)
+
+
+def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_rest_after(ii_b):
+    """In a paced run a sink that publishes (``paced``) is staged right after its block is computed
+    and written at the due instant; the other sinks get the block after it. The order is checked,
+    not the times."""
+    import threading
+
+    from geardyn_ros.engine import Pacer
+
+    events = []
+
+    class Publisher:
+        paced = True
+
+        def open(self, run):
+            pass
+
+        def stage(self, rb):
+            events.append(("stage", rb.index))
+
+        def write(self, rb):
+            events.append(("publish", rb.index))
+
+        def close(self):
+            pass
+
+    class Recorder(Publisher):
+        paced = False
+
+        def write(self, rb):
+            events.append(("record", rb.index))
+
+    class Watch(Pacer):
+        def wait(self, k):
+            events.append(("due", k))
+            super().wait(k)
+
+    settings = RunSettings(block_duration=0.002)
+    pacer = Watch(settings.block_seconds, 4.0, stop=threading.Event())  # 4x real time: quick
+    Engine(ii_b, settings).run([Recorder(), Publisher()], samples=3 * settings.block_samples, pacer=pacer)
+    assert events == [e for k in range(3) for e in (("stage", k), ("due", k), ("publish", k), ("record", k))]
+    assert 0.0 < pacer.lead <= 0.4 * settings.block_seconds / 4.0 + 1e-12
+    assert len(pacer.work_s) == 3

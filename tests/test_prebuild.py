@@ -58,3 +58,25 @@ def test_the_operating_point_holds_until_built_and_the_record_replays_the_run(fa
         assert r.op == b.op
         for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "gear_bearing_fy", "pinion_rotation_angle"):
             np.testing.assert_allclose(r.block[name], b.block[name], rtol=1e-9, atol=1e-12 * np.abs(b.block[name]).max())
+
+
+def test_a_block_may_wait_for_the_build_in_progress():
+    """With a wait (a paced block's slack), the block that asks for a new point takes it once the
+    builder has it, instead of holding the old one; ``waited`` says how long it waited."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config)
+    settings = RunSettings(block_duration=0.005)
+    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
+    builder = ProcessBuilder(system.config)
+    try:
+        engine = Engine(system, settings, setpoints, builder=builder)
+        engine.step()
+        target = dataclasses.replace(base, torque=1.3 * base.torque)
+        setpoints.set(target)
+        rb = engine.step(wait=60.0)  # generous: a loaded machine may take long; it returns once built
+        assert rb.op == target
+        assert 0.0 < engine.stepper.waited < 60.0
+        assert engine.step().op == target
+        assert engine.stepper.waited == 0.0
+    finally:
+        builder.close()
