@@ -203,7 +203,7 @@ def test_parameter_change_and_rejection(ros):
 
 def test_services(ros):
     node, ex = ros
-    proc = start_node("max_duration:=5.0")
+    proc = start_node("max_duration:=60.0")  # still running when SIGINT comes, however slow the host
     try:
         for name in ("get_config", "reset"):
             cli = node.create_client(Trigger, f"/gearbox/{name}")
