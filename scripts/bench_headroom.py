@@ -32,21 +32,6 @@ import tempfile
 import time
 from pathlib import Path
 
-_SUBSCRIBER = """
-import sys, time, rclpy
-from rclpy.executors import SingleThreadedExecutor
-from geardyn_ros.ros.outputs import block_topics, message_class
-rclpy.init()
-node = rclpy.create_node("headroom_subscriber")
-subs = [node.create_subscription(message_class(t), f"/gearbox/{rel}", lambda m: None, 10, raw=True)
-        for rel, t in block_topics().items()]
-ex = SingleThreadedExecutor()
-ex.add_node(node)
-print("ready", flush=True)
-while True:
-    ex.spin_once(timeout_sec=0.1)
-"""
-
 _PUBLISHER = """
 import sys, time, rclpy
 from rclpy.qos import QoSProfile
@@ -92,8 +77,11 @@ def _steady_cpu(proc: subprocess.Popen, start: float, stop: float) -> float:
     return (c2 - c1) / (t2 - t1)
 
 
-def _spawn(code: str, *args: str) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE, text=True)
+SUBSCRIBER = Path(__file__).with_name("subscribe_all.py")  # a raw subscriber on every topic
+
+
+def _spawn(*args: str) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, text=True)
     proc.stdout.readline()  # "ready"
     return proc
 
@@ -190,13 +178,13 @@ def main() -> None:
     res["physics_paced"] = physics_only(min(s, 10.0), paced=True)
     params = tuple(args.param)
     res["node"] = node_run(s, *params)
-    bare = _spawn(_PUBLISHER, str(s))
+    bare = _spawn("-c", _PUBLISHER, str(s))
     res["bare_publisher"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
     bare.wait()
-    sub = _spawn(_SUBSCRIBER)
+    sub = _spawn(str(SUBSCRIBER))
     try:
         res["node_subscribed"] = node_run(s, *params)
-        bare = _spawn(_PUBLISHER, str(s))
+        bare = _spawn("-c", _PUBLISHER, str(s))
         res["bare_publisher_subscribed"] = {"cpu_fraction": _steady_cpu(bare, 1.0, s - 1.0)}
         bare.wait()
     finally:

@@ -30,19 +30,7 @@ from pathlib import Path
 import rclpy
 from rclpy.parameter import Parameter
 
-_SUBSCRIBER = """
-import sys, time, rclpy
-from rclpy.node import Node
-from geardyn_ros.ros.outputs import block_topics, message_class
-rclpy.init()
-node = Node("profile_subscriber")
-subs = [node.create_subscription(message_class(t), f"/gearbox/{rel}", lambda m: None, 10, raw=True)
-        for rel, t in block_topics().items()]
-print("ready", flush=True)
-t_end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < t_end:
-    rclpy.spin_once(node, timeout_sec=0.05)
-"""
+SUBSCRIBER = Path(__file__).with_name("subscribe_all.py")  # a raw subscriber on every topic
 
 
 class Stages:
@@ -97,8 +85,7 @@ def main() -> None:
     rclpy.init()
     sub = None
     if args.subscriber:
-        sub = subprocess.Popen([sys.executable, "-c", _SUBSCRIBER, str(args.seconds * 5 + 30)],
-                               stdout=subprocess.PIPE, text=True)  # fmt: skip
+        sub = subprocess.Popen([sys.executable, str(SUBSCRIBER)], stdout=subprocess.PIPE, text=True)
         sub.stdout.readline()
     node = GearboxNode(namespace="/gearbox", parameter_overrides=overrides)
     st = Stages()

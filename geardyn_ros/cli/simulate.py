@@ -74,7 +74,8 @@ def arguments(ps) -> None:
     )
     ps.add_argument("--seed", type=int, default=0, help="seed of the sensors' noise (same seed, same data)")
     ps.add_argument(
-        "--decimated-rate", type=positive(float), default=DECIMATED_RATE_HZ, help="JointState/Wrench rate Hz"
+        "--decimated-rate", type=positive(float), default=DECIMATED_RATE_HZ,
+        help="JointState/Wrench rate [Hz]",
     )
     ps.add_argument("--tach-pulses-per-rev", type=positive(int), default=1, help="tachometer pulses per rev")
     ps.add_argument("--tach-duty", type=positive(float), default=0.1, help="TTL high fraction of a pulse")

@@ -103,10 +103,15 @@ def _expm_balanced(X: np.ndarray, d: np.ndarray) -> np.ndarray:
     return E * (d[:, None] / d[None, :])
 
 
+def _gauss_points(s_a: np.ndarray, ds: np.ndarray) -> list[np.ndarray]:
+    """The two Gauss-Legendre points of each interval [s_a, s_a + ds] (fourth-order Magnus)."""
+    return [s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]
+
+
 def _magnus(model: LTVModel, s_a: np.ndarray, s_b: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """Transition matrices of the augmented system over [s_a, s_b] (duration dt)."""
     ds = s_b - s_a
-    A = model.augmented(np.concatenate([s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]))
+    A = model.augmented(np.concatenate(_gauss_points(s_a, ds)))
     A1, A2 = A[: s_a.size], A[s_a.size :]
     h = dt[:, None, None]
     omega = 0.5 * h * (A1 + A2) + (math.sqrt(3.0) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
@@ -149,7 +154,7 @@ class DiscreteCycle:
         hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
         # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
         # its ends: one evaluation
-        at = [s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]
+        at = _gauss_points(s_a, ds)
         if hermite:
             at += [s_a + _EPS * ds, s_b - _EPS * ds]
         na = model.n_state + 1
@@ -551,7 +556,7 @@ class Stepper:
             return disc.P[j]
         m = disc.model
         ds = s - s_j
-        A = m.augmented(np.array([s_j + (0.5 - _G) * ds, s_j + (0.5 + _G) * ds]))
+        A = m.augmented(np.array(_gauss_points(s_j, ds)))
         step = np.empty((2, *A.shape[1:]))
         build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
                     disc.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
