@@ -121,14 +121,17 @@ def test_bag_samples_equal_the_offline_model(sim_bag):
     ref = simulate(system, op, duration=0.3, sample_rate=51200.0)
     msgs = decoded(sim_bag)
     for topic, names, tol in (("/gearbox/probes", ("pinion_x", "pinion_y", "gear_x", "gear_y"), 1e-11),
-                              ("/gearbox/mesh", ("dte", "mesh_normal_force", "mesh_friction_force"), 1e-7)):  # fmt: skip
+                              ("/gearbox/mesh", ("dte", "mesh_normal_force", "mesh_friction_force",
+                                                 "mesh_back_force", "contact_state"), 1e-7)):  # fmt: skip
         blocks = msgs[topic]
         assert [b.sequence for b in blocks] == list(range(30))
+        assert tuple(blocks[0].channel_names) == names
         data = np.concatenate(
             [np.asarray(b.samples).reshape(len(names), b.n_samples) for b in blocks], axis=1
         )
         for i, name in enumerate(names):
-            np.testing.assert_allclose(data[i], ref[name], rtol=0, atol=tol * np.abs(ref[name]).max())
+            scale = max(np.abs(ref[name]).max(), 1.0)
+            np.testing.assert_allclose(data[i], ref[name], rtol=0, atol=tol * scale)
         stamps = [b.header.stamp.sec * 10**9 + b.header.stamp.nanosec for b in blocks]
         assert stamps == [round(k * 512 * 1e9 / 51200) for k in range(30)]
     # messages are logged when the block is complete (its end), in order

@@ -106,8 +106,9 @@ def test_every_block_of_every_topic_in_order(ros):
         assert np.all(np.abs(np.diff(t) - 1e-3) < 1 / 51200.0), topic
     mesh = got["/gearbox/mesh"][0]
     assert mesh.n_samples == 512
-    assert list(mesh.channel_names) == ["dte", "mesh_normal_force", "mesh_friction_force"]
-    assert list(mesh.channel_units) == ["m", "N", "N"]
+    assert list(mesh.channel_names) == ["dte", "mesh_normal_force", "mesh_friction_force", "mesh_back_force",
+                                        "contact_state"]
+    assert list(mesh.channel_units) == ["m", "N", "N", "N", "1"]
     pulses = sum(len(m.pulse_times) for m in got["/gearbox/tach/pinion_pulses"])
     assert pulses == pytest.approx(1.5 * 4875 / 60, abs=1.0)  # once per revolution
 

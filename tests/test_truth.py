@@ -67,7 +67,8 @@ def test_truth_topic_in_the_bag(tmp_path, capsys, system):
         assert t.hunting_period == 775
         assert len(t.faults) == 0  # a healthy gearbox
         assert t.header.stamp == m.header.stamp
-        normal = np.asarray(m.samples).reshape(3, m.n_samples)[1]
+        names = list(m.channel_names)
+        normal = np.asarray(m.samples).reshape(len(names), m.n_samples)[names.index("mesh_normal_force")]
         assert sum(t.pair_normal_loads) == pytest.approx(normal[0], rel=1e-9)
         assert len(t.pinion_teeth_in_contact) in (1, 2, 3)
         assert all(0 <= k < 25 for k in t.pinion_teeth_in_contact)

@@ -12,8 +12,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "BASE_CHANNELS", "build_cycle", "channel_names", "cycle_starts", "hermite_states", "locate",
-    "mesh_channels",
+    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "contact_violation", "cycle_starts",
+    "hermite_states", "locate", "mesh_channels", "pair_margin",
 ]
 
 BASE_CHANNELS = (
@@ -23,7 +23,9 @@ BASE_CHANNELS = (
     "gear_x", "gear_x_velocity", "gear_bearing_fx",
     "pinion_y", "pinion_y_velocity", "pinion_bearing_fy",
     "gear_y", "gear_y_velocity", "gear_bearing_fy",
+    "mesh_back_force", "contact_state",
 )  # fmt: skip
+_PAIR0 = len(BASE_CHANNELS)  # first per-pair column
 _DOF_COLUMN = (10, 13, 16, 19)  # first column of each translational DOF 1..4
 
 
@@ -99,14 +101,17 @@ def locate(s, nodes, cell_first, inv_cell, out_j, out_theta):  # pragma: no cove
 
 
 @njit(cache=True, nogil=True)
-def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, split_a, split_b,
+def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, C_bear, split_a, split_b,
                   exc, excR, out):  # pragma: no cover  # fmt: skip
     """Output channels from states z (S, 2N [+ oscillators]) in interval j at fraction theta.
 
     k_i and mu_i s_i are linear in theta inside an interval (the stiffness table's nodes
     are nodes of the grid); c_i = c_damp sqrt(k_i) (Eq. 8). The mesh deflection is
     delta + eps with the gear-error excitation eps = exc . w, eps' = excR . w (w the
-    oscillator states after q and q'; exc empty without gear errors).
+    oscillator states after q and q'; exc empty without gear errors). ``on[i]`` is 1 for a pair
+    in contact, 0 for one that has separated (its load, friction and stiffness are 0); with
+    ``clip`` a pair's load is never below 0 (the unilateral contact's tolerance, see the stepper).
+    The coast flanks' columns (mesh_back_force, contact_state) are ``coast_channels``'.
     """
     n_dof = g.size
     n_pairs = kS.shape[1]
@@ -130,15 +135,17 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, sp
         n_abs = 0.0
         f_abs = 0.0
         for i in range(n_pairs):
-            k = (1.0 - th) * kS[jj, i] + th * kE[jj, i]
+            k = ((1.0 - th) * kS[jj, i] + th * kE[jj, i]) * on[i]
             if k < 0.0:
                 k = 0.0
             mus = (1.0 - th) * musS[jj, i] + th * musE[jj, i]
             normal = k * (delta + eps) + c_damp * np.sqrt(k) * (ddelta + deps)
+            if clip and normal < 0.0:
+                normal = 0.0
             fric = mus * normal
-            out[s, 22 + 3 * i] = normal
-            out[s, 23 + 3 * i] = fric
-            out[s, 24 + 3 * i] = k
+            out[s, _PAIR0 + 3 * i] = normal
+            out[s, _PAIR0 + 1 + 3 * i] = fric
+            out[s, _PAIR0 + 2 + 3 * i] = k
             n_tot += normal
             f_tot += fric
             k_tot += k
@@ -166,6 +173,126 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, c_damp, K_bear, C_bear, sp
                 out[s, col] = 0.0
                 out[s, col + 1] = 0.0
                 out[s, col + 2] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def coast_channels(z, j, theta, g, gc, backlash, kS, kE, on, kcS, kcE, onc, c_damp, exc, excR, excc, excRc,
+                   out):  # pragma: no cover  # fmt: skip
+    """The contact columns of ``out`` (laid out as ``channel_names``): the coast flanks' total normal
+    force (>= 0) and the contact state, +1 while a drive pair carries load, -1 while a coast pair
+    does, 0 in free flight (``on``/``onc``: the pairs in contact; k linear in theta as in
+    ``mesh_channels``)."""
+    n_dof = g.size
+    n_osc = exc.size
+    col = _PAIR0 - 2
+    for s in range(j.size):
+        jj = j[s]
+        th = theta[s]
+        drive = False
+        for i in range(kS.shape[1]):
+            if on[i] > 0.0 and (1.0 - th) * kS[jj, i] + th * kE[jj, i] > 0.0:
+                drive = True
+        beta = -backlash
+        dbeta = 0.0
+        for d in range(n_dof):
+            beta += gc[d] * z[s, d]
+            dbeta += gc[d] * z[s, n_dof + d]
+        for i in range(n_osc):
+            beta += excc[i] * z[s, 2 * n_dof + i]
+            dbeta += excRc[i] * z[s, 2 * n_dof + i]
+        total = 0.0
+        coast = False
+        for i in range(kcS.shape[1]):
+            k = ((1.0 - th) * kcS[jj, i] + th * kcE[jj, i]) * onc[i]
+            if k > 0.0:
+                coast = True
+                f = k * beta + c_damp * np.sqrt(k) * dbeta
+                if f > 0.0:
+                    total += f
+        out[s, col] = total
+        out[s, col + 1] = 1.0 if drive else (-1.0 if coast else 0.0)
+
+
+@njit(cache=True, nogil=True)
+def pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, excR, excc, excRc, pair,
+                out):  # pragma: no cover  # fmt: skip
+    """out[s] = the contact margin min(k x, k x + c x') [N] of one pair (drive slots first, then coast
+    slots) at each sample, k linear in theta as ``contact_violation`` has it."""
+    n_dof = g.size
+    n_osc = exc.size
+    nd = kS.shape[1]
+    coast = pair >= nd
+    for s in range(j.size):
+        jj = j[s]
+        th = theta[s]
+        if coast:
+            x = -backlash
+            gv, ev, eRv = gc, excc, excRc
+            k = (1.0 - th) * kcS[jj, pair - nd] + th * kcE[jj, pair - nd]
+        else:
+            x = 0.0
+            gv, ev, eRv = g, exc, excR
+            k = (1.0 - th) * kS[jj, pair] + th * kE[jj, pair]
+        dx = 0.0
+        for d in range(n_dof):
+            x += gv[d] * z[s, d]
+            dx += gv[d] * z[s, n_dof + d]
+        for i in range(n_osc):
+            x += ev[i] * z[s, 2 * n_dof + i]
+            dx += eRv[i] * z[s, 2 * n_dof + i]
+        if k <= 0.0:
+            out[s] = 0.0
+            continue
+        m = k * x
+        f = m + c_damp * np.sqrt(k) * dx
+        out[s] = f if f < m else m
+
+
+@njit(cache=True, nogil=True)
+def contact_violation(z, j, theta, g, gc, backlash, kS, kE, on, kcS, kcE, onc, c_damp, exc, excR, excc,
+                      excRc, tol):  # pragma: no cover  # fmt: skip
+    """The first sample at which the contact state (``on``, ``onc``) contradicts the state by more
+    than ``tol`` [N], and the pair (drive slots first, then coast slots): a pair in contact whose
+    margin min(k x, k x + c x') is below -tol, or one out of contact whose margin is above tol (x the
+    flank's compression; the margin is positive exactly where a unilateral contact is closed and
+    pushes). (-1, -1) if none."""
+    n_dof = g.size
+    n_osc = exc.size
+    nd = kS.shape[1]
+    for s in range(j.size):
+        jj = j[s]
+        th = theta[s]
+        x = 0.0
+        dx = 0.0
+        xc = -backlash
+        dxc = 0.0
+        for d in range(n_dof):
+            x += g[d] * z[s, d]
+            dx += g[d] * z[s, n_dof + d]
+            xc += gc[d] * z[s, d]
+            dxc += gc[d] * z[s, n_dof + d]
+        for i in range(n_osc):
+            w = z[s, 2 * n_dof + i]
+            x += exc[i] * w
+            dx += excR[i] * w
+            xc += excc[i] * w
+            dxc += excRc[i] * w
+        for i in range(nd + kcS.shape[1]):
+            if i < nd:
+                k = (1.0 - th) * kS[jj, i] + th * kE[jj, i]
+                a, da, state = x, dx, on[i]
+            else:
+                k = (1.0 - th) * kcS[jj, i - nd] + th * kcE[jj, i - nd]
+                a, da, state = xc, dxc, onc[i - nd]
+            if k <= 0.0:
+                continue
+            m = k * a
+            f = m + c_damp * np.sqrt(k) * da
+            if f < m:
+                m = f
+            if (state > 0.0 and m < -tol) or (state <= 0.0 and m > tol):
+                return s, i
+    return -1, -1
 
 
 @njit(cache=True, nogil=True, fastmath=True)

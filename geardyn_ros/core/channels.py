@@ -95,6 +95,10 @@ _DEFAULT = (
     _c("dte", "m", P, "dynamic transmission error along the LOA (Eq. 17)", "mesh", "dte"),
     _c("mesh_normal_force", "N", P, "total normal (elastic + damping) mesh force", "mesh", "mesh_forces"),
     _c("mesh_friction_force", "N", P, "total sliding-friction force, off the LOA", "mesh", "mesh_forces"),
+    _c("mesh_back_force", "N", P, "total normal force on the coast flanks (back-side contact through the "
+       "backlash)", "mesh", "mesh_forces"),
+    _c("contact_state", "1", P, "+1 drive flanks in contact, 0 teeth separated, -1 coast flanks in contact",
+       "mesh", "contact_state"),
     _c("mesh_stiffness", "N/m", P, "mesh stiffness in force (sum over the pairs)", None, "mesh_stiffness"),
     _c("pair{i}_stiffness", "N/m", P, "stiffness of the pair in slot i", None, "mesh_stiffness"),
     _c("pair{i}_normal_load", "N", P, "normal load of the pair in slot i", None, "pair_normal_loads"),

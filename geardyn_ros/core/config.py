@@ -171,6 +171,16 @@ class PairSpec(Frozen):
     pressure_angle_rad: bounded(0.17, 0.62, "rad (10 to 35 deg)", hint_above=_DEG_HINT)
     centre_distance_m: Length
     mesh_damping_ratio: DampingRatio
+    backlash_m: Annotated[
+        SmallLength | None,
+        Field(description="normal backlash along the line of action [m]; default: what the tooth "
+                          "thicknesses leave at the centre distance"),
+    ] = None
+    contact: Annotated[
+        Literal["nonlinear", "linear"],
+        Field(description="nonlinear: unilateral contact per tooth pair with backlash (teeth separate, "
+                          "coast flanks strike); linear: the paper's LTV model, teeth never separate"),
+    ] = "nonlinear"
 
     @model_validator(mode="after")
     def _one_pitch(self) -> PairSpec:

@@ -166,6 +166,43 @@ class GearPairGeometry:
             "L_XY_m": self.L_XY,
         }
 
+    # ---- backlash and the coast flanks ----------------------------------------------
+    def operating_thickness(self, gear: str) -> float:
+        """Circular tooth thickness of the pinion or gear on its operating pitch circle [m]."""
+        pinion = gear == "pinion"
+        thick, r_ref = (self.thickness_p, self.r_ref_p) if pinion else (self.thickness_g, self.r_ref_g)
+        r_w = r_ref * math.cos(self.pressure_angle) / math.cos(self.operating_pressure_angle)
+        inv = float(involute(self.pressure_angle) - involute(self.operating_pressure_angle))
+        return 2.0 * r_w * (thick / (2.0 * r_ref) + inv)
+
+    @property
+    def operating_circular_pitch(self) -> float:
+        """Circular pitch on the operating pitch circles [m] (the base pitch over cos(alpha_w))."""
+        return self.base_pitch / math.cos(self.operating_pressure_angle)
+
+    @property
+    def thickness_backlash(self) -> float:
+        """Normal backlash along the line of action that the tooth thicknesses leave at this centre
+        distance [m]: (p_w - s_wp - s_wg) cos(alpha_w); negative if the teeth are too thick to mesh."""
+        thickness = self.operating_thickness("pinion") + self.operating_thickness("gear")
+        j_t = self.operating_circular_pitch - thickness
+        return j_t * math.cos(self.operating_pressure_angle)
+
+    @property
+    def max_backlash(self) -> float:
+        """The largest normal backlash the gear's tooth space admits [m]: its space width on the
+        operating pitch circle along the line of action (a pinion tooth of zero thickness)."""
+        space = self.operating_circular_pitch - self.operating_thickness("gear")
+        return space * math.cos(self.operating_pressure_angle)
+
+    @property
+    def coast_phase(self) -> float:
+        """Roll distance [m] by which a pinion tooth's coast flank passes the pitch point after its
+        drive flank: the tooth's thickness on the operating pitch circle seen on the base circle,
+        s_wp cos(alpha_w), modulo the base pitch."""
+        on_base = self.operating_thickness("pinion") * math.cos(self.operating_pressure_angle)
+        return on_base % self.base_pitch
+
     # ---- construction and validation ---------------------------------------------------
     @classmethod
     def from_config(cls, cfg: GearboxConfig) -> GearPairGeometry:

@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from .config import GearboxConfig, GearSpec, Support, ToothFault
+from .config import ConfigError, GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
 from .mesh_stiffness import CycleTable, MeshStiffnessModel
@@ -47,6 +47,7 @@ __all__ = [
     "LTVModel",
     "ModelKind",
     "OperatingCondition",
+    "Regime",
     "eq21_frequencies",
     "gear_faults",
     "tooth_faults",
@@ -55,6 +56,9 @@ __all__ = [
 MIN_MESH_FREQUENCY_HZ = 1.0  # the model's lowest mesh frequency (GearSystem.min_speed)
 
 ModelKind = Literal["mdof", "sdof"]
+Regime = tuple[tuple[bool, ...], tuple[bool, ...]]
+"""A contact state: (drive flank of each pair slot, coast flank of each coast slot), True where the
+pair is in contact (carries load). The linear model is all drive pairs in contact, no coast pair."""
 DOF_NAMES = ("delta_t", "pinion_x", "gear_x", "pinion_y", "gear_y")
 
 
@@ -141,7 +145,10 @@ class GearSystem:
     def from_config(cls, cfg: GearboxConfig) -> GearSystem:
         geo = GearPairGeometry.from_config(cfg)
         stiff = MeshStiffnessModel.from_config(cfg, geo)
-        return cls(cfg, geo, stiff, FrictionModel(cfg, geo, stiff), Bodies.from_config(cfg, geo))
+        system = cls(cfg, geo, stiff, FrictionModel(cfg, geo, stiff), Bodies.from_config(cfg, geo))
+        if cfg.pair.contact == "nonlinear":
+            system.backlash  # noqa: B018 - refuse a backlash the teeth cannot have, at load
+        return system
 
     @property
     def D(self) -> float:
@@ -165,8 +172,9 @@ class GearSystem:
         g = self.geometry
         return slot_teeth(cycle, self.stiffness.slot_offsets, g.base_pitch, g.z_p, g.z_g)
 
-    def model(self, op: OperatingCondition, slot_faults: tuple = ()) -> LTVModel:
-        return LTVModel(self, op, slot_faults)
+    def model(self, op: OperatingCondition, slot_faults: tuple = (),
+              regime: Regime | None = None) -> LTVModel:  # fmt: skip
+        return LTVModel(self, op, slot_faults, regime)
 
     @property
     def min_speed(self) -> float:
@@ -182,6 +190,37 @@ class GearSystem:
                 f"speed = {op.speed:.6g} rad/s ({op.speed * rpm:.6g} rpm) is below the model's minimum "
                 f"{low:.6g} rad/s ({low * rpm:.6g} rpm, a mesh frequency of {MIN_MESH_FREQUENCY_HZ:g} Hz)"
             )
+
+    def contact_law(self, op: OperatingCondition) -> str:
+        """``nonlinear`` or ``linear``: the operating point's choice, else the configuration's."""
+        return op.contact if op.contact is not None else self.config.pair.contact
+
+    @cached_property
+    def backlash(self) -> float:
+        """Normal backlash b along the line of action [m]: ``pair.backlash_m``, else what the tooth
+        thicknesses leave. ConfigError outside 0 to the gear's tooth space."""
+        g, given = self.geometry, self.config.pair.backlash_m
+        b = g.thickness_backlash if given is None else given
+        field = "pair.backlash_m" if given is not None else "the tooth thicknesses (pair.backlash_m unset)"
+        if not 0.0 <= b < g.max_backlash:
+            raise ConfigError(
+                f"{field}: backlash = {b:.6g} m is outside the allowed range 0 to {g.max_backlash:.6g} m "
+                f"(the gear's tooth space along the line of action)"
+                + ("; the teeth are too thick to mesh at this centre distance: set pair.backlash_m"
+                   if given is None and b < 0 else "")
+            )
+        return b
+
+    @cached_property
+    def coast_slots(self) -> tuple[float, int]:
+        """(c0, count): coast pair j sits at roll distance c0 + j lambda - s from A of its path at
+        mesh phase s (the coast flanks roll the path backwards, D to A, mirrored about the line of
+        centres), c0 in [u_lo, u_lo + lambda) for the support [u_lo, u_hi] of a pair's contact."""
+        g = self.geometry
+        lam = g.base_pitch
+        u_lo, u_hi = self.stiffness.support
+        c0 = (2.0 * g.L_AP + g.coast_phase - u_lo) % lam + u_lo
+        return c0, math.ceil((u_hi - c0) / lam) + 1
 
     @property
     def gear_inertia_at_pinion(self) -> float:
@@ -224,6 +263,7 @@ class OperatingCondition:
     gear_eccentricity_m: float | None = None
     tooth_faults: tuple[ToothFault, ...] | None = None
     acceleration: float = 0.0  # pinion angular acceleration [rad/s^2]
+    contact: str | None = None  # nonlinear / linear (None: the configuration's pair.contact)
 
     def __post_init__(self) -> None:
         for name in ("speed", "torque", "oil_temp_c", "acceleration"):
@@ -244,6 +284,8 @@ class OperatingCondition:
             raise ValueError(f"mu = {self.mu!r} is outside 0 to 0.5")
         if self.kind not in ("mdof", "sdof"):
             raise ValueError(f"kind = {self.kind!r} is not one of mdof, sdof")
+        if self.contact not in (None, "nonlinear", "linear"):
+            raise ValueError(f"contact = {self.contact!r} is not one of nonlinear, linear")
         for name in ("pinion_eccentricity_m", "gear_eccentricity_m"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and 0.0 <= v <= 1e-3):
@@ -320,10 +362,25 @@ class LTVModel:
     system: GearSystem
     op: OperatingCondition
     slot_faults: tuple[tuple[int, ToothFault], ...] = ()  # faulty teeth in these pair slots
+    regime: Regime | None = None  # the contact state (None: the linear model's)
 
     def __post_init__(self) -> None:
         sysm, g = self.system, self.system.geometry
         sysm.check_speed(self.op)
+        self.contact = sysm.contact_law(self.op)
+        self.backlash = sysm.backlash if self.contact == "nonlinear" else math.inf
+        self.coast_start, n_coast = sysm.coast_slots
+        n_slots = sysm.stiffness.slot_offsets.size
+        if self.regime is None:
+            self.regime = ((True,) * n_slots, (False,) * n_coast)
+        drive, coast = self.regime
+        if len(drive) != n_slots or len(coast) != n_coast:
+            raise ValueError(f"regime {self.regime!r}: expected {n_slots} drive and {n_coast} coast slots")
+        self.drive_on = np.array(drive, dtype=float)
+        self.coast_on = np.array(coast, dtype=float)
+        self.coasting = any(coast)
+        if self.coasting and self.contact == "linear":
+            raise ValueError("coast-flank contact needs contact: nonlinear")
         self.torque = sysm.mesh_torque(self.op)  # what the mesh carries [N m]
         self.table: CycleTable = sysm.stiffness.cycle_table(self.torque, self.slot_faults)
         self.friction: FrictionState = sysm.friction.state(
@@ -339,11 +396,17 @@ class LTVModel:
             self.K_bear = np.array([0.0, b.K_px, b.K_gx, b.K_py, b.K_gy])
             self.C_bear = np.array([0.0, b.c_px, b.c_gx, b.c_py, b.c_gy])
             self.g = np.array([1.0, 1.0, -1.0, 0.0, 0.0])
+            # the coast flanks' line of action is the drive one mirrored about the line of centres:
+            # normal n_c = -cos(2 a_w) x - sin(2 a_w) y, friction direction -sin(2 a_w) x + cos(2 a_w) y
+            c2, s2 = math.cos(2 * g.operating_pressure_angle), math.sin(2 * g.operating_pressure_angle)
+            self.g_coast = np.array([-1.0, -c2, c2, -s2, s2])
+            self.h_coast = np.array([0.0, s2, -s2, -c2, c2])
         else:
             self.n_dof = 1
             self.mass = np.array([sysm.J_e])
             self.K_bear = self.C_bear = np.zeros(1)
             self.g = np.ones(1)
+            self.g_coast, self.h_coast = -np.ones(1), np.zeros(1)
         self._excitation()
 
     def _excitation(self) -> None:
@@ -357,16 +420,21 @@ class LTVModel:
         self.faults = gear_faults(e, self.op)
         self.n_osc = 4 if ep > 0 or eg > 0 else 0
         if not self.n_osc:
-            self.exc = np.zeros(0)
+            self.exc = self.exc_coast = np.zeros(0)
             self.R = np.zeros((0, 0))
             return
         g = self.system.geometry
-        beta = math.pi / 2 - g.operating_pressure_angle  # direction of the LOA in the gear plane
-        fp = e.pinion_eccentricity_phase_rad - beta
-        fg = beta - e.gear_eccentricity_phase_rad
-        # pinion centre offset e_p at (th_p + phase): + projection compresses the mesh; the
-        # gear's offset turns the other way and compresses it with the opposite sign
-        self.exc = np.array([ep * math.cos(fp), -ep * math.sin(fp), -eg * math.cos(fg), eg * math.sin(fg)])
+
+        def projection(beta: float) -> np.ndarray:
+            fp = e.pinion_eccentricity_phase_rad - beta
+            fg = beta - e.gear_eccentricity_phase_rad
+            return np.array([ep * math.cos(fp), -ep * math.sin(fp), -eg * math.cos(fg), eg * math.sin(fg)])
+
+        # direction of the LOA in the gear plane, from the line of centres; the coast flanks' LOA is its
+        # mirror image. The pinion centre offset e_p at (th_p + phase): + projection compresses the
+        # mesh; the gear's offset turns the other way and compresses it with the opposite sign
+        beta = math.pi / 2 - g.operating_pressure_angle
+        self.exc, self.exc_coast = projection(beta), projection(-beta)
         w_p, w_g = self.op.speed, self.op.speed / g.gear_ratio
         self.R = np.array([[0, -w_p, 0, 0], [w_p, 0, 0, 0], [0, 0, 0, -w_g], [0, 0, w_g, 0]], dtype=float)
 
@@ -389,19 +457,23 @@ class LTVModel:
 
     @cached_property
     def breakpoints(self) -> np.ndarray:
-        """Roll distances in [0, lambda) where A(s) jumps: entry, exit, pitch crossing."""
+        """Roll distances in [0, lambda) where A(s) jumps: entry, exit, pitch crossing (of the coast
+        pairs too, when one is in contact)."""
         g = self.system.geometry
-        pts = [0.0, self.table.s_exit % g.base_pitch]
-        if self.friction.mu_mean > 0 or self.friction.local:
-            pts.append(g.L_AP % g.base_pitch)
+        lam = g.base_pitch
+        friction = self.friction.mu_mean > 0 or self.friction.local
+        pts = [0.0, self.table.s_exit % lam]
+        if friction:
+            pts.append(g.L_AP % lam)
+        if self.coasting:  # where a coast pair passes the ends of a slot's window, or the pitch point
+            c0 = self.coast_start
+            pts += [c0 % lam, (c0 - self.table.s_exit) % lam] + ([(c0 - g.L_AP) % lam] if friction else [])
         return np.unique(np.array(pts))
 
-    def pair_terms(self, s) -> dict[str, np.ndarray]:
-        """k_i, c_i, signed friction mu_i s_i, moment arms and rho_i at roll distances s."""
+    def _terms(self, u: np.ndarray, k: np.ndarray) -> dict[str, np.ndarray]:
+        """c_i, signed friction mu_i s_i, moment arms and rho_i of pairs at roll distances u from A of
+        their path with stiffness k (either flank: the coast one is the drive one mirrored)."""
         sysm, g = self.system, self.system.geometry
-        s = np.asarray(s, dtype=float)
-        u = s[..., None] + self.table.offsets
-        k = self.table.pair_stiffness(s)
         c = 2.0 * sysm.config.pair.mesh_damping_ratio * np.sqrt(k * sysm.J_e)
         sign = np.where(u < g.L_AP, -1.0, 1.0)
         mu = self.friction.mu_at(u) * (k > 0)
@@ -411,8 +483,32 @@ class LTVModel:
         rho = (b.J_g * g.r_bp * X_p + b.J_p * g.r_bg * X_g) / sysm.D
         return {"k": k, "c": c, "mu_s": mu * sign, "mu": mu, "X_p": X_p, "X_g": X_g, "rho": rho, "u": u}
 
+    def pair_terms(self, s, *, all_pairs: bool = False) -> dict[str, np.ndarray]:
+        """k_i, c_i, signed friction mu_i s_i, moment arms and rho_i of the drive pairs at roll
+        distances s (k_i = 0 for a pair out of contact, unless ``all_pairs``)."""
+        s = np.asarray(s, dtype=float)
+        k = self.table.pair_stiffness(s)
+        if not all_pairs and not all(self.regime[0]):
+            k = k * self.drive_on
+        return self._terms(s[..., None] + self.table.offsets, k)
+
+    def coast_positions(self, s) -> np.ndarray:
+        """Roll distance from A of each coast pair's path [m] at mesh phase s: (..., coast slots)."""
+        s = np.asarray(s, dtype=float)
+        lam = self.system.geometry.base_pitch
+        return self.coast_start + lam * np.arange(self.coast_on.size) - s[..., None]
+
+    def coast_terms(self, s, *, all_pairs: bool = False) -> dict[str, np.ndarray]:
+        """As ``pair_terms``, of the coast pairs (those in contact, or ``all_pairs``): each has the
+        stiffness the loaded contact analysis gives a drive pair at the same place on the path."""
+        u = self.coast_positions(s)
+        lo, hi = self.system.stiffness.support
+        inside = (u >= lo) & (u <= hi)
+        k = np.where(inside, self.table.along_path(u.ravel(), self.table.k).reshape(u.shape), 0.0)
+        return self._terms(u, k if all_pairs else k * self.coast_on)
+
     def coupling(self, s) -> tuple[np.ndarray, np.ndarray]:
-        """Mesh coupling columns e_K, e_C (..., n_dof): force = -(e_K delta + e_C delta')."""
+        """Drive-flank coupling columns e_K, e_C (..., n_dof): force = -(e_K delta + e_C delta')."""
         t = self.pair_terms(s)
         Ks, Cs = t["k"].sum(-1), t["c"].sum(-1)
         KG = (t["mu_s"] * t["k"] * t["rho"]).sum(-1)  # friction torque term of the delta_t equation
@@ -424,22 +520,39 @@ class LTVModel:
         eC = np.stack([Cs + CG, Cs, -Cs, Cf, -Cf], axis=-1)
         return eK, eC
 
+    def coast_coupling(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """Coast-flank coupling columns (..., n_dof): force = -(e_K beta + e_C beta'), beta the coast
+        compression g_coast . q - b (+ the gear errors' part)."""
+        t = self.coast_terms(s)
+        k, c, mus, rho = t["k"], t["c"], t["mu_s"], t["rho"]
+        e0 = np.zeros(self.n_dof)
+        e0[0] = 1.0
+        out = []
+        for x in (k, c):
+            out.append(x.sum(-1)[..., None] * self.g_coast + (mus * x * rho).sum(-1)[..., None] * e0
+                       + (mus * x).sum(-1)[..., None] * self.h_coast)  # fmt: skip
+        return out[0], out[1]
+
     def stiffness_damping(self, s) -> tuple[np.ndarray, np.ndarray]:
         """K(s), C(s): (..., n_dof, n_dof) so that M q'' + C q' + K q = f."""
         eK, eC = self.coupling(s)
         K = eK[..., :, None] * self.g + np.diag(self.K_bear)
         C = eC[..., :, None] * self.g + np.diag(self.C_bear)
+        if self.coasting:
+            eKc, eCc = self.coast_coupling(s)
+            K = K + eKc[..., :, None] * self.g_coast
+            C = C + eCc[..., :, None] * self.g_coast
         return K, C
 
     @property
     def forcing(self) -> np.ndarray:
-        """f = (W, 0, ...) [N]."""
+        """f = (W, 0, ...) [N] (without the coast flanks' backlash term, see ``augmented``)."""
         f = np.zeros(self.n_dof)
         f[0] = self.W
         return f
 
     def augmented(self, s) -> np.ndarray:
-        """[[A(s), B(s) exc, b], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
+        """[[A(s), B(s) exc, b(s)], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
         s = np.asarray(s, dtype=float)
         N, n = self.n_dof, self.n_state
         K, C = self.stiffness_damping(s)
@@ -448,9 +561,14 @@ class LTVModel:
         out[..., N : 2 * N, :N] = -K / self.mass[:, None]
         out[..., N : 2 * N, N : 2 * N] = -C / self.mass[:, None]
         out[..., N : 2 * N, n] = self.forcing / self.mass
+        if self.coasting:
+            eKc, eCc = self.coast_coupling(s)
+            out[..., N : 2 * N, n] += eKc * self.backlash / self.mass  # -e_K (g_c q - b)
         if self.n_osc:  # mesh force -eK (delta + eps) - eC (delta' + eps'), eps = exc w, eps' = exc R w
             eK, eC = self.coupling(s)
             gen = eK[..., :, None] * self.exc + eC[..., :, None] * (self.exc @ self.R)
+            if self.coasting:
+                gen = gen + eKc[..., :, None] * self.exc_coast + eCc[..., :, None] * (self.exc_coast @ self.R)
             out[..., N : 2 * N, 2 * N : n] = -gen / self.mass[:, None]
             out[..., 2 * N : n, 2 * N : n] = self.R
         return out
@@ -463,8 +581,40 @@ class LTVModel:
         eps, deps = (self.exc @ w, self.exc @ (self.R @ w)) if self.n_osc else (0.0, 0.0)
         force = (self.forcing - eK * (self.g @ q + eps) - eC * (self.g @ v + deps)
                  - self.K_bear * q - self.C_bear * v)  # fmt: skip
+        if self.coasting:
+            eKc, eCc = self.coast_coupling(np.asarray(s, dtype=float))
+            eps_c, deps_c = (self.exc_coast @ w, self.exc_coast @ (self.R @ w)) if self.n_osc else (0.0, 0.0)
+            beta, dbeta = self.g_coast @ q - self.backlash + eps_c, self.g_coast @ v + deps_c
+            force = force - eKc * beta - eCc * dbeta
         acc = force / self.mass
         return np.concatenate([v, acc, self.R @ w])
+
+    def compressions(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(delta, delta', beta, beta') of states z (..., n): the drive flanks' compression (the DTE
+        with the gear errors' part) and the coast flanks' one, beta = g_coast . q - b (+ its part)."""
+        N = self.n_dof
+        q, v, w = z[..., :N], z[..., N : 2 * N], z[..., 2 * N : self.n_state]
+        d, dd = q @ self.g, v @ self.g
+        bc, dbc = q @ self.g_coast - self.backlash, v @ self.g_coast
+        if self.n_osc:
+            d, dd = d + w @ self.exc, dd + w @ (self.exc @ self.R)
+            bc, dbc = bc + w @ self.exc_coast, dbc + w @ (self.exc_coast @ self.R)
+        return d, dd, bc, dbc
+
+    def contact_margins(self, s, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For every drive and coast pair, min(k x, k x + c x') [N] at phase s and state z (x the
+        flank's compression): positive exactly where the pair is compressed and its contact force
+        (elastic + damping) pushes, i.e. where the unilateral contact holds it in contact. Shapes
+        (..., drive slots), (..., coast slots); 0 for a pair out of the path."""
+        d, dd, bc, dbc = self.compressions(z)
+        out = []
+        for t, x, dx in ((self.table.pair_stiffness(np.asarray(s, dtype=float)), d, dd),
+                         (self.coast_terms(s, all_pairs=True)["k"], bc, dbc)):  # fmt: skip
+            k = t
+            c = 2.0 * self.system.config.pair.mesh_damping_ratio * np.sqrt(k * self.system.J_e)
+            x, dx = np.asarray(x)[..., None], np.asarray(dx)[..., None]
+            out.append(np.minimum(k * x, k * x + c * dx))
+        return out[0], out[1]
 
     # ---- modal analysis ------------------------------------------------------------------
     def averaged_matrices(self) -> tuple[np.ndarray, np.ndarray]:

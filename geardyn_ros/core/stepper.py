@@ -29,11 +29,21 @@ from typing import Protocol
 
 import numpy as np
 
-from ._kernels import build_cycle, channel_names, cycle_starts, hermite_states, locate, mesh_channels
+from ._kernels import (
+    build_cycle,
+    channel_names,
+    coast_channels,
+    contact_violation,
+    cycle_starts,
+    hermite_states,
+    locate,
+    mesh_channels,
+    pair_margin,
+)
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
 from .faults import FaultSchedule
-from .model import GearSystem, LTVModel, OperatingCondition, gear_faults, tooth_faults
+from .model import GearSystem, LTVModel, OperatingCondition, Regime, gear_faults, tooth_faults
 
 __all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_operating_point"]
 
@@ -41,6 +51,33 @@ _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
 _HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
 _EPS = 1e-9  # relative nudge to take one-sided limits at nodes
 SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings' bound too)
+
+
+CONTACT_TOLERANCE = 1e-5  # contact changes whose force stays below this x the static mesh load: not switched
+_MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
+
+
+def _shift(regime: Regime, cycles: int) -> Regime:
+    """The contact state ``cycles`` mesh cycles on: each pair moves on by one slot per cycle (slot 0,
+    the oldest, leaves), and the pair entering a slot takes the state of the one before it there."""
+    if cycles <= 0:
+        return regime
+    return tuple(f[cycles:] + (f[-1],) * min(cycles, len(f)) for f in regime)  # type: ignore[return-value]
+
+
+@dataclass
+class _Span:
+    """Samples computed from the anchor, before they are committed."""
+
+    t: np.ndarray  # sample times [s]
+    cyc: np.ndarray  # their mesh cycle, counted from the anchor's
+    s: np.ndarray  # their roll distance in it [m]
+    z: np.ndarray  # their states
+    Z0: np.ndarray  # augmented states at the cycle starts
+    adv: int  # cycles from the anchor to the one containing sample k_b
+    k_b: int
+    hit: tuple[int, int]  # (sample, pair) of the first contact-state contradiction, or (-1, -1)
+    discs: list | None  # per cycle, or None: one discretisation for all
 
 
 class DivergenceError(RuntimeError):
@@ -133,6 +170,8 @@ class DiscreteCycle:
     musS: np.ndarray  # (P, n+1) signed friction coefficient mu_i s_i, start and end
     musE: np.ndarray
     balance: np.ndarray  # (n,) the powers of two that balance the cycle's Magnus exponents
+    kcS: np.ndarray  # (P, coast slots) coast pairs' stiffness at the ends of each interval (nonlinear
+    kcE: np.ndarray  # contact; (P, 0) for the linear model). kS ... kcE: in or out of contact alike
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
@@ -164,16 +203,21 @@ class DiscreteCycle:
         d = _balance(A[0])
         build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, d, P, C)
         C = C if hermite else None
-        t = model.pair_terms(np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds]))
+        ends = np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds])
+        t = model.pair_terms(ends, all_pairs=True)
         k, mus = t["k"].reshape(2, ds.size, -1), t["mu_s"].reshape(2, ds.size, -1)
+        if model.contact == "nonlinear":
+            kc = model.coast_terms(ends, all_pairs=True)["k"].reshape(2, ds.size, -1)
+        else:
+            kc = np.zeros((2, ds.size, 0))
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
-                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d)  # fmt: skip
+                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d, kcS=kc[0], kcE=kc[1])  # fmt: skip
 
     @property
     def intervals(self) -> int:
         return self.s_nodes.size - 1
 
-    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE", "balance")
+    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE", "balance", "kcS", "kcE")
 
     def arrays(self) -> dict:
         """Everything but the model (what a builder in another process hands back)."""
@@ -222,8 +266,39 @@ class DiscreteCycle:
         a, b = m.system.split
         c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
         out = np.empty((j.size, len(channel_names(self.kS.shape[1]))))
-        mesh_channels(z, j, theta, m.g, self.kS, self.kE, self.musS, self.musE, c_damp,
-                      m.K_bear, m.C_bear, a, b, m.exc, m.exc @ m.R if m.n_osc else m.exc, out)  # fmt: skip
+        excR = m.exc @ m.R if m.n_osc else m.exc
+        nonlinear = m.contact == "nonlinear"
+        mesh_channels(z, j, theta, m.g, self.kS, self.kE, self.musS, self.musE, m.drive_on, nonlinear, c_damp,
+                      m.K_bear, m.C_bear, a, b, m.exc, excR, out)  # fmt: skip
+        coast_channels(z, j, theta, m.g, m.g_coast, m.backlash if nonlinear else 0.0, self.kS, self.kE,
+                       m.drive_on, self.kcS, self.kcE, m.coast_on, c_damp, m.exc, excR, m.exc_coast,
+                       m.exc_coast @ m.R if m.n_osc else m.exc_coast, out)  # fmt: skip
+        return out
+
+    @cached_property
+    def _contact_args(self) -> tuple:
+        """The model's coupling and excitation arguments of the contact kernels."""
+        m = self.model
+        c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
+        excR = m.exc @ m.R if m.n_osc else m.exc
+        excRc = m.exc_coast @ m.R if m.n_osc else m.exc_coast
+        return m.g, m.g_coast, m.backlash, c_damp, m.exc, excR, m.exc_coast, excRc
+
+    def violation(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, tol: float) -> tuple[int, int]:
+        """(sample, pair) of the first contradiction of the model's contact state by more than ``tol``
+        [N] (``_kernels.contact_violation``), or (-1, -1)."""
+        m = self.model
+        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
+        return contact_violation(z, j, theta, g, gc, b, self.kS, self.kE, m.drive_on, self.kcS, self.kcE,
+                                 m.coast_on, c_damp, exc, excR, excc, excRc, tol)  # fmt: skip
+
+    def margins(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, pair: int) -> np.ndarray:
+        """The contact margin [N] of one pair (drive slots, then coast slots) at states z in intervals
+        j at fractions theta (``_kernels.pair_margin``)."""
+        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
+        out = np.empty(j.size)
+        pair_margin(z, j, theta, g, gc, b, self.kS, self.kE, self.kcS, self.kcE, c_damp, exc, excR, excc,
+                    excRc, pair, out)  # fmt: skip
         return out
 
 
@@ -289,6 +364,12 @@ class Stepper:
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
         self._faults = FaultSchedule((), system)
         self._checked: set[tuple] = set()  # tooth-fault sets found usable
+        n_coast = system.coast_slots[1]
+        self._all_drive: Regime = ((True,) * system.stiffness.slot_offsets.size, (False,) * n_coast)
+        self._regime = self._all_drive  # the contact state of the cycle in progress
+        self.contact_events = 0  # contact-state changes so far (separations, impacts)
+        self._chunk = _MAX_CHUNK
+        self._last_change = -math.inf  # time of the last contact change [s]
         self.check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
@@ -310,7 +391,11 @@ class Stepper:
         return self._disc
 
     def reset(self, initial: str = "steady") -> None:
-        """Reset the state (keeps time and operating point)."""
+        """Reset the state (keeps time and operating point; the teeth in drive contact)."""
+        if self._regime != self._all_drive:
+            self._regime = self._all_drive
+            self._disc = self._discretise(self._op)
+            self._model = self._disc.model
         d, m = self._disc, self._model
         n = d.monodromy.shape[0]
         # the shafts keep turning: their nominal angle at the next sample, where the cycle restarts
@@ -379,12 +464,15 @@ class Stepper:
         return block
 
     # ---- internals ---------------------------------------------------------------------------
-    def _discretise(self, op: OperatingCondition, key: tuple = ()) -> DiscreteCycle:
-        """The discretisation at ``op`` of a cycle with the faulty teeth of ``key`` in mesh."""
-        disc = self._cache.get((op, key))
+    def _discretise(self, op: OperatingCondition, key: tuple = (),
+                    regime: Regime | None = None) -> DiscreteCycle:  # fmt: skip
+        """The discretisation at ``op`` of a cycle with the faulty teeth of ``key`` in mesh and the
+        contact state ``regime`` (None: every pair in drive contact, the linear model's)."""
+        regime = None if regime == self._all_drive else regime
+        disc = self._cache.get((op, key) if regime is None else (op, key, regime))
         if disc is None:
-            disc = DiscreteCycle.build(self.system.model(op, key), min_points=self.min_points)
-            self._store(op, key, disc)
+            disc = DiscreteCycle.build(self.system.model(op, key, regime), min_points=self.min_points)
+            self._store(op, key, disc, regime)
         return disc
 
     def _keys(self, op: OperatingCondition) -> list[tuple]:
@@ -426,22 +514,34 @@ class Stepper:
             self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key), a))
         return done if done != self._op else None
 
-    def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle) -> None:
+    def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle,
+               regime: Regime | None = None) -> None:  # fmt: skip
         """Cache a discretisation; beyond 128, the oldest of other operating points go first (never
         the point in force: dropping it would rebuild it on the stepping path)."""
-        self._cache[(op, key)] = disc
+        self._cache[(op, key) if regime is None else (op, key, regime)] = disc
         if len(self._cache) > 128:
             keep = {getattr(self, "_op", None), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
                 del self._cache[k]
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
-        """The discretisation of each of the given (absolute) mesh cycles."""
-        return [self._discretise(self._op, key) for key in self._faults.keys(cycles)]
+        """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
+        on: its faulty teeth in mesh and its contact state (the current one, the pairs moving on by
+        one slot per cycle)."""
+        keys = self._faults.keys(cycles) if self._faults else [()] * len(cycles)
+        if self._regime == self._all_drive:
+            return [self._discretise(self._op, key) for key in keys]
+        return [self._discretise(self._op, key, _shift(self._regime, int(c) - self._cycles_done))
+                for key, c in zip(keys, cycles, strict=True)]  # fmt: skip
 
     def _current_disc(self) -> DiscreteCycle:
         """The discretisation of the mesh cycle in progress."""
-        return self._cycle_discs(np.array([self._cycles_done]))[0] if self._faults else self._disc
+        return self._cycle_discs(np.array([self._cycles_done]))[0] if self._per_cycle else self._disc
+
+    @property
+    def _per_cycle(self) -> bool:
+        """Whether cycles differ (faulty teeth, or a contact state that moves on with the pairs)."""
+        return bool(self._faults) or _shift(self._regime, 1) != self._regime
 
     def check_faults(self, op: OperatingCondition) -> tuple:
         """The tooth faults of ``op``, checked once per distinct set (see :func:`check_operating_point`)."""
@@ -458,8 +558,11 @@ class Stepper:
         faults = tooth_faults(self.system.config.gear_errors, op)  # checked by check_faults
         if faults != self._faults.faults:
             self._faults = FaultSchedule(faults, self.system, since=self._cycles_done)
-        disc = self._discretise(op)
+        disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
+        self._nonlinear = disc.model.contact == "nonlinear"
+        # contact-state changes whose force stays below this are not switched (no chattering at grazing)
+        self._tol = CONTACT_TOLERANCE * max(disc.model.W, 1.0)
         self._lam = self.system.geometry.base_pitch
         self._t_c = disc.model.mesh_period
         self._limit = 1e3 * max(float(disc.model.table.ste.max()), 1e-9)
@@ -490,24 +593,39 @@ class Stepper:
         )  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
-        """Samples self._k ... k_stop-1 with the current discretisation; advances the state (the
-        anchor to the cycle containing the next sample)."""
-        k = np.arange(self._k, k_stop)
+        """Samples self._k ... k_stop-1; advances the state (the anchor to the cycle containing the
+        next sample). With unilateral contact, block by block while the contact state holds, else
+        from one located contact change to the next."""
+        if not self._nonlinear:
+            out, span = self._samples(self._k, k_stop)
+            self._commit(span)
+            return out
+        return self._emit_contact(k_stop)
+
+    def _samples(self, k_a: int, k_b: int, *, check: bool = False) -> tuple[dict[str, np.ndarray], _Span]:
+        """Samples k_a ... k_b-1 from the anchor (the state is not advanced: ``_commit`` does). With
+        ``check``, the first sample and pair whose contact state the samples contradict."""
+        k = np.arange(k_a, k_b)
         t = self._t0 + k / self.sample_rate
         rel = (t - self._t_cs) / self._t_c
         cyc = np.maximum(np.floor(rel).astype(np.int64), 0)
         frac = np.clip(rel - cyc, 0.0, 1.0)
-        t_next = self._t0 + k_stop / self.sample_rate
+        t_next = self._t0 + k_b / self.sample_rate
         adv = max(math.floor((t_next - self._t_cs) / self._t_c), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
         s = frac * self._lam
-        if not self._faults:
-            cycle_starts(self._disc.monodromy, self._z_cs, Z0)
-            j, theta = self._disc.locate(s)
-            z = self._disc.states(j, theta, cyc, Z0)
-            table = self._disc.channels(j, theta, z)
+        hit = (-1, -1)
+        if not self._per_cycle:
+            discs = None
+            d = self._disc
+            cycle_starts(d.monodromy, self._z_cs, Z0)
+            j, theta = d.locate(s)
+            z = d.states(j, theta, cyc, Z0)
+            table = d.channels(j, theta, z)
             ste = self._model.table.static_te(s)
-        else:  # each cycle with the discretisation of the faulty teeth it has in mesh
+            if check:
+                hit = d.violation(j, theta, z, self._tol)
+        else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
             Z0[0] = self._z_cs
             for c in range(Z0.shape[0] - 1):
@@ -523,8 +641,12 @@ class Stepper:
                     z[sel] = d.states(j, theta, cyc[sel], Z0)
                     table[sel] = d.channels(j, theta, z[sel])
                     ste[sel] = d.model.table.static_te(s[sel])
-        q = z[:, : self._model.n_dof]
-        if not np.all(np.isfinite(z)) or np.abs(q).max() > self._limit:
+                    if check:
+                        first, pair = d.violation(j, theta, z[sel], self._tol)
+                        if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
+                            hit = (int(sel[first]), pair)
+        q = z[: hit[0] if hit[0] >= 0 else k.size, : self._model.n_dof]  # (not after a contact change)
+        if not np.all(np.isfinite(q)) or (q.size and np.abs(q).max() > self._limit):
             raise DivergenceError(
                 f"the state ran away at t = {t[0]:.6f}..{t[-1]:.6f} s "
                 f"(|q| max {np.abs(q).max():.3g} m, limit {self._limit:.3g} m)"
@@ -537,14 +659,151 @@ class Stepper:
         out["mesh_phase"] = frac
         out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
         out["ste"] = ste
+        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
+
+    def _commit(self, span: _Span) -> None:
+        """Advance to sample span.k_b: the anchor to the cycle containing it."""
+        adv = span.adv
         self._cycles_done += adv
         # Keep the cycle containing the next sample as the anchor.
-        self._z_cs = Z0[adv]
+        self._z_cs = span.Z0[adv]
         self._rot0 += self._op.speed * adv * self._t_c
         self._cycles += adv
         self._t_cs = self._t_anchor + self._cycles * self._t_c  # no accumulated rounding
-        self._k = k_stop
-        return out
+        self._k = span.k_b
+        if adv and self._regime != self._all_drive:
+            self._set_regime(_shift(self._regime, adv))
+
+    def _set_regime(self, regime: Regime) -> None:
+        if regime != self._regime:
+            self._regime = regime
+            self._disc = self._discretise(self._op, (), regime)
+            self._model = self._disc.model
+
+    # ---- unilateral contact --------------------------------------------------------------------
+    def _emit_contact(self, k_stop: int) -> dict[str, np.ndarray]:
+        """Samples self._k ... k_stop-1 under unilateral contact: each span of samples on the exact
+        discretisation of the contact state in force, checked sample by sample; at the first sample
+        that contradicts it (a pair in contact pulling, a separated one compressed), the change is
+        located between samples, the state there taken exactly, and the new contact state's
+        discretisation continues from it (the mesh phase unchanged)."""
+        parts = []
+        # a change may lie after the last sample emitted (and the last change), also before this block
+        t_seg = max(self._last_change, self.time - 1.0 / self.sample_rate)
+        per_cycle = self._t_c * self.sample_rate
+        limit = 64 + int(32 * (k_stop - self._k) / per_cycle)
+        events = 0
+        while self._k < k_stop:
+            k_b = min(k_stop, self._k + self._chunk)
+            out, span = self._samples(self._k, k_b, check=True)
+            first, pair = span.hit
+            if first < 0:
+                parts.append(out)
+                self._commit(span)
+                self._chunk = min(2 * self._chunk, _MAX_CHUNK)
+                continue
+            t_sw, c_sw, regime = self._locate_change(span, first, pair, t_seg)
+            keep = int(np.count_nonzero(span.t < t_sw))
+            if keep:
+                parts.append({name: v[:keep] for name, v in out.items()})
+            self._change_contact(span, t_sw, c_sw, regime)
+            self._k += keep
+            t_seg = self._last_change = t_sw
+            events += 1
+            self._chunk = max(int(per_cycle), 8)
+            if events > limit:
+                raise DivergenceError(
+                    f"the contact state changed more than {limit} times in {k_stop - self._k + keep} samples "
+                    f"near t = {t_sw:.6f} s (chattering)"
+                )
+        if len(parts) == 1:
+            return parts[0]
+        return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+    def _span_disc(self, span: _Span, c: int) -> DiscreteCycle:
+        return self._disc if span.discs is None else span.discs[c]
+
+    def _margins(self, disc: DiscreteCycle, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
+        """The contact margin [N] (``LTVModel.contact_margins``) of one pair at phases s of the cycle
+        that starts in state Z0 (augmented)."""
+        j, theta = disc.locate(s)
+        z = disc.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
+        return disc.margins(j, theta, z, pair)
+
+    def _locate_change(self, span: _Span, first: int, pair: int, t_seg: float) -> tuple[float, int, Regime]:
+        """(instant, cycle offset from the anchor, new contact state) of the contact change that sample
+        ``first`` of the span shows for ``pair``: the first instant after the last sample (in the same
+        mesh cycle, after ``t_seg``) at which the pair's margin still had the sign of its state,
+        where the margin crosses zero, to 1e-4 of a sample period (nested 33-point grids on the
+        cubic Hermite state, then the secant)."""
+        c = int(span.cyc[first])
+        disc = self._span_disc(span, c)
+        z0 = span.Z0[c]
+        regime = _shift(self._regime, c)
+        nd = len(regime[0])
+        on = regime[0][pair] if pair < nd else regime[1][pair - nd]
+        t_c0 = self._t_cs + c * self._t_c  # start of the change's cycle
+
+        def wrong(m):
+            return m < 0.0 if on else m > 0.0
+
+        def phase(t):
+            return np.clip((np.asarray(t) - t_c0) / self._t_c, 0.0, 1.0) * self._lam
+
+        lo_bound = max(t_seg, t_c0)
+        before = np.flatnonzero((span.cyc[:first] == c) & (span.t[:first] >= lo_bound))
+        lo = lo_bound
+        if before.size:
+            m = self._margins(disc, z0, span.s[before], pair)
+            good = np.flatnonzero(~wrong(m))
+            if good.size:
+                lo = float(span.t[before[good[-1]]])
+        hi = float(span.t[first])
+        m_lo = float(self._margins(disc, z0, phase(np.array([lo])), pair)[0])
+        m_hi = float(self._margins(disc, z0, phase(np.array([hi])), pair)[0])
+        resolution = 1e-4 / self.sample_rate
+        if wrong(m_lo):  # already wrong (within the tolerance) where the span starts: change there
+            hi, m_hi = lo, m_lo
+        while hi - lo > resolution:
+            T = np.linspace(lo, hi, 33)
+            m = self._margins(disc, z0, phase(T), pair)
+            m[0], m[-1] = m_lo, m_hi
+            bad = wrong(m)
+            bad[-1] = True
+            i = int(np.argmax(bad))
+            lo, hi, m_lo, m_hi = T[i - 1], T[i], m[i - 1], m[i]
+        t_sw = hi if m_lo == m_hi else lo + (hi - lo) * m_lo / (m_lo - m_hi)
+        # the new state: the pair flips; a flank that closes (compression crossing zero) brings all
+        # its pairs in mesh into contact at once, as they share the compression
+        drive, coast = (list(regime[0]), list(regime[1]))
+        flank, idx = (drive, pair) if pair < nd else (coast, pair - nd)
+        flank[idx] = not on
+        if not on:
+            j, theta = disc.locate(phase(np.array([hi])))
+            z = disc.states(j, theta, np.zeros(1, dtype=np.int64), z0.reshape(1, -1).copy())
+            _, dd, _, db = disc.model.compressions(z[0])
+            if (dd if pair < nd else db) > 0:
+                first_pair = 0 if pair < nd else nd
+                for i in range(len(flank)):
+                    if disc.margins(j, theta, z, first_pair + i)[0] > 0:
+                        flank[i] = True
+        return float(t_sw), c, (tuple(drive), tuple(coast))
+
+    def _change_contact(self, span: _Span, t_sw: float, c: int, regime: Regime) -> None:
+        """Switch to contact state ``regime`` at t_sw, in cycle c of the span: the state there exactly
+        (the node products, then the rest of the interval), the anchor moved to that cycle with a
+        virtual cycle start from which the new state's discretisation reaches it."""
+        old = self._span_disc(span, c)
+        s_sw = min(max((t_sw - self._t_cs - c * self._t_c) / self._t_c, 0.0), 1.0) * self._lam
+        z = self._partial(old, s_sw) @ span.Z0[c]
+        self._cycles_done += c
+        self._rot0 += self._op.speed * c * self._t_c
+        self._cycles += c
+        self._t_cs = self._t_anchor + self._cycles * self._t_c
+        self._set_regime(regime)
+        self._z_cs = np.linalg.solve(self._partial(self._current_disc(), s_sw), z)
+        self._z_cs[-1] = 1.0
+        self.contact_events += 1
 
     @staticmethod
     def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:

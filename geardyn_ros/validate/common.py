@@ -59,7 +59,9 @@ class Context:
 
 
 def _op(system: GearSystem, **kw) -> OperatingCondition:
-    return OperatingCondition.from_config(system.config, **kw)
+    """The configuration's operating point with overrides; the paper's linear (LTV) contact unless
+    ``contact`` says otherwise (its comparisons are of that model)."""
+    return OperatingCondition.from_config(system.config, **{"contact": "linear", **kw})
 
 
 def _second(ax, factor: float, label: str, axis: str = "y") -> None:

@@ -128,7 +128,7 @@ def low_speed(ctx: Context) -> Section:
     res = {}
     for mu in (0.0, 0.1):
         op = OperatingCondition(
-            speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof"
+            speed=speed, torque=2000 * LBF_IN, friction_law="constant", mu=mu, kind="sdof", contact="linear"
         )
         b = simulate(system, op, duration=1.0, sample_rate=2000.0 if ctx.quick else 4000.0)
         res[mu] = (b, system.model(op).table.static_te(b["mesh_phase"] * g.base_pitch))

@@ -1,0 +1,148 @@
+"""Unilateral contact with backlash: teeth separate, coast flanks strike, the mesh never pulls.
+
+The case with separations every mesh cycle is the issue's: Example II-A at 11.3 N m (100 lb in),
+9 400 rpm, near the primary resonance, where the linear model's mesh force swings negative."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from geardyn_ros.core.loading import load_example
+from geardyn_ros.core.model import GearSystem, OperatingCondition
+from geardyn_ros.core.reference import contact_reference_solution
+from geardyn_ros.core.stepper import Stepper
+
+LIGHT = {"speed": 9400 * math.pi / 30, "torque": 11.3}
+_POSITIONS = ("pinion_x", "gear_x", "pinion_y", "gear_y")
+_OBSERVED = ("dte", "pinion_bearing_fx", "gear_bearing_fx", "pinion_bearing_fy", "gear_bearing_fy")
+
+
+def _with_backlash(cfg, backlash):
+    return cfg.model_copy(update={"pair": cfg.pair.model_copy(update={"backlash_m": backlash})})
+
+
+def _run(system, op, blocks, n=512):
+    st = Stepper(system, op)
+    out = [st.advance(n) for _ in range(blocks)]
+    return st, {k: np.concatenate([b[k] for b in out]) for k in out[0].channels}
+
+
+def _pairs(ch):
+    return [k for k in ch if k.startswith("pair") and k.endswith("_normal_load")]
+
+
+@pytest.fixture(scope="module")
+def ii_a():
+    return GearSystem.from_config(load_example("example_ii_a"))
+
+
+def test_where_contact_is_kept_the_model_is_the_linear_one():
+    """Example II-B at its default point never separates: the nonlinear contact gives the LTV model's
+    samples exactly (the same discretisation, no contact change), only with no pair load below zero
+    (the linear model's entering pair dips to -3e-5 N, within the contact tolerance)."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    lin_op = OperatingCondition.from_config(system.config, contact="linear")
+    st, nl = _run(system, OperatingCondition.from_config(system.config), 20)
+    _, lin = _run(system, lin_op, 20)
+    assert st.contact_events == 0
+    for name in (*_OBSERVED, "mesh_stiffness", "pinion_x", "gear_y"):
+        np.testing.assert_array_equal(nl[name], lin[name])
+    np.testing.assert_allclose(nl["mesh_normal_force"], lin["mesh_normal_force"], rtol=0, atol=1e-3)
+    assert min(lin[k].min() for k in _pairs(lin)) < 0 <= min(nl[k].min() for k in _pairs(nl))
+    assert np.all(nl["contact_state"] == 1) and np.all(nl["mesh_back_force"] == 0)
+
+
+def test_light_load_near_resonance_separates_and_the_mesh_never_pulls(ii_a):
+    """The linear model's mesh force goes negative at 9 400 rpm (the issue: -134 N); with unilateral
+    contact no pair or mesh force is negative, the teeth separate in every mesh cycle and strike
+    again, and the drive flanks carry the load between."""
+    op = OperatingCondition.from_config(ii_a.config, **LIGHT)
+    _, lin = _run(ii_a, OperatingCondition.from_config(ii_a.config, contact="linear", **LIGHT), 20)
+    st, nl = _run(ii_a, op, 20)
+    assert lin["mesh_normal_force"].min() < -100.0
+    for name in ("mesh_normal_force", "mesh_back_force", *_pairs(nl)):
+        assert nl[name].min() >= 0.0, name
+    separated = nl["contact_state"] == 0
+    assert 0.2 < separated.mean() < 0.8
+    cycles = nl["mesh_cycle"].astype(int)
+    last = cycles[-1] - 1  # complete cycles after the start-up
+    every = np.unique(cycles[separated & (cycles > 20) & (cycles < last)])
+    assert every.size == last - 21  # a separation in every mesh cycle
+    assert st.contact_events > 2 * every.size  # a separation and an impact per cycle at least
+    # a separated mesh carries nothing: no force where the state says free flight
+    assert np.all(nl["mesh_normal_force"][separated] == 0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backlash", [None, 5e-6], ids=["drive_only", "coast_strikes"])
+def test_contact_changes_against_an_event_reference(ii_a, backlash):
+    """Against solve_ivp (DOP853, rtol 1e-9) with event detection on the same piecewise equations,
+    from the state the stepper published: relative RMS error of the DTE and bearing forces <= 1e-4
+    over 10 ms with separations in every mesh cycle (and, with 5 um of backlash, coast-flank
+    impacts too). Measured: 4e-6 to 1.3e-5."""
+    system = ii_a if backlash is None else GearSystem.from_config(_with_backlash(ii_a.config, backlash))
+    op = OperatingCondition.from_config(system.config, **LIGHT)
+    st = Stepper(system, op)
+    for _ in range(20):
+        st.advance(512)
+    regime = st._regime
+    block = st.advance(512)
+    ch = block.channels
+    assert (ch["contact_state"] == 0).any()
+    if backlash is not None:
+        assert (ch["contact_state"] == -1).mean() > 0.2
+    a, _ = system.split
+    z0 = np.array([ch["pinion_angle"][0] / a, *(ch[c][0] for c in _POSITIONS),
+                   ch["pinion_speed"][0] / a, *(ch[c + "_velocity"][0] for c in _POSITIONS)])  # fmt: skip
+    t = block.times
+    t_start = t[0] - ch["mesh_phase"][0] * system.geometry.mesh_period(op.speed)
+    ref = contact_reference_solution(system, op, z0, regime, t, t_start=t_start, tol=st._tol, rtol=1e-9)
+    m = system.model(op)
+    q, v = ref[:, :5], ref[:, 5:]
+    expected = np.column_stack([q @ m.g, -(m.K_bear * q + m.C_bear * v)[:, 1:]])
+    got = np.column_stack([ch[c] for c in _OBSERVED])
+    error = np.sqrt(np.mean((got - expected) ** 2, axis=0)) / np.std(expected, axis=0)
+    assert error.max() < 1e-4, error
+
+
+def test_backlash_defaults_to_what_the_tooth_thicknesses_leave(ii_a):
+    """II-A's teeth are 4.8514 mm thick on the reference circle (pi m / 2 = 4.9873 mm): at the
+    standard centre distance that leaves (pi m - 2 s) cos(20 deg) = 0.2554 mm along the LOA."""
+    m = ii_a.geometry.module
+    expected = (math.pi * m - 2 * 4.8514e-3) * math.cos(ii_a.geometry.operating_pressure_angle)
+    assert ii_a.backlash == pytest.approx(expected, rel=1e-9)
+    assert ii_a.backlash == pytest.approx(2.554e-4, rel=1e-3)
+    given = GearSystem.from_config(_with_backlash(ii_a.config, 1e-5))
+    assert given.backlash == 1e-5
+
+
+def test_bad_backlash_is_refused_with_field_value_and_range(ii_a):
+    from geardyn_ros.core.config import ConfigError, GearboxConfig
+
+    data = ii_a.config.model_dump()
+    data["pair"]["backlash_m"] = -1e-6
+    with pytest.raises(ValueError, match=r"backlash_m[\s\S]*-1e-06[\s\S]*0 to 0.005 m"):
+        GearboxConfig.model_validate(data)
+    with pytest.raises(ValueError, match=r"pair.backlash_m: backlash = 0.00495 m is outside the allowed range 0 "
+                                         r"to 0.0048\d+ m \(the gear's tooth space"):  # fmt: skip
+        GearSystem.from_config(_with_backlash(ii_a.config, 4.95e-3))
+    # too thick to mesh: the derived backlash is negative, the message says what to set
+    pinion = ii_a.config.pinion.model_copy(update={"tooth_thickness_m": 5.2e-3})
+    thick = ii_a.config.model_copy(update={"pinion": pinion})
+    with pytest.raises(ValueError, match="too thick to mesh at this centre distance: set pair.backlash_m"):
+        GearSystem.from_config(thick)
+    # ... which the linear model does not need
+    linear = thick.model_copy(update={"pair": thick.pair.model_copy(update={"contact": "linear"})})
+    system = GearSystem.from_config(linear)
+    system.model(OperatingCondition.from_config(linear))
+    with pytest.raises(ValueError, match="too thick to mesh"):
+        system.model(OperatingCondition.from_config(linear, contact="nonlinear"))
+    assert issubclass(ConfigError, ValueError)
+
+
+def test_contact_choice_is_checked():
+    with pytest.raises(ValueError, match="contact = 'stiff' is not one of nonlinear, linear"):
+        OperatingCondition(speed=100.0, torque=1.0, contact="stiff")
