@@ -52,7 +52,8 @@ def test_where_contact_is_kept_the_model_is_the_linear_one():
         np.testing.assert_array_equal(nl[name], lin[name])
     np.testing.assert_allclose(nl["mesh_normal_force"], lin["mesh_normal_force"], rtol=0, atol=1e-3)
     assert min(lin[k].min() for k in _pairs(lin)) < 0 <= min(nl[k].min() for k in _pairs(nl))
-    assert np.all(nl["contact_state"] == 1) and np.all(nl["mesh_back_force"] == 0)
+    assert np.all(nl["contact_state"] == 1)
+    assert np.all(nl["mesh_back_force"] == 0)
 
 
 def test_light_load_near_resonance_separates_and_the_mesh_never_pulls(ii_a):
@@ -132,7 +133,7 @@ def test_bad_backlash_is_refused_with_field_value_and_range(ii_a):
     # too thick to mesh: the derived backlash is negative, the message says what to set
     pinion = ii_a.config.pinion.model_copy(update={"tooth_thickness_m": 5.2e-3})
     thick = ii_a.config.model_copy(update={"pinion": pinion})
-    with pytest.raises(ValueError, match="too thick to mesh at this centre distance: set pair.backlash_m"):
+    with pytest.raises(ValueError, match=r"too thick to mesh at this centre distance: set pair\.backlash_m"):
         GearSystem.from_config(thick)
     # ... which the linear model does not need
     linear = thick.model_copy(update={"pair": thick.pair.model_copy(update={"contact": "linear"})})

@@ -27,7 +27,8 @@ class BlockRecord:
     which slots carry load. ``faults`` are ground-truth fault records (the fields of
     geardyn_msgs/Fault plus ``details``) at their current sizes. ``natural_frequencies`` are
     those of the averaged model at ``op`` [Hz], computed when first read (from ``ltv_model``: no
-    eigenproblem on the stepper's path).
+    eigenproblem on the stepper's path). The contact fields say how much of the block the teeth
+    spent separated or on their coast flanks, and how often a flank struck after free flight.
     """
 
     op: OperatingCondition
@@ -45,6 +46,10 @@ class BlockRecord:
     static_mesh_load: float = 0.0  # total static normal load of the mesh [N]
     mesh_torque: float = 0.0  # pinion-side torque the mesh carries: load + gear inertia x acceleration [N m]
     drive_torque: float = 0.0  # the drive's torque on the pinion shaft: mesh torque + J_p alpha [N m]
+    contact: str = "linear"  # the contact model: nonlinear (unilateral, with backlash) or linear
+    separation_fraction: float = 0.0  # of the block's samples with the teeth separated (free flight)
+    back_contact_fraction: float = 0.0  # ... with the coast flanks in contact
+    impacts: int = 0  # flanks closing after free flight during the block
 
     @property
     def natural_frequencies(self) -> tuple[float, ...]:

@@ -457,8 +457,9 @@ class LTVModel:
 
     @cached_property
     def breakpoints(self) -> np.ndarray:
-        """Roll distances in [0, lambda) where A(s) jumps: entry, exit, pitch crossing (of the coast
-        pairs too, when one is in contact)."""
+        """Roll distances in [0, lambda) where A(s) jumps: entry, exit, pitch crossing; when a coast
+        pair is in contact, also where its stiffness table has a node (k(s) is piecewise linear: its
+        kinks on the grid keep the Magnus step fourth-order)."""
         g = self.system.geometry
         lam = g.base_pitch
         friction = self.friction.mu_mean > 0 or self.friction.local
@@ -468,6 +469,7 @@ class LTVModel:
         if self.coasting:  # where a coast pair passes the ends of a slot's window, or the pitch point
             c0 = self.coast_start
             pts += [c0 % lam, (c0 - self.table.s_exit) % lam] + ([(c0 - g.L_AP) % lam] if friction else [])
+            pts += list((c0 - self.table.s) % lam)
         return np.unique(np.array(pts))
 
     def _terms(self, u: np.ndarray, k: np.ndarray) -> dict[str, np.ndarray]:

@@ -61,15 +61,16 @@ def reference_solution(model: LTVModel, z0: np.ndarray, t_eval: np.ndarray, *, r
 
 
 def contact_reference_solution(system, op, z0: np.ndarray, regime, t_eval: np.ndarray, *, t_start: float,
-                               tol: float, rtol: float = 1e-10,
-                               method: str = "DOP853") -> np.ndarray:  # fmt: skip
+                               tol: float, rtol: float = 1e-10, method: str = "DOP853",
+                               changes: list | None = None) -> np.ndarray:  # fmt: skip
     """States (len(t_eval), n) under unilateral contact, from z0 (un-augmented) at t_eval[0] in the
     contact state ``regime`` (of the mesh cycle that starts at ``t_start``), by solve_ivp with event
     detection: an integration is stopped where a pair's contact margin (``LTVModel.contact_margins``)
     passes -tol while in contact or +tol while out of it; the change is placed at the margin's last
     zero before that (on the dense output), and the integration restarts there from the exact state
     in the new contact state. It also restarts at every point where A jumps and at every cycle start,
-    where the pairs move on by one slot (the entering pair takes the state of the one before it)."""
+    where the pairs move on by one slot (the entering pair takes the state of the one before it).
+    ``changes``, if given, receives (instant, new contact state) of every contact change."""
     lam, t_c = system.geometry.base_pitch, system.geometry.mesh_period(op.speed)
     models: dict = {}
 
@@ -110,6 +111,8 @@ def contact_reference_solution(system, op, z0: np.ndarray, regime, t_eval: np.nd
             flags = [list(reg[0]), list(reg[1])]
             flags[0 if i < nd else 1][i if i < nd else i - nd] = not states[i]
             reg = (tuple(flags[0]), tuple(flags[1]))
+            if changes is not None:
+                changes.append((t, reg))
             continue
         events = []
         for i in range(states.size):
@@ -151,6 +154,8 @@ def contact_reference_solution(system, op, z0: np.ndarray, regime, t_eval: np.nd
                         if mm[k + (0 if fl == 0 else nd)] > 0:
                             flags[fl][k] = True
             new_reg = (tuple(flags[0]), tuple(flags[1]))
+            if changes is not None:
+                changes.append((float(t_stop), new_reg))
         sel = (t_eval >= t) & ((t_eval < t_stop) | ((t_stop == t_end) & (t_eval == t_end)))
         if sel.any():
             out[sel] = sol.sol(t_eval[sel]).T

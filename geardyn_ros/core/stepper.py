@@ -368,6 +368,7 @@ class Stepper:
         self._all_drive: Regime = ((True,) * system.stiffness.slot_offsets.size, (False,) * n_coast)
         self._regime = self._all_drive  # the contact state of the cycle in progress
         self.contact_events = 0  # contact-state changes so far (separations, impacts)
+        self._impacts = 0  # flanks closing in the block being computed
         self._chunk = _MAX_CHUNK
         self._last_change = -math.inf  # time of the last contact change [s]
         self.check_faults(op)
@@ -447,6 +448,7 @@ class Stepper:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
         t_first = self.time
         self._info_cycle = self._cycles_done  # the cycle of the block's first sample
+        self._impacts = 0
         k_stop = self._k + n_samples
         target = self._pending
         self.waited = 0.0
@@ -590,7 +592,15 @@ class Stepper:
             pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
             pairs_in_contact=on, ltv_model=m, static_mesh_load=float(m.table.total_load),
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
+            contact=m.contact, impacts=self._impacts, **self._contact_fractions(channels["contact_state"]),
         )  # fmt: skip
+
+    def _contact_fractions(self, state: np.ndarray) -> dict[str, float]:
+        if not self._nonlinear:
+            return {}
+        n = max(state.size, 1)
+        return {"separation_fraction": float(np.count_nonzero(state == 0.0)) / n,
+                "back_contact_fraction": float(np.count_nonzero(state < 0.0)) / n}  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
         """Samples self._k ... k_stop-1; advances the state (the anchor to the cycle containing the
@@ -702,7 +712,12 @@ class Stepper:
                 self._commit(span)
                 self._chunk = min(2 * self._chunk, _MAX_CHUNK)
                 continue
-            t_sw, c_sw, regime = self._locate_change(span, first, pair, t_seg)
+            # of the pairs the sample contradicts, the one whose change came first
+            t_sw, c_sw, regime, impact = min(
+                (self._locate_change(span, first, p, t_seg) for p in self._contradicted(span, first, pair)),
+                key=lambda change: change[0],
+            )
+            self._impacts += impact
             keep = int(np.count_nonzero(span.t < t_sw))
             if keep:
                 parts.append({name: v[:keep] for name, v in out.items()})
@@ -720,6 +735,22 @@ class Stepper:
             return parts[0]
         return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
 
+    def _contradicted(self, span: _Span, first: int, pair: int) -> list[int]:
+        """The pairs whose contact state sample ``first`` of the span contradicts beyond the tolerance
+        (``pair`` is the first of them)."""
+        c = int(span.cyc[first])
+        disc = self._span_disc(span, c)
+        regime = _shift(self._regime, c)
+        states = (*regime[0], *regime[1])
+        j, theta = disc.locate(span.s[first : first + 1])
+        z = np.ascontiguousarray(span.z[first : first + 1])
+        out = [pair]
+        for p in range(pair + 1, len(states)):
+            m = float(disc.margins(j, theta, z, p)[0])
+            if (states[p] and m < -self._tol) or (not states[p] and m > self._tol):
+                out.append(p)
+        return out
+
     def _span_disc(self, span: _Span, c: int) -> DiscreteCycle:
         return self._disc if span.discs is None else span.discs[c]
 
@@ -730,64 +761,81 @@ class Stepper:
         z = disc.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
         return disc.margins(j, theta, z, pair)
 
-    def _locate_change(self, span: _Span, first: int, pair: int, t_seg: float) -> tuple[float, int, Regime]:
-        """(instant, cycle offset from the anchor, new contact state) of the contact change that sample
-        ``first`` of the span shows for ``pair``: the first instant after the last sample (in the same
-        mesh cycle, after ``t_seg``) at which the pair's margin still had the sign of its state,
-        where the margin crosses zero, to 1e-4 of a sample period (nested 33-point grids on the
-        cubic Hermite state, then the secant)."""
-        c = int(span.cyc[first])
-        disc = self._span_disc(span, c)
-        z0 = span.Z0[c]
+    def _locate_change(self, span: _Span, first: int, pair: int,
+                       t_seg: float) -> tuple[float, int, Regime, bool]:  # fmt: skip
+        """(instant, cycle offset from the anchor, new contact state, whether a flank closes: an
+        impact) of the contact change that sample ``first`` of the span shows for ``pair``: after the
+        last sample (and ``t_seg``) at which the pair's margin still had the sign of its state, where
+        the margin crosses zero, to 1e-7 of a sample period (nested 33-point grids on the cubic
+        Hermite state, then the secant). The change may lie in the cycle before the sample's, where
+        the same pair sat one slot further on."""
+        c, p = int(span.cyc[first]), pair
+        hi = float(span.t[first])
         regime = _shift(self._regime, c)
         nd = len(regime[0])
         on = regime[0][pair] if pair < nd else regime[1][pair - nd]
-        t_c0 = self._t_cs + c * self._t_c  # start of the change's cycle
+        while True:
+            t_c0 = self._t_cs + c * self._t_c  # start of cycle c
+            lo = self._last_right(span, c, p, on, max(t_seg, t_c0), hi)
+            last = nd - 1 if p < nd else nd + len(regime[1]) - 1
+            if lo is not None or c == 0 or p == last or t_seg >= t_c0:
+                break
+            c, p, hi = c - 1, p + 1, t_c0  # still wrong where cycle c starts: look in the one before
+        t_c0 = self._t_cs + c * self._t_c
+        disc, z0 = self._span_disc(span, c), span.Z0[c]
 
         def wrong(m):
             return m < 0.0 if on else m > 0.0
 
         def phase(t):
-            return np.clip((np.asarray(t) - t_c0) / self._t_c, 0.0, 1.0) * self._lam
+            return np.clip((np.asarray(t, dtype=float) - t_c0) / self._t_c, 0.0, 1.0) * self._lam
 
-        lo_bound = max(t_seg, t_c0)
-        before = np.flatnonzero((span.cyc[:first] == c) & (span.t[:first] >= lo_bound))
-        lo = lo_bound
-        if before.size:
-            m = self._margins(disc, z0, span.s[before], pair)
-            good = np.flatnonzero(~wrong(m))
-            if good.size:
-                lo = float(span.t[before[good[-1]]])
-        hi = float(span.t[first])
-        m_lo = float(self._margins(disc, z0, phase(np.array([lo])), pair)[0])
-        m_hi = float(self._margins(disc, z0, phase(np.array([hi])), pair)[0])
-        resolution = 1e-4 / self.sample_rate
-        if wrong(m_lo):  # already wrong (within the tolerance) where the span starts: change there
-            hi, m_hi = lo, m_lo
+        if lo is None:  # wrong (within the tolerance) from where the search may start: change there
+            lo = hi = max(t_seg, t_c0)
+        m_lo = float(self._margins(disc, z0, phase([lo]), p)[0])
+        m_hi = float(self._margins(disc, z0, phase([hi]), p)[0])
+        resolution = 1e-7 / self.sample_rate
         while hi - lo > resolution:
             T = np.linspace(lo, hi, 33)
-            m = self._margins(disc, z0, phase(T), pair)
+            m = self._margins(disc, z0, phase(T), p)
             m[0], m[-1] = m_lo, m_hi
             bad = wrong(m)
             bad[-1] = True
             i = int(np.argmax(bad))
             lo, hi, m_lo, m_hi = T[i - 1], T[i], m[i - 1], m[i]
-        t_sw = hi if m_lo == m_hi else lo + (hi - lo) * m_lo / (m_lo - m_hi)
+        t_sw = hi if m_lo == m_hi or not wrong(m_hi) else lo + (hi - lo) * m_lo / (m_lo - m_hi)
         # the new state: the pair flips; a flank that closes (compression crossing zero) brings all
         # its pairs in mesh into contact at once, as they share the compression
+        regime = _shift(self._regime, c)
         drive, coast = (list(regime[0]), list(regime[1]))
-        flank, idx = (drive, pair) if pair < nd else (coast, pair - nd)
+        flank, idx = (drive, p) if p < nd else (coast, p - nd)
         flank[idx] = not on
+        impact = False
         if not on:
-            j, theta = disc.locate(phase(np.array([hi])))
+            j, theta = disc.locate(phase([hi]))
             z = disc.states(j, theta, np.zeros(1, dtype=np.int64), z0.reshape(1, -1).copy())
             _, dd, _, db = disc.model.compressions(z[0])
-            if (dd if pair < nd else db) > 0:
-                first_pair = 0 if pair < nd else nd
+            if (dd if p < nd else db) > 0:
+                impact = True
+                first_pair = 0 if p < nd else nd
                 for i in range(len(flank)):
                     if disc.margins(j, theta, z, first_pair + i)[0] > 0:
                         flank[i] = True
-        return float(t_sw), c, (tuple(drive), tuple(coast))
+        return float(t_sw), c, (tuple(drive), tuple(coast)), impact
+
+    def _last_right(self, span: _Span, c: int, p: int, on: bool, lo: float, hi: float) -> float | None:
+        """The last instant in [lo, hi) of cycle c at which pair p's margin had the sign of its state
+        ``on``: the last such sample, else lo itself if it has it, else None."""
+        disc, z0 = self._span_disc(span, c), span.Z0[c]
+        before = np.flatnonzero((span.cyc == c) & (span.t >= lo) & (span.t < hi))
+        if before.size:
+            m = self._margins(disc, z0, span.s[before], p)
+            good = np.flatnonzero(m >= 0.0 if on else m <= 0.0)
+            if good.size:
+                return float(span.t[before[good[-1]]])
+        t_c0 = self._t_cs + c * self._t_c
+        m = float(self._margins(disc, z0, np.clip([(lo - t_c0) / self._t_c], 0.0, 1.0) * self._lam, p)[0])
+        return lo if (m >= 0.0 if on else m <= 0.0) else None
 
     def _change_contact(self, span: _Span, t_sw: float, c: int, regime: Regime) -> None:
         """Switch to contact state ``regime`` at t_sw, in cycle c of the span: the state there exactly

@@ -14,7 +14,17 @@ force) to sinks behind one small protocol (``open``, ``write``, ``close``)::
     block = keep.result()          # 0.1 s of every channel, sensors included
 """
 
-from .engine import Engine, Pacer, RunBlock, RunContext, RunStatus, Sink, StatusSink, block_count
+from .engine import (
+    ContactTally,
+    Engine,
+    Pacer,
+    RunBlock,
+    RunContext,
+    RunStatus,
+    Sink,
+    StatusSink,
+    block_count,
+)
 from .profile import Profile, ProfileError, ProfileSource
 from .settings import DECIMATED_RATE_HZ, RunSettings, SettingsError
 from .simulate import simulate
@@ -26,6 +36,7 @@ __all__ = [
     "ArraysSink",
     "Collector",
     "Constant",
+    "ContactTally",
     "Engine",
     "OperatingPointSource",
     "Pacer",

@@ -70,6 +70,10 @@ class RunStatus:
     message: str
     realtime: bool
     cpu_percent: float = 0.0  # the process's CPU since the previous status, % of one core
+    contact: str = "linear"  # the contact model in force
+    separation_fraction: float = 0.0  # of the samples since the previous status: teeth separated
+    back_contact_fraction: float = 0.0  # ... coast flanks in contact
+    impacts: int = 0  # flanks striking after free flight since the previous status
 
 
 @runtime_checkable
@@ -186,6 +190,7 @@ class Engine:
         self.rtf = 0.0
         self.compute_rtf = 0.0
         self._cpu_mark = (time.monotonic(), time.process_time())
+        self._contact = ContactTally()
 
     @property
     def time(self) -> float:
@@ -276,6 +281,7 @@ class Engine:
             except DivergenceError as err:
                 self._status(statuses, pacer, healthy=False, message=str(err), realtime=realtime)
                 raise
+            self._contact.add(rb.block)
             for s in paced:
                 s.stage(rb)
             if pacer is not None:
@@ -305,9 +311,41 @@ class Engine:
         cpu_percent = 100.0 * (cpu - last_cpu) / max(wall - last_wall, 1e-9)
         st = RunStatus(stamp_ns=self.stamp_ns(self._samples), rtf=self.rtf, compute_rtf=self.compute_rtf,
                        misses=pacer.misses if pacer else 0, latency_ms=lat, healthy=healthy, message=message,
-                       realtime=realtime, cpu_percent=cpu_percent)  # fmt: skip
+                       realtime=realtime, cpu_percent=cpu_percent, **self._contact.take())  # fmt: skip
         for s in sinks:
             s.status(st)
+
+
+class ContactTally:
+    """The contact state over the blocks since it was last taken (for the run's status)."""
+
+    def __init__(self) -> None:
+        self.contact = "linear"
+        self._reset()
+
+    def _reset(self) -> None:
+        self.samples = 0
+        self.separated = 0.0
+        self.back = 0.0
+        self.impacts = 0
+
+    def add(self, block) -> None:
+        rec = block.record
+        if rec is None:
+            return
+        n = block.n
+        self.contact = rec.contact
+        self.samples += n
+        self.separated += rec.separation_fraction * n
+        self.back += rec.back_contact_fraction * n
+        self.impacts += rec.impacts
+
+    def take(self) -> dict:
+        n = max(self.samples, 1)
+        out = {"contact": self.contact, "separation_fraction": self.separated / n,
+               "back_contact_fraction": self.back / n, "impacts": self.impacts}  # fmt: skip
+        self._reset()
+        return out
 
 
 def block_count(duration: float, settings: RunSettings) -> int:

@@ -297,21 +297,24 @@ def ground_truth(block: Block, *, stamp_ns: int, sequence: int, hunting_period: 
     loads = [float(block[f"pair{i}_normal_load"][0]) for i in on]
     k, ste = float(block["mesh_stiffness"][0]), float(block["ste"][0])
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    fractions = [rec.separation_fraction, rec.back_contact_fraction]
     if rec.faults:
         msg = GroundTruth(sequence=sequence, hunting_period=hunting_period, mesh_cycle=rec.mesh_cycle,
                           pinion_teeth_in_contact=pinion, gear_teeth_in_contact=gear, pair_normal_loads=loads,
-                          mesh_stiffness=k, static_transmission_error=ste,
-                          faults=faults_in_force(rec))  # fmt: skip
+                          mesh_stiffness=k, static_transmission_error=ste, contact_model=rec.contact,
+                          separation_fraction=fractions[0], back_contact_fraction=fractions[1],
+                          impacts=rec.impacts, faults=faults_in_force(rec))  # fmt: skip
         msg.header.stamp = TimeMsg(sec=sec, nanosec=nsec)
         return serialize_message(msg)
-    return _truth_layout(len(on)).one({
+    return _truth_layout(len(on), rec.contact).one({
         "stamp_sec": sec, "stamp_nanosec": nsec, "sequence": sequence, "mesh_cycle": rec.mesh_cycle,
         "hunting_period": hunting_period, "pinion": pinion, "gear": gear, "loads": loads, "k_ste": [k, ste],
+        "fractions": fractions, "impacts": rec.impacts,
     })  # fmt: skip
 
 
 @functools.lru_cache(maxsize=16)
-def _truth_layout(pairs: int) -> _CdrTemplate:
+def _truth_layout(pairs: int, contact: str) -> _CdrTemplate:
     tpl = _CdrTemplate()
     tpl.stamp("stamp")
     tpl.string("")
@@ -322,21 +325,30 @@ def _truth_layout(pairs: int) -> _CdrTemplate:
     tpl.array("gear", "<i4", pairs)
     tpl.array("loads", "<f8", pairs)
     tpl.array("k_ste", "<f8", 2, sequence=False)  # mesh stiffness, static transmission error
+    tpl.string(contact)
+    tpl.array("fractions", "<f8", 2, sequence=False)  # separation, back-side contact
+    tpl.scalar("impacts", "<u4")
     tpl.array("faults", "<u1", 0)  # Fault[]: none
     return tpl
 
 
 def diagnostics(st: RunStatus, *, name: str) -> DiagnosticArray:
     """The run's status as /diagnostics: ERROR when the model is unhealthy, WARN in real time with
-    deadline misses or a computation slower than real time."""
+    deadline misses or a computation slower than real time, and WARN when the teeth lost contact
+    (separated, or struck on their coast flanks) since the previous status."""
     status = DiagnosticStatus(name=name, hardware_id="geardyn_ros virtual gearbox")
+    contact_loss = st.separation_fraction > 0 or st.back_contact_fraction > 0
     if not st.healthy:
         status.level = DiagnosticStatus.ERROR
-    elif st.realtime and (st.misses > 0 or st.compute_rtf < 1.0):
+    elif (st.realtime and (st.misses > 0 or st.compute_rtf < 1.0)) or contact_loss:
         status.level = DiagnosticStatus.WARN
     else:
         status.level = DiagnosticStatus.OK
     status.message = st.message
+    if st.healthy and contact_loss:
+        status.message = (f"{st.message}; contact loss: teeth separated {100 * st.separation_fraction:.1f} % "
+                          f"of the time, coast flanks in contact {100 * st.back_contact_fraction:.1f} %, "
+                          f"{st.impacts} impacts")  # fmt: skip
     lat = st.latency_ms if st.latency_ms.size else np.zeros(1)
     values = {
         "real_time_factor": f"{st.rtf:.3f}",
@@ -347,6 +359,10 @@ def diagnostics(st: RunStatus, *, name: str) -> DiagnosticArray:
         "block_latency_max_ms": f"{lat.max():.3f}",
         "model_healthy": str(st.healthy).lower(),
         "process_cpu_percent": f"{st.cpu_percent:.1f}",
+        "contact_model": st.contact,
+        "contact_separation_fraction": f"{st.separation_fraction:.4f}",
+        "contact_back_fraction": f"{st.back_contact_fraction:.4f}",
+        "contact_impacts": str(st.impacts),
     }
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     arr = DiagnosticArray(status=[status])

@@ -16,7 +16,7 @@ from .. import __version__
 from ..bag import BagWriter, QosSpec, ThreadedBagWriter
 from ..core import GearSystem, OperatingCondition
 from ..core.model import gear_faults
-from ..engine import RunBlock, RunContext, RunStatus
+from ..engine import ContactTally, RunBlock, RunContext, RunStatus
 from .outputs import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, RosEncoder, block_topics
 
 __all__ = ["MAX_HISTORY", "BagSink", "run_metadata"]
@@ -75,6 +75,7 @@ class BagSink:
         self._thread = ThreadedBagWriter(writer) if threaded else None
         self.history: list[dict] = []
         self._truncated = False
+        self._contact = ContactTally()
         self._last_op: OperatingCondition | None = None
 
     def open(self, run: RunContext) -> None:
@@ -82,6 +83,7 @@ class BagSink:
 
     def write(self, rb: RunBlock) -> None:
         self._operating_point(rb.index, rb.block.t0, rb.op)
+        self._contact.add(rb.block)
         items = []
         for rel, data in self.encoder.messages(rb):
             log_ns = rb.stamp_ns if rel == CLOCK_TOPIC[0] else rb.end_ns
@@ -111,12 +113,11 @@ class BagSink:
 
     def close(self) -> None:
         meta = {"history": json.dumps(self.history), "truncated": str(self._truncated).lower()}
-        if self._thread is not None:
-            self._thread.add_metadata("geardyn.operating_points", meta)
-            self._thread.close()
-        else:
-            self.writer.add_metadata("geardyn.operating_points", meta)
-            self.writer.close()
+        contact = {k: str(v) for k, v in self._contact.take().items()}  # over the whole run
+        writer = self._thread if self._thread is not None else self.writer
+        writer.add_metadata("geardyn.operating_points", meta)
+        writer.add_metadata("geardyn.contact", contact)
+        writer.close()
 
     @property
     def paths(self):

@@ -15,4 +15,8 @@ int32[] gear_teeth_in_contact           # same order
 float64[] pair_normal_loads             # [N], same order
 float64 mesh_stiffness                  # [N/m], sum over the pairs in contact
 float64 static_transmission_error       # [m], of the static loaded contact analysis
+string contact_model                    # nonlinear (unilateral contact with backlash) or linear
+float64 separation_fraction             # of the block's samples with the teeth separated (free flight)
+float64 back_contact_fraction           # of the block's samples with the coast flanks in contact
+uint32 impacts                          # flanks striking after free flight during the block
 Fault[] faults                          # in force (empty: a healthy gearbox)
