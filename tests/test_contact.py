@@ -147,3 +147,87 @@ def test_bad_backlash_is_refused_with_field_value_and_range(ii_a):
 def test_contact_choice_is_checked():
     with pytest.raises(ValueError, match="contact = 'stiff' is not one of nonlinear, linear"):
         OperatingCondition(speed=100.0, torque=1.0, contact="stiff")
+
+
+def test_simulate_truth_bag_metadata_and_diagnostics_carry_the_contact_state(tmp_path, capsys):
+    """`geardyn simulate --out` at the light load: the summary, every truth message and the bag's
+    metadata carry the contact model, the fractions of time separated and on the coast flanks and the
+    impacts; /diagnostics warns with the fraction. `--contact linear` is the paper's model."""
+    import json
+
+    from bagtools import decoded
+
+    from geardyn_ros.bag import Bag
+    from geardyn_ros.cli import main
+    from geardyn_ros.engine import Collector, Engine, RunSettings
+    from geardyn_ros.ros.messages import diagnostics
+
+    bag = tmp_path / "light.mcap"
+    light = ["--example", "example_ii_a", "--torque-nm", "11.3", "--speed-rpm", "9400", "--duration", "0.05"]
+    assert main(["simulate", *light, "--out", str(bag), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["contact"] == "nonlinear"
+    assert 0.2 < res["separation_fraction"] < 0.8
+    truth = decoded(bag)["/gearbox/truth"]
+    assert {t.contact_model for t in truth} == {"nonlinear"}
+    assert all(0.2 < t.separation_fraction < 0.8 for t in truth[1:])
+    assert all(t.back_contact_fraction == 0.0 for t in truth)  # 0.26 mm of backlash: no coast strike
+    cycles = 0.01 * 9400 / 60 * 28  # per block
+    assert all(t.impacts >= 0.9 * cycles for t in truth[1:])  # a strike every mesh cycle
+    meta = Bag(bag).info().metadata["geardyn.contact"]
+    assert meta["contact"] == "nonlinear"
+    assert float(meta["separation_fraction"]) == pytest.approx(
+        np.mean([t.separation_fraction for t in truth]), rel=1e-9)  # fmt: skip
+    assert int(meta["impacts"]) == sum(t.impacts for t in truth)
+    assert main(["simulate", *light, "--contact", "linear", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert (res["contact"], res["separation_fraction"]) == ("linear", 0.0)
+
+    class Statuses(Collector):
+        def __init__(self):
+            super().__init__(keep=1)
+            self.seen = []
+
+        def status(self, st):
+            self.seen.append(st)
+
+    system = GearSystem.from_config(load_example("example_ii_a"))
+    sink = Statuses()
+    op = OperatingCondition.from_config(system.config, **LIGHT)
+    from geardyn_ros.engine import Constant
+
+    Engine(system, RunSettings(), Constant(op)).run([sink], samples=10 * 512, status_period=0.05)
+    status = diagnostics(sink.seen[-1], name="gearbox").status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == status.WARN
+    assert "contact loss: teeth separated" in status.message
+    assert values["contact_model"] == "nonlinear"
+    assert 0.2 < float(values["contact_separation_fraction"]) < 0.8
+    assert int(values["contact_impacts"]) > 0
+
+
+def test_sweep_labels_carry_the_contact_state(tmp_path):
+    """A sweep over the contact model and the backlash at the light load: each run's index row says
+    which contact model ran, the backlash, the fractions of time separated / on the coast flanks and
+    the impacts."""
+    from geardyn_ros.sweep.driver import read_index, run_sweep
+    from geardyn_ros.sweep.spec import parse_sweep
+
+    data = {
+        "base": "example_ii_a",
+        "set": {"operating_point.pinion_torque_n_m": 11.3,
+                "operating_point.pinion_speed_rad_per_s": LIGHT["speed"]},  # fmt: skip
+        "axes": {"pair.contact": ["linear", "nonlinear", "nonlinear"], "pair.backlash_m": [1e-4, 1e-4, 5e-6]},
+        "combine": "zip",
+        "run": {"duration_s": 0.05, "discard_s": 0.02},
+    }
+    res = run_sweep(parse_sweep(data), tmp_path, serial=True, progress=False)
+    assert res.ok == 3
+    df = read_index(tmp_path)
+    assert list(df["label_contact"]) == ["linear", "nonlinear", "nonlinear"]
+    assert np.isnan(df["label_backlash_m"][0])
+    assert list(df["label_backlash_m"][1:]) == [1e-4, 5e-6]
+    assert df["label_separation_fraction"][0] == 0.0
+    assert df["label_separation_fraction"][1] > 0.2
+    assert df["label_back_contact_fraction"][1] == 0.0 < df["label_back_contact_fraction"][2]
+    assert df["label_impacts"][0] == 0 < df["label_impacts"][1]

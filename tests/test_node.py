@@ -162,7 +162,8 @@ def test_parameter_change_and_rejection(ros):
     proc = start_node("max_duration:=4.0", "wait_for_subscribers:=2")
     assert spin_until(ex, lambda: len(got["/gearbox/mesh"]) > 20, 30)
     for bad, fragment in ((dict(pinion_speed=-5.0), "speed"), (dict(pinion_torque=float("nan")), "torque"),
-                          (dict(friction_law="stribeck"), "friction_law")):  # fmt: skip
+                          (dict(friction_law="stribeck"), "friction_law"),
+                          (dict(contact="stiff"), "contact = 'stiff' is not one of nonlinear, linear")):  # fmt: skip
         res = _set(node, ex, **bad)
         assert not res.successful
         assert fragment in res.reason

@@ -14,6 +14,8 @@ import math
 import shlex
 from pathlib import Path
 
+import numpy as np
+
 from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 from ..engine import (
@@ -55,6 +57,9 @@ def arguments(ps) -> None:
     ps.add_argument("--friction", choices=list(FRICTION_CHOICES), help="friction law (default: configured)")
     ps.add_argument("--mu", type=finite, help="Coulomb coefficient (implies --friction constant)")
     ps.add_argument("--model", choices=["mdof", "sdof"], default="mdof", help="6-DOF or SDOF torsional")
+    ps.add_argument("--contact", choices=["nonlinear", "linear"],
+                    help="nonlinear: unilateral contact with backlash; linear: the paper's LTV model "
+                         "(default: the configuration's pair.contact)")  # fmt: skip
     ps.add_argument("--duration", type=positive(float),
                     help="simulated time [s] (default 0.1, or the profile's length)")
     ps.add_argument("--sample-rate", type=positive(float), default=51200.0, help="output rate [Hz]")
@@ -150,7 +155,7 @@ def run(args) -> dict:
         raise CliError("--mu sets a constant Coulomb coefficient: use it with --friction constant")
     if args.mu is not None:
         law = "constant"
-    op = op_from(args, system, friction_law=law, mu=args.mu, kind=args.model)
+    op = op_from(args, system, friction_law=law, mu=args.mu, kind=args.model, contact=args.contact)
     settings = RunSettings.make(
         origin="command line",
         sample_rate=args.sample_rate,
@@ -309,6 +314,9 @@ def _summary(system: GearSystem, tail, settings: RunSettings, *, out, duration: 
         "oil_temp_c": rec.oil_temp_c,
         "friction_law": rec.friction_law,
         "mu_mean": rec.mu_mean,
+        "contact": rec.contact,
+        "separation_fraction": float(np.mean(tail["contact_state"] == 0.0)),
+        "back_contact_fraction": float(np.mean(tail["contact_state"] < 0.0)),
         "mesh_frequency_hz": rec.mesh_frequency,
         "duration_s": duration,
         "sample_rate_hz": tail.sample_rate,
@@ -323,8 +331,12 @@ def human(res: dict) -> None:
     print(
         f"{res['name']} ({res['model']}): {res['duration_s']:.4g} s at {res['sample_rate_hz']:.0f} Hz, "
         f"{res['speed_rpm']:.0f} rpm, {res['torque_n_m']:.2f} N m, friction {res['friction_law']} "
-        f"(mu {res['mu_mean']:.4f}), mesh frequency {res['mesh_frequency_hz']:.1f} Hz"
+        f"(mu {res['mu_mean']:.4f}), mesh frequency {res['mesh_frequency_hz']:.1f} Hz, "
+        f"contact {res['contact']}"
     )
+    if res["separation_fraction"] or res["back_contact_fraction"]:
+        print(f"  contact loss: teeth separated {100 * res['separation_fraction']:.1f} % of the time, coast "
+              f"flanks in contact {100 * res['back_contact_fraction']:.1f} %")
     print(f"  {'channel':<22} {'unit':>4} {'mean':>12} {'rms':>12}  harmonics 1..5")
     for ch, s in res["channels"].items():
         h = " ".join(f"{a:.3e}" for a in s["harmonics"])

@@ -560,6 +560,8 @@ class Stepper:
         faults = tooth_faults(self.system.config.gear_errors, op)  # checked by check_faults
         if faults != self._faults.faults:
             self._faults = FaultSchedule(faults, self.system, since=self._cycles_done)
+        if self.system.contact_law(op) == "linear":
+            self._regime = self._all_drive  # (the teeth back in drive contact)
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
         self._nonlinear = disc.model.contact == "nonlinear"

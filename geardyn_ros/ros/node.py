@@ -65,7 +65,7 @@ _RECORDED_SETTINGS = (
     "speed_ramp", "torque_ramp", "qos_depth", "qos_reliability",
 )  # fmt: skip
 _RUNTIME = ("pinion_speed", "pinion_torque", "oil_temperature", "mu", "friction_law", "pinion_eccentricity",
-            "gear_eccentricity", "tooth_faults")  # fmt: skip
+            "gear_eccentricity", "tooth_faults", "contact")  # fmt: skip
 _STARTUP = {
     "config_file": ("", "gearbox YAML file (empty: use `example`)"),
     "example": ("example_ii_b", f"built-in example: {', '.join(EXAMPLES)}"),
@@ -130,6 +130,8 @@ class GearboxNode(Node):
             "tooth_faults": ("configured", "tooth faults as a YAML list, e.g. "
                              "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]; "
                              "[] none; 'configured': as in the configuration"),
+            "contact": (cfg.pair.contact, "nonlinear (unilateral contact with backlash: teeth separate, "
+                        "coast flanks strike) or linear (the paper's LTV model)"),
         }  # fmt: skip
         for name, (default, text) in runtime.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
@@ -224,6 +226,7 @@ class GearboxNode(Node):
             pinion_eccentricity_m=_configured_if_negative(values["pinion_eccentricity"]),
             gear_eccentricity_m=_configured_if_negative(values["gear_eccentricity"]),
             tooth_faults=self._tooth_faults(values["tooth_faults"]),
+            contact=values["contact"],
         )
 
     def _tooth_faults(self, text) -> tuple | None:

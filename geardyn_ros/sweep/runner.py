@@ -57,6 +57,7 @@ def run_point(point: RunPoint, run: SweepRun, outputs: Outputs) -> tuple[dict, d
         row.update(_labels(system, op))
         whole = _simulate(system, op, point, run, outputs, files)
         kept = whole.tail(round(run.discard_s * run.sample_rate_hz))
+        row.update(_contact_labels(system, op, kept))
         if outputs.features:
             row.update(_features(kept, outputs.harmonics))
             row.update(_tsa_features(kept, system.geometry.z_p))
@@ -119,6 +120,19 @@ def _labels(system: GearSystem, op: OperatingCondition) -> dict:
         "label_pinion_eccentricity_m": e.pinion_eccentricity_m,
         "label_gear_eccentricity_m": e.gear_eccentricity_m,
         "mesh_frequency_hz": 1.0 / system.geometry.mesh_period(op.speed),
+    }  # fmt: skip
+
+
+def _contact_labels(system: GearSystem, op: OperatingCondition, block) -> dict:
+    """The contact state over the kept samples: the model, the backlash, the fractions of time separated
+    and on the coast flanks, and the impacts (a flank closing after free flight, counted at the samples)."""
+    state = block["contact_state"]
+    law = system.contact_law(op)
+    closing = (state[:-1] == 0.0) & (state[1:] != 0.0)
+    return {
+        "label_contact": law, "label_backlash_m": system.backlash if law == "nonlinear" else float("nan"),
+        "label_separation_fraction": float(np.mean(state == 0.0)),
+        "label_back_contact_fraction": float(np.mean(state < 0.0)), "label_impacts": int(closing.sum()),
     }  # fmt: skip
 
 
