@@ -215,8 +215,7 @@ def test_sweep_labels_carry_the_contact_state(tmp_path):
 
     data = {
         "base": "example_ii_a",
-        "set": {"operating_point.pinion_torque_n_m": 11.3,
-                "operating_point.pinion_speed_rad_per_s": LIGHT["speed"]},  # fmt: skip
+        "set": {"operating_point.pinion_torque_n_m": 11.3, "operating_point.pinion_speed_rad_per_s": LIGHT["speed"]},
         "axes": {"pair.contact": ["linear", "nonlinear", "nonlinear"], "pair.backlash_m": [1e-4, 1e-4, 5e-6]},
         "combine": "zip",
         "run": {"duration_s": 0.05, "discard_s": 0.02},

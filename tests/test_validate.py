@@ -32,5 +32,6 @@ def test_validate_quick(tmp_path, capsys):
             assert f"]({fig})" in report
     ids = {c["id"] for c in checks}
     for needed in ("fig11a", "fig5_h2", "fig8_ste", "table3_ii_a", "fig10_b", "fig13_sum_ii_b", "fig14_x",
-                   "fig17_a", "fig18", "fig19_a", "fig20_21", "eq21_1", "oloa", "stepper_example_i"):  # fmt: skip
+                   "fig17_a", "fig18", "fig19_a", "fig20_21", "eq21_1", "oloa", "stepper_example_i",
+                   "contact_hysteresis_band", "contact_softening", "contact_kept_equals_linear"):  # fmt: skip
         assert needed in ids

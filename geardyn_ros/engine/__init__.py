@@ -27,7 +27,7 @@ from .engine import (
 )
 from .profile import Profile, ProfileError, ProfileSource
 from .settings import DECIMATED_RATE_HZ, RunSettings, SettingsError
-from .simulate import simulate
+from .simulate import simulate, speed_sweep
 from .sinks import ArraysSink, Collector
 from .sources import Constant, OperatingPointSource, Ramp, Schedule, SetPoints
 
@@ -55,4 +55,5 @@ __all__ = [
     "StatusSink",
     "block_count",
     "simulate",
+    "speed_sweep",
 ]

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from .common import Context
+from .contact import contact_hysteresis
 from .dynamic import example_i, example_ii, harmonics, low_speed, natural_frequencies, stepper_accuracy
 from .report import Section
 from .static import friction, pair_loads, ste_vs_torque, stiffness
@@ -29,4 +30,5 @@ STUDIES: list[Callable[[Context], Section]] = [
     harmonics,
     natural_frequencies,
     stepper_accuracy,
+    contact_hysteresis,
 ]
