@@ -30,6 +30,7 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_sweep.py
 	$(BIN)/python scripts/bench_trajectory.py
 	$(BIN)/python scripts/bench_headroom.py
+	$(BIN)/python scripts/bench_contact.py
 
 soak: $(STAMP)
 	$(BIN)/python scripts/soak_node.py

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "contact_violation", "cycle_starts",
+    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "cycle_starts",
     "hermite_states", "locate", "mesh_channels", "pair_margin",
 ]
 
@@ -101,8 +101,8 @@ def locate(s, nodes, cell_first, inv_cell, out_j, out_theta):  # pragma: no cove
 
 
 @njit(cache=True, nogil=True)
-def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, C_bear, split_a, split_b,
-                  exc, excR, out):  # pragma: no cover  # fmt: skip
+def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, tol, c_damp, K_bear, C_bear, split_a, split_b,
+                  exc, excR, out, hit):  # pragma: no cover  # fmt: skip
     """Output channels from states z (S, 2N [+ oscillators]) in interval j at fraction theta.
 
     k_i and mu_i s_i are linear in theta inside an interval (the stiffness table's nodes
@@ -112,6 +112,11 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, 
     in contact, 0 for one that has separated (its load, friction and stiffness are 0); with
     ``clip`` a pair's load is never below 0 (the unilateral contact's tolerance, see the stepper).
     The coast flanks' columns (mesh_back_force, contact_state) are ``coast_channels``'.
+
+    ``hit`` (sample, pair), if still (-1, -1), gets the first sample at which a pair in mesh
+    contradicts its contact state by more than ``tol`` [N]: in contact, its margin min(k x, k x +
+    c x') is below -tol; out of it, above tol (x = delta + eps, the margin is positive exactly where
+    a unilateral contact is closed and pushes).
     """
     n_dof = g.size
     n_pairs = kS.shape[1]
@@ -135,9 +140,18 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, 
         n_abs = 0.0
         f_abs = 0.0
         for i in range(n_pairs):
-            k = ((1.0 - th) * kS[jj, i] + th * kE[jj, i]) * on[i]
+            k = (1.0 - th) * kS[jj, i] + th * kE[jj, i]
             if k < 0.0:
                 k = 0.0
+            if hit[0] < 0 and k > 0.0:
+                m = k * (delta + eps)
+                trial = m + c_damp * np.sqrt(k) * (ddelta + deps)
+                if trial < m:
+                    m = trial
+                if (on[i] > 0.0 and m < -tol) or (on[i] <= 0.0 and m > tol):
+                    hit[0] = s
+                    hit[1] = i
+            k = k * on[i]
             mus = (1.0 - th) * musS[jj, i] + th * musE[jj, i]
             normal = k * (delta + eps) + c_damp * np.sqrt(k) * (ddelta + deps)
             if clip and normal < 0.0:
@@ -176,14 +190,19 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, 
 
 
 @njit(cache=True, nogil=True)
-def coast_channels(z, j, theta, g, gc, backlash, kS, kE, on, kcS, kcE, onc, c_damp, exc, excR, excc, excRc,
-                   out):  # pragma: no cover  # fmt: skip
+def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_damp, excc, excRc,
+                   out, hit, counts):  # pragma: no cover  # fmt: skip
     """The contact columns of ``out`` (laid out as ``channel_names``): the coast flanks' total normal
     force (>= 0) and the contact state, +1 while a drive pair carries load, -1 while a coast pair
     does, 0 in free flight (``on``/``onc``: the pairs in contact; k linear in theta as in
-    ``mesh_channels``)."""
-    n_dof = g.size
-    n_osc = exc.size
+    ``mesh_channels``). ``counts`` gets the samples in free flight and on the coast flanks; ``hit``
+    the first contradiction of a coast pair's state, as ``mesh_channels`` has it for the drive
+    pairs, if it comes earlier (coast pairs are numbered after the drive slots)."""
+    n_dof = gc.size
+    n_osc = excc.size
+    nd = kS.shape[1]
+    counts[0] = 0
+    counts[1] = 0
     col = _PAIR0 - 2
     for s in range(j.size):
         jj = j[s]
@@ -203,21 +222,37 @@ def coast_channels(z, j, theta, g, gc, backlash, kS, kE, on, kcS, kcE, onc, c_da
         total = 0.0
         coast = False
         for i in range(kcS.shape[1]):
-            k = ((1.0 - th) * kcS[jj, i] + th * kcE[jj, i]) * onc[i]
-            if k > 0.0:
+            k = (1.0 - th) * kcS[jj, i] + th * kcE[jj, i]
+            if k <= 0.0:
+                continue
+            m = k * beta
+            if onc[i] > 0.0:
                 coast = True
-                f = k * beta + c_damp * np.sqrt(k) * dbeta
+                f = m + c_damp * np.sqrt(k) * dbeta
                 if f > 0.0:
                     total += f
+                if (hit[0] < 0 or s < hit[0]) and (m < -tol or f < -tol):
+                    hit[0] = s
+                    hit[1] = nd + i
+            elif m > tol and (hit[0] < 0 or s < hit[0]) and m + c_damp * np.sqrt(k) * dbeta > tol:
+                hit[0] = s
+                hit[1] = nd + i
         out[s, col] = total
-        out[s, col + 1] = 1.0 if drive else (-1.0 if coast else 0.0)
+        if drive:
+            out[s, col + 1] = 1.0
+        elif coast:
+            out[s, col + 1] = -1.0
+            counts[1] += 1
+        else:
+            out[s, col + 1] = 0.0
+            counts[0] += 1
 
 
 @njit(cache=True, nogil=True)
 def pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, excR, excc, excRc, pair,
                 out):  # pragma: no cover  # fmt: skip
     """out[s] = the contact margin min(k x, k x + c x') [N] of one pair (drive slots first, then coast
-    slots) at each sample, k linear in theta as ``contact_violation`` has it."""
+    slots) at each sample, k linear in theta as ``mesh_channels`` has it."""
     n_dof = g.size
     n_osc = exc.size
     nd = kS.shape[1]
@@ -246,53 +281,6 @@ def pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, exc
         m = k * x
         f = m + c_damp * np.sqrt(k) * dx
         out[s] = f if f < m else m
-
-
-@njit(cache=True, nogil=True)
-def contact_violation(z, j, theta, g, gc, backlash, kS, kE, on, kcS, kcE, onc, c_damp, exc, excR, excc,
-                      excRc, tol):  # pragma: no cover  # fmt: skip
-    """The first sample at which the contact state (``on``, ``onc``) contradicts the state by more
-    than ``tol`` [N], and the pair (drive slots first, then coast slots): a pair in contact whose
-    margin min(k x, k x + c x') is below -tol, or one out of contact whose margin is above tol (x the
-    flank's compression; the margin is positive exactly where a unilateral contact is closed and
-    pushes). (-1, -1) if none."""
-    n_dof = g.size
-    n_osc = exc.size
-    nd = kS.shape[1]
-    for s in range(j.size):
-        jj = j[s]
-        th = theta[s]
-        x = 0.0
-        dx = 0.0
-        xc = -backlash
-        dxc = 0.0
-        for d in range(n_dof):
-            x += g[d] * z[s, d]
-            dx += g[d] * z[s, n_dof + d]
-            xc += gc[d] * z[s, d]
-            dxc += gc[d] * z[s, n_dof + d]
-        for i in range(n_osc):
-            w = z[s, 2 * n_dof + i]
-            x += exc[i] * w
-            dx += excR[i] * w
-            xc += excc[i] * w
-            dxc += excRc[i] * w
-        for i in range(nd + kcS.shape[1]):
-            if i < nd:
-                k = (1.0 - th) * kS[jj, i] + th * kE[jj, i]
-                a, da, state = x, dx, on[i]
-            else:
-                k = (1.0 - th) * kcS[jj, i - nd] + th * kcE[jj, i - nd]
-                a, da, state = xc, dxc, onc[i - nd]
-            if k <= 0.0:
-                continue
-            m = k * a
-            f = m + c_damp * np.sqrt(k) * da
-            if f < m:
-                m = f
-            if (state > 0.0 and m < -tol) or (state <= 0.0 and m > tol):
-                return s, i
-    return -1, -1
 
 
 @njit(cache=True, nogil=True, fastmath=True)

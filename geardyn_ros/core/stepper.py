@@ -33,7 +33,6 @@ from ._kernels import (
     build_cycle,
     channel_names,
     coast_channels,
-    contact_violation,
     cycle_starts,
     hermite_states,
     locate,
@@ -78,6 +77,8 @@ class _Span:
     k_b: int
     hit: tuple[int, int]  # (sample, pair) of the first contact-state contradiction, or (-1, -1)
     discs: list | None  # per cycle, or None: one discretisation for all
+    free: int = 0  # samples in free flight
+    coast: int = 0  # samples on the coast flanks
 
 
 class DivergenceError(RuntimeError):
@@ -262,18 +263,28 @@ class DiscreteCycle:
 
     def channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Output channels (S, len(channel_names)) from states z (S, n)."""
+        return self.contact_channels(j, theta, z)[0]
+
+    def contact_channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray,
+                         tol: float = math.inf) -> tuple[np.ndarray, tuple[int, int], int, int]:  # fmt: skip
+        """(channels, (sample, pair) of the first contradiction of the contact state by more than
+        ``tol`` [N] or (-1, -1), samples in free flight, samples on the coast flanks)."""
         m = self.model
         a, b = m.system.split
-        c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
-        out = np.empty((j.size, len(channel_names(self.kS.shape[1]))))
-        excR = m.exc @ m.R if m.n_osc else m.exc
+        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
+        out = np.empty((j.size, self._columns))
+        hit = np.full(2, -1, dtype=np.int64)
+        counts = np.zeros(2, dtype=np.int64)
         nonlinear = m.contact == "nonlinear"
-        mesh_channels(z, j, theta, m.g, self.kS, self.kE, self.musS, self.musE, m.drive_on, nonlinear, c_damp,
-                      m.K_bear, m.C_bear, a, b, m.exc, excR, out)  # fmt: skip
-        coast_channels(z, j, theta, m.g, m.g_coast, m.backlash if nonlinear else 0.0, self.kS, self.kE,
-                       m.drive_on, self.kcS, self.kcE, m.coast_on, c_damp, m.exc, excR, m.exc_coast,
-                       m.exc_coast @ m.R if m.n_osc else m.exc_coast, out)  # fmt: skip
-        return out
+        mesh_channels(z, j, theta, g, self.kS, self.kE, self.musS, self.musE, m.drive_on, nonlinear, tol,
+                      c_damp, m.K_bear, m.C_bear, a, b, exc, excR, out, hit)  # fmt: skip
+        coast_channels(z, j, theta, gc, backlash, self.kS, self.kE, m.drive_on, self.kcS, self.kcE,
+                       m.coast_on, tol, c_damp, excc, excRc, out, hit, counts)  # fmt: skip
+        return out, (int(hit[0]), int(hit[1])), int(counts[0]), int(counts[1])
+
+    @cached_property
+    def _columns(self) -> int:
+        return len(channel_names(self.kS.shape[1]))
 
     @cached_property
     def _contact_args(self) -> tuple:
@@ -282,15 +293,8 @@ class DiscreteCycle:
         c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
         excR = m.exc @ m.R if m.n_osc else m.exc
         excRc = m.exc_coast @ m.R if m.n_osc else m.exc_coast
-        return m.g, m.g_coast, m.backlash, c_damp, m.exc, excR, m.exc_coast, excRc
-
-    def violation(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, tol: float) -> tuple[int, int]:
-        """(sample, pair) of the first contradiction of the model's contact state by more than ``tol``
-        [N] (``_kernels.contact_violation``), or (-1, -1)."""
-        m = self.model
-        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
-        return contact_violation(z, j, theta, g, gc, b, self.kS, self.kE, m.drive_on, self.kcS, self.kcE,
-                                 m.coast_on, c_damp, exc, excR, excc, excRc, tol)  # fmt: skip
+        backlash = m.backlash if m.contact == "nonlinear" else 0.0
+        return m.g, m.g_coast, backlash, c_damp, m.exc, excR, m.exc_coast, excRc
 
     def margins(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, pair: int) -> np.ndarray:
         """The contact margin [N] of one pair (drive slots, then coast slots) at states z in intervals
@@ -369,6 +373,7 @@ class Stepper:
         self._regime = self._all_drive  # the contact state of the cycle in progress
         self.contact_events = 0  # contact-state changes so far (separations, impacts)
         self._impacts = 0  # flanks closing in the block being computed
+        self._counts = (0, 0)  # ... and its samples in free flight and on the coast flanks
         self._chunk = _MAX_CHUNK
         self._last_change = -math.inf  # time of the last contact change [s]
         self.check_faults(op)
@@ -594,15 +599,16 @@ class Stepper:
             pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
             pairs_in_contact=on, ltv_model=m, static_mesh_load=float(m.table.total_load),
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
-            contact=m.contact, impacts=self._impacts, **self._contact_fractions(channels["contact_state"]),
+            contact=m.contact, impacts=self._impacts,
+            **self._contact_fractions(len(channels["contact_state"])),
         )  # fmt: skip
 
-    def _contact_fractions(self, state: np.ndarray) -> dict[str, float]:
+    def _contact_fractions(self, n: int) -> dict[str, float]:
+        """The block's fractions of samples in free flight and on the coast flanks."""
         if not self._nonlinear:
             return {}
-        n = max(state.size, 1)
-        return {"separation_fraction": float(np.count_nonzero(state == 0.0)) / n,
-                "back_contact_fraction": float(np.count_nonzero(state < 0.0)) / n}  # fmt: skip
+        free, coast = self._counts
+        return {"separation_fraction": free / max(n, 1), "back_contact_fraction": coast / max(n, 1)}
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
         """Samples self._k ... k_stop-1; advances the state (the anchor to the cycle containing the
@@ -633,10 +639,8 @@ class Stepper:
             cycle_starts(d.monodromy, self._z_cs, Z0)
             j, theta = d.locate(s)
             z = d.states(j, theta, cyc, Z0)
-            table = d.channels(j, theta, z)
+            table, hit, free, coast = d.contact_channels(j, theta, z, self._tol if check else math.inf)
             ste = self._model.table.static_te(s)
-            if check:
-                hit = d.violation(j, theta, z, self._tol)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
             Z0[0] = self._z_cs
@@ -646,17 +650,18 @@ class Stepper:
             z = np.empty((k.size, self._z_cs.size - 1))
             table = np.empty((k.size, len(self._names)))
             ste = np.empty(k.size)
+            free = coast = 0
             for d in {id(d): d for d in discs}.values():
                 sel = np.flatnonzero(group == id(d))
                 if sel.size:
                     j, theta = d.locate(s[sel])
                     z[sel] = d.states(j, theta, cyc[sel], Z0)
-                    table[sel] = d.channels(j, theta, z[sel])
+                    table[sel], (first, pair), n_free, n_coast = d.contact_channels(
+                        j, theta, z[sel], self._tol if check else math.inf)
+                    free, coast = free + n_free, coast + n_coast
                     ste[sel] = d.model.table.static_te(s[sel])
-                    if check:
-                        first, pair = d.violation(j, theta, z[sel], self._tol)
-                        if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
-                            hit = (int(sel[first]), pair)
+                    if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
+                        hit = (int(sel[first]), pair)
         q = z[: hit[0] if hit[0] >= 0 else k.size, : self._model.n_dof]  # (not after a contact change)
         if not np.all(np.isfinite(q)) or (q.size and np.abs(q).max() > self._limit):
             raise DivergenceError(
@@ -671,7 +676,8 @@ class Stepper:
         out["mesh_phase"] = frac
         out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
         out["ste"] = ste
-        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
+        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs,
+                          free=free, coast=coast)  # fmt: skip
 
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
@@ -699,20 +705,34 @@ class Stepper:
         that contradicts it (a pair in contact pulling, a separated one compressed), the change is
         located between samples, the state there taken exactly, and the new contact state's
         discretisation continues from it (the mesh phase unchanged)."""
+        k_b = min(k_stop, self._k + self._chunk)
+        out, span = self._samples(self._k, k_b, check=True)
+        if span.hit[0] < 0 and k_b == k_stop:  # the contact state held through the block
+            self._commit(span)
+            self._chunk = min(2 * self._chunk, _MAX_CHUNK)
+            self._counts = (span.free, span.coast)
+            return out
+        return self._emit_changes(k_stop, out, span)
+
+    def _emit_changes(self, k_stop: int, out: dict, span: _Span) -> dict[str, np.ndarray]:
+        """``_emit_contact`` from a span that contradicts its contact state or ends before k_stop."""
         parts = []
+        free = coast = 0
         # a change may lie after the last sample emitted (and the last change), also before this block
         t_seg = max(self._last_change, self.time - 1.0 / self.sample_rate)
         per_cycle = self._t_c * self.sample_rate
         limit = 64 + int(32 * (k_stop - self._k) / per_cycle)
         events = 0
-        while self._k < k_stop:
-            k_b = min(k_stop, self._k + self._chunk)
-            out, span = self._samples(self._k, k_b, check=True)
+        while True:
             first, pair = span.hit
             if first < 0:
                 parts.append(out)
+                free, coast = free + span.free, coast + span.coast
                 self._commit(span)
                 self._chunk = min(2 * self._chunk, _MAX_CHUNK)
+                if self._k >= k_stop:
+                    break
+                out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
                 continue
             # of the pairs the sample contradicts, the one whose change came first
             t_sw, c_sw, regime, impact = min(
@@ -723,6 +743,9 @@ class Stepper:
             keep = int(np.count_nonzero(span.t < t_sw))
             if keep:
                 parts.append({name: v[:keep] for name, v in out.items()})
+                state = parts[-1]["contact_state"]
+                free += int(np.count_nonzero(state == 0.0))
+                coast += int(np.count_nonzero(state < 0.0))
             self._change_contact(span, t_sw, c_sw, regime)
             self._k += keep
             t_seg = self._last_change = t_sw
@@ -733,6 +756,8 @@ class Stepper:
                     f"the contact state changed more than {limit} times in {k_stop - self._k + keep} samples "
                     f"near t = {t_sw:.6f} s (chattering)"
                 )
+            out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
+        self._counts = (free, coast)
         if len(parts) == 1:
             return parts[0]
         return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
