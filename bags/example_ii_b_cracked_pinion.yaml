@@ -65,6 +65,8 @@ pair:
   pressure_angle_rad: 0.3490658503988659
   centre_distance_m: 0.08889999999999999
   mesh_damping_ratio: 0.05
+  backlash_m: null
+  contact: nonlinear
 lubricant:
   name: MIL-PRF-23699 synthetic turbine oil (Mobil Jet Oil II typical properties)
   source: assumed; the paper does not name the oil. Typical catalogue values, Walther
