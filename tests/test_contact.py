@@ -230,3 +230,31 @@ def test_sweep_labels_carry_the_contact_state(tmp_path):
     assert df["label_separation_fraction"][1] > 0.2
     assert df["label_back_contact_fraction"][1] == 0.0 < df["label_back_contact_fraction"][2]
     assert df["label_impacts"][0] == 0 < df["label_impacts"][1]
+
+
+@pytest.mark.slow
+def test_the_sweep_tool_shows_the_hysteresis_with_slow_profile_runs(tmp_path):
+    """Two runs of one sweep, a run-up and a coast-down through the primary resonance at 100 lb in:
+    between the jumps the coast-down stays on the separating, large-amplitude branch while the
+    run-up stays on the small one (the band of `geardyn validate`'s stepped sweeps)."""
+    from geardyn_ros.sweep.driver import read_index, run_sweep
+    from geardyn_ros.sweep.spec import parse_sweep
+
+    data = {
+        "base": "example_ii_a",
+        "set": {"operating_point.pinion_torque_n_m": 11.3},
+        "axes": {"run.profile": [{"run_up": {"from_rpm": 5000, "to_rpm": 10000, "seconds": 0.5}},
+                                 {"coast_down": {"from_rpm": 10000, "to_rpm": 5000, "seconds": 0.5}}]},
+        "run": {"duration_s": 0.5},
+        "outputs": {"npz": True, "features": False},
+    }  # fmt: skip
+    assert run_sweep(parse_sweep(data), tmp_path, serial=True, progress=False).ok == 2
+    df = read_index(tmp_path)
+    rms = []
+    for files in df["files"]:
+        run = np.load(tmp_path / files.split(",")[0])
+        rpm = np.gradient(run["pinion_rotation_angle"], run["t"]) * 30 / np.pi
+        rms.append(run["dte"][(rpm > 7000) & (rpm < 8000)].std())
+    up, down = rms
+    assert down > 3 * up
+    assert df["label_separation_fraction"][1] > df["label_separation_fraction"][0]
