@@ -14,3 +14,19 @@ def default_op(system, **kw) -> OperatingCondition:
     args = dict(speed=d.pinion_speed_rad_per_s, torque=d.pinion_torque_n_m, oil_temp_c=d.oil_temperature_c)
     args.update(kw)
     return OperatingCondition(**args)
+
+
+@pytest.fixture
+def status_sink():
+    """A sink that keeps the last block and every run status it is given (``seen``)."""
+    from geardyn_ros.engine import Collector
+
+    class Statuses(Collector):
+        def __init__(self):
+            super().__init__(keep=1)
+            self.seen = []
+
+        def status(self, st):
+            self.seen.append(st)
+
+    return Statuses()

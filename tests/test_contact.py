@@ -149,7 +149,7 @@ def test_contact_choice_is_checked():
         OperatingCondition(speed=100.0, torque=1.0, contact="stiff")
 
 
-def test_simulate_truth_bag_metadata_and_diagnostics_carry_the_contact_state(tmp_path, capsys):
+def test_simulate_truth_bag_metadata_and_diagnostics_carry_the_contact_state(tmp_path, capsys, status_sink):
     """`geardyn simulate --out` at the light load: the summary, every truth message and the bag's
     metadata carry the contact model, the fractions of time separated and on the coast flanks and the
     impacts; /diagnostics warns with the fraction. `--contact linear` is the paper's model."""
@@ -159,7 +159,7 @@ def test_simulate_truth_bag_metadata_and_diagnostics_carry_the_contact_state(tmp
 
     from geardyn_ros.bag import Bag
     from geardyn_ros.cli import main
-    from geardyn_ros.engine import Collector, Engine, RunSettings
+    from geardyn_ros.engine import Constant, Engine, RunSettings
     from geardyn_ros.ros.messages import diagnostics
 
     bag = tmp_path / "light.mcap"
@@ -182,22 +182,10 @@ def test_simulate_truth_bag_metadata_and_diagnostics_carry_the_contact_state(tmp
     assert main(["simulate", *light, "--contact", "linear", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert (res["contact"], res["separation_fraction"]) == ("linear", 0.0)
-
-    class Statuses(Collector):
-        def __init__(self):
-            super().__init__(keep=1)
-            self.seen = []
-
-        def status(self, st):
-            self.seen.append(st)
-
     system = GearSystem.from_config(load_example("example_ii_a"))
-    sink = Statuses()
     op = OperatingCondition.from_config(system.config, **LIGHT)
-    from geardyn_ros.engine import Constant
-
-    Engine(system, RunSettings(), Constant(op)).run([sink], samples=10 * 512, status_period=0.05)
-    status = diagnostics(sink.seen[-1], name="gearbox").status[0]
+    Engine(system, RunSettings(), Constant(op)).run([status_sink], samples=10 * 512, status_period=0.05)
+    status = diagnostics(status_sink.seen[-1], name="gearbox").status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert status.level == status.WARN
     assert "contact loss: teeth separated" in status.message

@@ -194,18 +194,10 @@ def test_npz_and_csv_carry_every_channel_the_node_publishes(tmp_path, capsys):
     np.testing.assert_allclose(rows[:, col], data["housing_acceleration"], rtol=1e-9)
 
 
-def test_statuses_carry_the_process_cpu_and_diagnostics_publish_it(ii_b):
+def test_statuses_carry_the_process_cpu_and_diagnostics_publish_it(ii_b, status_sink):
     from geardyn_ros.ros.messages import diagnostics
 
-    class Statuses(Collector):
-        def __init__(self):
-            super().__init__(keep=1)
-            self.seen = []
-
-        def status(self, st):
-            self.seen.append(st)
-
-    sink = Statuses()
+    sink = status_sink
     settings = RunSettings()
     Engine(ii_b, settings).run([sink], samples=30 * settings.block_samples, status_period=0.1)
     assert len(sink.seen) >= 3

@@ -190,6 +190,23 @@ def mesh_channels(z, j, theta, g, kS, kE, musS, musE, on, clip, tol, c_damp, K_b
 
 
 @njit(cache=True, nogil=True)
+def _compression(z, s, g, exc, excR, offset):  # pragma: no cover - compiled
+    """(x, x') of sample s: the compression g . q + offset of a flank with coupling g, plus its gear
+    errors' part exc . w (exc empty without gear errors)."""
+    n_dof = g.size
+    x = offset
+    dx = 0.0
+    for d in range(n_dof):
+        x += g[d] * z[s, d]
+        dx += g[d] * z[s, n_dof + d]
+    for i in range(exc.size):
+        w = z[s, 2 * n_dof + i]
+        x += exc[i] * w
+        dx += excR[i] * w
+    return x, dx
+
+
+@njit(cache=True, nogil=True)
 def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_damp, excc, excRc,
                    out, hit, counts):  # pragma: no cover  # fmt: skip
     """The contact columns of ``out`` (laid out as ``channel_names``): the coast flanks' total normal
@@ -198,8 +215,6 @@ def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_
     ``mesh_channels``). ``counts`` gets the samples in free flight and on the coast flanks; ``hit``
     the first contradiction of a coast pair's state, as ``mesh_channels`` has it for the drive
     pairs, if it comes earlier (coast pairs are numbered after the drive slots)."""
-    n_dof = gc.size
-    n_osc = excc.size
     nd = kS.shape[1]
     counts[0] = 0
     counts[1] = 0
@@ -211,14 +226,7 @@ def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_
         for i in range(kS.shape[1]):
             if on[i] > 0.0 and (1.0 - th) * kS[jj, i] + th * kE[jj, i] > 0.0:
                 drive = True
-        beta = -backlash
-        dbeta = 0.0
-        for d in range(n_dof):
-            beta += gc[d] * z[s, d]
-            dbeta += gc[d] * z[s, n_dof + d]
-        for i in range(n_osc):
-            beta += excc[i] * z[s, 2 * n_dof + i]
-            dbeta += excRc[i] * z[s, 2 * n_dof + i]
+        beta, dbeta = _compression(z, s, gc, excc, excRc, -backlash)
         total = 0.0
         coast = False
         for i in range(kcS.shape[1]):
@@ -253,28 +261,17 @@ def pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, exc
                 out):  # pragma: no cover  # fmt: skip
     """out[s] = the contact margin min(k x, k x + c x') [N] of one pair (drive slots first, then coast
     slots) at each sample, k linear in theta as ``mesh_channels`` has it."""
-    n_dof = g.size
-    n_osc = exc.size
     nd = kS.shape[1]
     coast = pair >= nd
     for s in range(j.size):
         jj = j[s]
         th = theta[s]
         if coast:
-            x = -backlash
-            gv, ev, eRv = gc, excc, excRc
+            x, dx = _compression(z, s, gc, excc, excRc, -backlash)
             k = (1.0 - th) * kcS[jj, pair - nd] + th * kcE[jj, pair - nd]
         else:
-            x = 0.0
-            gv, ev, eRv = g, exc, excR
+            x, dx = _compression(z, s, g, exc, excR, 0.0)
             k = (1.0 - th) * kS[jj, pair] + th * kE[jj, pair]
-        dx = 0.0
-        for d in range(n_dof):
-            x += gv[d] * z[s, d]
-            dx += gv[d] * z[s, n_dof + d]
-        for i in range(n_osc):
-            x += ev[i] * z[s, 2 * n_dof + i]
-            dx += eRv[i] * z[s, 2 * n_dof + i]
         if k <= 0.0:
             out[s] = 0.0
             continue
