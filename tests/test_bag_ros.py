@@ -220,6 +220,34 @@ def test_replay_rejects_bad_input_clearly(ros, tmp_path, short_bag):
     assert "--rate" in err
 
 
+def test_replay_skips_a_topic_recorded_with_another_definition_of_its_type(ros, tmp_path, short_bag):
+    """A bag from an older geardyn_ros whose GroundTruth had other fields (its recorded type hash is
+    not the installed one): that topic is skipped with the reason, the rest replays."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    old = tmp_path / "old.mcap"
+    with open(short_bag, "rb") as src, open(old, "wb") as dst:
+        reader, writer = make_reader(src), Writer(dst)
+        writer.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                meta = dict(channel.metadata)
+                if channel.topic == "/gearbox/truth":
+                    meta["topic_type_hash"] = "RIHS01_" + "0" * 64
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], meta)  # fmt: skip
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    code, _, err = finish(geardyn("replay", str(old), "--stamps", "now", "--duration", "0.05"))
+    assert code == 0, err
+    assert "skipping /gearbox/truth: recorded as geardyn_msgs/msg/GroundTruth of another definition" in err
+    assert "skipped /gearbox/truth" in err
+
+
 def test_replay_reads_a_rosbag2_directory_with_standard_and_unknown_types(ros, tmp_path):
     """A bag written by another implementation of rosbag2's MCAP storage (the rosbags
     library: a directory with metadata.yaml), standard types, plus a type not installed here."""

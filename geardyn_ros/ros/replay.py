@@ -27,6 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from ..bag import Bag, BagError, QosSpec
+from ..bag.schema import type_hash
 from . import messages as conv
 from .outputs import message_class
 
@@ -109,6 +110,14 @@ def _shifted(t, offset_ns: int):
     return conv.time_msg(max(0, t.sec * 1_000_000_000 + t.nanosec + offset_ns))
 
 
+def _installed_hash(type_name: str) -> str:
+    """The RIHS01 hash of the installed definition of ``type_name``, or "" if it is not known."""
+    try:
+        return type_hash(type_name)
+    except (LookupError, OSError, ValueError):
+        return ""
+
+
 def _qos(spec: QosSpec | None) -> QoSProfile:
     spec = spec or QosSpec()
     return QoSProfile(
@@ -151,6 +160,15 @@ class Replayer(Node):
                 self.skipped[topic] = t.type_name
                 self.get_logger().warning(
                     f"skipping {topic}: type {t.type_name or '(none)'} is not installed here"
+                )
+                continue
+            installed = _installed_hash(t.type_name)
+            if t.type_hash and installed and t.type_hash != installed:
+                # the bag's bytes are of another definition of the type: subscribers could not read them
+                self.skipped[topic] = t.type_name
+                self.get_logger().warning(
+                    f"skipping {topic}: recorded as {t.type_name} of another definition (type hash "
+                    f"{t.type_hash} in the bag, {installed} installed here)"
                 )
                 continue
             self.classes[topic] = cls
