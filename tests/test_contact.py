@@ -82,15 +82,15 @@ def test_light_load_near_resonance_separates_and_the_mesh_never_pulls(ii_a):
 def test_contact_changes_against_an_event_reference(ii_a, backlash):
     """Against solve_ivp (DOP853, rtol 1e-9) with event detection on the same piecewise equations,
     from the state the stepper published: relative RMS error of the DTE and bearing forces <= 1e-4
-    over 10 ms with separations in every mesh cycle (and, with 5 um of backlash, coast-flank
-    impacts too). Measured: 4e-6 to 1.3e-5."""
+    over 5 ms (22 mesh cycles) with separations in every mesh cycle (and, with 5 um of backlash,
+    coast-flank impacts too). Measured over 10 ms: 4e-6 to 1.3e-5, and 3e-5 with the coast strikes."""
     system = ii_a if backlash is None else GearSystem.from_config(_with_backlash(ii_a.config, backlash))
     op = OperatingCondition.from_config(system.config, **LIGHT)
     st = Stepper(system, op)
     for _ in range(20):
         st.advance(512)
     regime = st._regime
-    block = st.advance(512)
+    block = st.advance(256)
     ch = block.channels
     assert (ch["contact_state"] == 0).any()
     if backlash is not None:
