@@ -876,9 +876,14 @@ class Stepper:
         self._cycles += c
         self._t_cs = self._t_anchor + self._cycles * self._t_c
         self._set_regime(regime)
-        self._z_cs = np.linalg.solve(self._partial(self._current_disc(), s_sw), z)
-        self._z_cs[-1] = 1.0
+        self._restart(z, s_sw)
         self.contact_events += 1
+
+    def _restart(self, z: np.ndarray, s: float) -> None:
+        """Continue from state z at roll distance s of the cycle in progress, under the discretisation
+        now in force: the virtual cycle start from which it reaches z at s."""
+        self._z_cs = np.linalg.solve(self._partial(self._current_disc(), s), z)
+        self._z_cs[-1] = 1.0
 
     @staticmethod
     def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
@@ -908,15 +913,12 @@ class Stepper:
         self._rot0 += self._op.speed * (t_sw - self._t_cs)
         old_model = self._model
         self._use(op)
-        new = self._current_disc()
         m = self._model
         if m.n_osc != old_model.n_osc:  # gear errors switched on or off: the shaft oscillators
             N = m.n_dof
             w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
             z = np.concatenate([z[: 2 * N], w, [1.0]])
-        # Virtual cycle start that reaches z at s_sw under the new model.
-        self._z_cs = np.linalg.solve(self._partial(new, s_sw), z)
-        self._z_cs[-1] = 1.0
+        self._restart(z, s_sw)
         self._anchor(t_sw - s_sw / self._lam * self._t_c)
         self._rot0 -= self._op.speed * (t_sw - self._t_cs)
 
