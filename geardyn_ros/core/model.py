@@ -535,16 +535,22 @@ class LTVModel:
                        + (mus * x).sum(-1)[..., None] * self.h_coast)  # fmt: skip
         return out[0], out[1]
 
-    def stiffness_damping(self, s) -> tuple[np.ndarray, np.ndarray]:
-        """K(s), C(s): (..., n_dof, n_dof) so that M q'' + C q' + K q = f."""
-        eK, eC = self.coupling(s)
+    def _couplings(self, s) -> tuple:
+        """(e_K, e_C) of the drive flanks and of the coast flanks ((None, None) without coast contact)."""
+        return (*self.coupling(s), *(self.coast_coupling(s) if self.coasting else (None, None)))
+
+    def _matrices(self, eK, eC, eKc, eCc) -> tuple[np.ndarray, np.ndarray]:
+        """K and C from the flanks' coupling columns (``_couplings``)."""
         K = eK[..., :, None] * self.g + np.diag(self.K_bear)
         C = eC[..., :, None] * self.g + np.diag(self.C_bear)
-        if self.coasting:
-            eKc, eCc = self.coast_coupling(s)
+        if eKc is not None:
             K = K + eKc[..., :, None] * self.g_coast
             C = C + eCc[..., :, None] * self.g_coast
         return K, C
+
+    def stiffness_damping(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """K(s), C(s): (..., n_dof, n_dof) so that M q'' + C q' + K q = f."""
+        return self._matrices(*self._couplings(s))
 
     @property
     def forcing(self) -> np.ndarray:
@@ -557,17 +563,16 @@ class LTVModel:
         """[[A(s), B(s) exc, b(s)], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
         s = np.asarray(s, dtype=float)
         N, n = self.n_dof, self.n_state
-        K, C = self.stiffness_damping(s)
+        eK, eC, eKc, eCc = self._couplings(s)  # once: the matrices and the excitation columns share them
+        K, C = self._matrices(eK, eC, eKc, eCc)
         out = np.zeros((*s.shape, n + 1, n + 1))
         out[..., :N, N : 2 * N] = np.eye(N)
         out[..., N : 2 * N, :N] = -K / self.mass[:, None]
         out[..., N : 2 * N, N : 2 * N] = -C / self.mass[:, None]
         out[..., N : 2 * N, n] = self.forcing / self.mass
         if self.coasting:
-            eKc, eCc = self.coast_coupling(s)
             out[..., N : 2 * N, n] += eKc * self.backlash / self.mass  # -e_K (g_c q - b)
         if self.n_osc:  # mesh force -eK (delta + eps) - eC (delta' + eps'), eps = exc w, eps' = exc R w
-            eK, eC = self.coupling(s)
             gen = eK[..., :, None] * self.exc + eC[..., :, None] * (self.exc @ self.R)
             if self.coasting:
                 gen = gen + eKc[..., :, None] * self.exc_coast + eCc[..., :, None] * (self.exc_coast @ self.R)
@@ -610,12 +615,10 @@ class LTVModel:
         (..., drive slots), (..., coast slots); 0 for a pair out of the path."""
         d, dd, bc, dbc = self.compressions(z)
         out = []
-        for t, x, dx in ((self.table.pair_stiffness(np.asarray(s, dtype=float)), d, dd),
-                         (self.coast_terms(s, all_pairs=True)["k"], bc, dbc)):  # fmt: skip
-            k = t
-            c = 2.0 * self.system.config.pair.mesh_damping_ratio * np.sqrt(k * self.system.J_e)
+        for t, x, dx in ((self.pair_terms(s, all_pairs=True), d, dd),
+                         (self.coast_terms(s, all_pairs=True), bc, dbc)):  # fmt: skip
             x, dx = np.asarray(x)[..., None], np.asarray(dx)[..., None]
-            out.append(np.minimum(k * x, k * x + c * dx))
+            out.append(np.minimum(t["k"] * x, t["k"] * x + t["c"] * dx))
         return out[0], out[1]
 
     # ---- modal analysis ------------------------------------------------------------------

@@ -682,15 +682,19 @@ class Stepper:
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
         adv = span.adv
-        self._cycles_done += adv
         # Keep the cycle containing the next sample as the anchor.
+        self._advance_anchor(adv)
         self._z_cs = span.Z0[adv]
-        self._rot0 += self._op.speed * adv * self._t_c
-        self._cycles += adv
-        self._t_cs = self._t_anchor + self._cycles * self._t_c  # no accumulated rounding
         self._k = span.k_b
         if adv and self._regime != self._all_drive:
             self._set_regime(_shift(self._regime, adv))
+
+    def _advance_anchor(self, cycles: int) -> None:
+        """Move the anchor ``cycles`` mesh cycles on (the state there is the caller's)."""
+        self._cycles_done += cycles
+        self._rot0 += self._op.speed * cycles * self._t_c
+        self._cycles += cycles
+        self._t_cs = self._t_anchor + self._cycles * self._t_c  # no accumulated rounding
 
     def _set_regime(self, regime: Regime) -> None:
         if regime != self._regime:
@@ -705,34 +709,21 @@ class Stepper:
         that contradicts it (a pair in contact pulling, a separated one compressed), the change is
         located between samples, the state there taken exactly, and the new contact state's
         discretisation continues from it (the mesh phase unchanged)."""
-        k_b = min(k_stop, self._k + self._chunk)
-        out, span = self._samples(self._k, k_b, check=True)
-        if span.hit[0] < 0 and k_b == k_stop:  # the contact state held through the block
-            self._commit(span)
-            self._chunk = min(2 * self._chunk, _MAX_CHUNK)
-            self._counts = (span.free, span.coast)
-            return out
-        return self._emit_changes(k_stop, out, span)
-
-    def _emit_changes(self, k_stop: int, out: dict, span: _Span) -> dict[str, np.ndarray]:
-        """``_emit_contact`` from a span that contradicts its contact state or ends before k_stop."""
         parts = []
-        free = coast = 0
+        free = coast = events = 0
+        n = k_stop - self._k
         # a change may lie after the last sample emitted (and the last change), also before this block
         t_seg = max(self._last_change, self.time - 1.0 / self.sample_rate)
-        per_cycle = self._t_c * self.sample_rate
-        limit = 64 + int(32 * (k_stop - self._k) / per_cycle)
-        events = 0
         while True:
+            out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
             first, pair = span.hit
-            if first < 0:
+            if first < 0:  # the contact state held through the span
                 parts.append(out)
                 free, coast = free + span.free, coast + span.coast
                 self._commit(span)
                 self._chunk = min(2 * self._chunk, _MAX_CHUNK)
                 if self._k >= k_stop:
                     break
-                out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
                 continue
             # of the pairs the sample contradicts, the one whose change came first
             t_sw, c_sw, regime, impact = min(
@@ -750,13 +741,14 @@ class Stepper:
             self._k += keep
             t_seg = self._last_change = t_sw
             events += 1
+            per_cycle = self._t_c * self.sample_rate
             self._chunk = max(int(per_cycle), 8)
+            limit = 64 + int(32 * n / per_cycle)
             if events > limit:
                 raise DivergenceError(
-                    f"the contact state changed more than {limit} times in {k_stop - self._k + keep} samples "
-                    f"near t = {t_sw:.6f} s (chattering)"
+                    f"the contact state changed more than {limit} times in {n} samples near t = {t_sw:.6f} s "
+                    "(chattering)"
                 )
-            out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
         self._counts = (free, coast)
         if len(parts) == 1:
             return parts[0]
@@ -782,8 +774,8 @@ class Stepper:
         return self._disc if span.discs is None else span.discs[c]
 
     def _margins(self, disc: DiscreteCycle, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
-        """The contact margin [N] (``LTVModel.contact_margins``) of one pair at phases s of the cycle
-        that starts in state Z0 (augmented)."""
+        """The contact margin [N] (``DiscreteCycle.margins``) of one pair at phases s of the cycle that
+        starts in state Z0 (augmented)."""
         j, theta = disc.locate(s)
         z = disc.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
         return disc.margins(j, theta, z, pair)
@@ -871,10 +863,7 @@ class Stepper:
         old = self._span_disc(span, c)
         s_sw = min(max((t_sw - self._t_cs - c * self._t_c) / self._t_c, 0.0), 1.0) * self._lam
         z = self._partial(old, s_sw) @ span.Z0[c]
-        self._cycles_done += c
-        self._rot0 += self._op.speed * c * self._t_c
-        self._cycles += c
-        self._t_cs = self._t_anchor + self._cycles * self._t_c
+        self._advance_anchor(c)
         self._set_regime(regime)
         self._restart(z, s_sw)
         self.contact_events += 1
