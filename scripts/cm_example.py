@@ -83,7 +83,7 @@ def main() -> int:
     for name, (t, v, edges) in runs.items():
         avg = cm.tsa(t, v + rng.normal(0.0, 20e-9, v.size), edges)
         angle = np.linspace(0, 360, avg.size, endpoint=False)
-        res = cm.residual(avg, z)
+        res = cm.difference(avg, z)
         if baseline is None:
             baseline = float(np.var(res))
         f = np.fft.rfft(avg - avg.mean()) / avg.size * 2

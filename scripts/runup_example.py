@@ -70,7 +70,7 @@ def main() -> int:
     baseline = None
     for name, sig in runs.items():
         t_d, dte, e = sig["dte"]
-        res = cm.residual(cm.tsa(t_d, dte, e), z)
+        res = cm.difference(cm.tsa(t_d, dte, e), z)
         baseline = baseline if baseline is not None else float(np.var(res))
         angle = np.linspace(0, 360, res.size, endpoint=False)
         fm4, na4 = cm.fm4(res), cm.na4(res, baseline)

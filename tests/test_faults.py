@@ -172,13 +172,13 @@ def test_tsa_shows_the_crack_once_per_revolution_and_na4_rises_with_depth(ii_b):
             np.arange(np.ceil(rot[0] / (2 * np.pi)), rot[-1] // (2 * np.pi) + 1) * 2 * np.pi, rot, t
         )
         x = b["dte"] + rng.normal(0.0, 20e-9, t.size)  # 20 nm rms measurement noise
-        r = cm.residual(cm.tsa(t, x, edges), z)
+        r = cm.difference(cm.tsa(t, x, edges), z)
         if base_var is None:
             base_var = float(np.var(r))
         na4.append(cm.na4(r, base_var))
         fm4.append(cm.fm4(r))
         if depth >= 0.5e-3:
-            clean = cm.residual(cm.tsa(t, b["dte"], edges), z)
+            clean = cm.difference(cm.tsa(t, b["dte"], edges), z)
             peak = np.argmax(np.abs(clean)) / clean.size * 2 * np.pi
             # tooth 3 is in mesh from its entry (3 pitches after the tach edge) for 1.6 pitches
             assert 3 * pitch <= peak <= 4.7 * pitch

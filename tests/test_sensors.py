@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from geardyn_ros.core import ConfigError, SensorSuite, parse_config
 from geardyn_ros.core.block import Block
@@ -96,9 +97,39 @@ def test_accelerometer_transfer_path():
     assert amp == pytest.approx(0.02 * F / (2 * 0.05), rel=0.02)  # |H(j w_n)| = g / (2 zeta)
 
 
+def test_bearing_accelerometers_have_their_own_paths_bandwidth_and_adc():
+    """Each accelerometer has its own transfer path from each bearing force (the pinion bearing's sees
+    the pinion's force through its own modes), and its own low-pass, noise and ADC."""
+    F = 100.0
+    forces = {"pinion_bearing_fx": lambda t: 1350.0 + F * np.sin(2 * np.pi * 2600.0 * t)}
+    out = SensorSuite(spec(), FS).process(synthetic(n=51200, forces=forces), 0)
+    amp = {k: np.ptp(out[f"{k}_acceleration"][-8192:]) / 2 for k in ("housing", "pinion_bearing", "gear_bearing")}
+    # at the pinion-bearing housing's 2.6 kHz mode (gain 0.02, zeta 0.04): g / (2 zeta j), plus the
+    # 11.5 kHz mode's quasi-static part -(2.6 / 11.5)^2 g (gain 0.03)
+    assert amp["pinion_bearing"] == pytest.approx(F * abs(0.02 / 0.08j - (2.6 / 11.5) ** 2 * 0.03), rel=0.03)
+    assert amp["gear_bearing"] < 0.2 * amp["pinion_bearing"]  # the gear bearing's cross path is weak
+    lowpass = {"pinion_bearing_accelerometer": {"bandwidth_hz": 2000.0, "adc_bits": 8, "range_m_per_s2": 100.0}}
+    cut = SensorSuite(SensorsSpec.model_validate(lowpass), FS).process(synthetic(n=51200, forces=forces), 0)
+    a = cut["pinion_bearing_acceleration"]
+    assert np.ptp(a[-8192:]) / 2 < 0.7 * amp["pinion_bearing"]  # 2nd-order low-pass: -4.5 dB at 2.6 kHz
+    assert np.ptp(a[-8192:]) / 2 > 0.45 * amp["pinion_bearing"]
+    lsb = 200.0 / 2**8
+    np.testing.assert_allclose(a / lsb, np.round(a / lsb), atol=1e-9)  # on the ADC's grid
+    assert np.abs(a).max() <= 100.0
+
+
+def test_accelerometer_spec_is_checked():
+    with pytest.raises(ValidationError, match="bandwidth_hz"):
+        SensorsSpec.model_validate({"gear_bearing_accelerometer": {"bandwidth_hz": -1.0}})
+    with pytest.raises(ValidationError, match="range_m_per_s2"):
+        SensorsSpec.model_validate({"pinion_bearing_accelerometer": {"range_m_per_s2": 0.0}})
+
+
 def test_seeds():
     b = synthetic()
-    s = SensorsSpec.model_validate({"probes": {"noise_rms_v": 0.01}, "accelerometer": {"noise_rms_m_per_s2": 0.5},
+    noisy = {"noise_rms_m_per_s2": 0.5}
+    s = SensorsSpec.model_validate({"probes": {"noise_rms_v": 0.01}, "accelerometer": noisy,
+                                    "pinion_bearing_accelerometer": noisy, "gear_bearing_accelerometer": noisy,
                                     "tach": {"jitter_s": 1e-5}})  # fmt: skip
     one, same, other = (SensorSuite(s, FS, seed=k).process(b, 0) for k in (1, 1, 2))
     ideal = SensorSuite(spec(), FS).process(b, 0)

@@ -66,6 +66,7 @@ _DATASET = {  # kept sample by sample in a sweep run's .npz (with what a TSA nee
     "dte", "pinion_x", "pinion_y", "gear_x", "gear_y", "pinion_bearing_fx", "pinion_bearing_fy",
     "gear_bearing_fx", "gear_bearing_fy", "mesh_normal_force", "mesh_friction_force", "mesh_stiffness", "ste",
     "pinion_x_probe", "pinion_y_probe", "gear_x_probe", "gear_y_probe", "housing_acceleration",
+    "pinion_bearing_acceleration", "gear_bearing_acceleration",
     "pinion_rotation_angle", "gear_rotation_angle", "mesh_cycle",
 }  # fmt: skip
 
@@ -125,6 +126,10 @@ _DEFAULT = (
     _c("gear_y_probe", "V", S, "proximity probe at the gear, y", "sensors/probes", "sensor_probes"),
     _c("housing_acceleration", "m/s^2", S, "housing accelerometer: bearing forces through structural modes",
        "sensors/accelerometer", "housing_acceleration"),
+    _c("pinion_bearing_acceleration", "m/s^2", S, "accelerometer on the pinion bearing housing (radial)",
+       "sensors/accelerometer/pinion_bearing", "bearing_accelerations"),
+    _c("gear_bearing_acceleration", "m/s^2", S, "accelerometer on the gear bearing housing (radial)",
+       "sensors/accelerometer/gear_bearing", "bearing_accelerations"),
     # bookkeeping: the sinks' timing and labels
     _c("pinion_rotation_angle", "rad", B, "total pinion shaft angle (nominal + vibratory)", None, None),
     _c("gear_rotation_angle", "rad", B, "total gear shaft angle", None, None),

@@ -21,7 +21,12 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 __all__ = [
+    "BEARING_PRESETS",
     "EXAMPLES",
+    "AccelerometerSpec",
+    "BearingFault",
+    "BearingSpec",
+    "BearingsSpec",
     "ConfigError",
     "FrictionSpec",
     "GearSpec",
@@ -39,7 +44,10 @@ __all__ = [
     "ToothFault",
     "ViscosityPoint",
     "bounded",
+    "check_bearing_faults",
+    "defect_limit",
     "format_errors",
+    "parse_bearing_faults",
     "parse_tooth_faults",
 ]
 
@@ -321,7 +329,9 @@ class HousingMode(Frozen):
 
 
 class AccelerometerSpec(Frozen):
-    """A housing accelerometer driven by the bearing forces through a few structural modes."""
+    """An accelerometer on the housing, driven by the bearing forces through a few structural
+    modes (its transfer path), then its own low-pass (``bandwidth_hz``: 2nd-order Butterworth -3 dB
+    point, 0: none), white noise and an ADC (``adc_bits`` over +-``range_m_per_s2``, 0: none)."""
 
     modes: tuple[HousingMode, ...] = (
         HousingMode(frequency_hz=1800.0, damping_ratio=0.04, gain_pinion_fy=0.02, gain_gear_fy=0.02),
@@ -329,6 +339,26 @@ class AccelerometerSpec(Frozen):
         HousingMode(frequency_hz=7300.0, damping_ratio=0.02, gain_pinion_fx=0.015, gain_pinion_fy=0.01),
     )
     noise_rms_m_per_s2: bounded(0.0, 1e3, "m/s^2") = 0.0
+    bandwidth_hz: bounded(0.0, 1e6, "Hz") = 0.0
+    adc_bits: Annotated[int, Field(strict=True, ge=0, le=32)] = 0
+    range_m_per_s2: bounded(1e-3, 1e6, "m/s^2") = 500.0
+
+
+# The accelerometers on the two bearing housings (defaults: a documented, generic path, each
+# dominated by its own bearing through a housing mode and a high-frequency resonance, with a
+# weaker cross path from the other bearing through the casing).
+PINION_BEARING_ACCELEROMETER = AccelerometerSpec(modes=(
+    HousingMode(frequency_hz=2600.0, damping_ratio=0.04, gain_pinion_fx=0.02, gain_pinion_fy=0.01,
+                gain_gear_fx=-0.004),
+    HousingMode(frequency_hz=11500.0, damping_ratio=0.02, gain_pinion_fx=0.03, gain_pinion_fy=0.02,
+                gain_gear_fy=0.003),
+))  # fmt: skip
+GEAR_BEARING_ACCELEROMETER = AccelerometerSpec(modes=(
+    HousingMode(frequency_hz=2300.0, damping_ratio=0.04, gain_gear_fx=0.02, gain_gear_fy=0.01,
+                gain_pinion_fx=-0.004),
+    HousingMode(frequency_hz=9800.0, damping_ratio=0.02, gain_gear_fx=0.03, gain_gear_fy=0.02,
+                gain_pinion_fy=0.003),
+))  # fmt: skip
 
 
 class TachSpec(Frozen):
@@ -414,6 +444,114 @@ class ToothFault(Frozen):
         return self if size == self.size else self.model_copy(update={self.size_field: size})
 
 
+INCH = 0.0254  # m, exact
+BEARING_PRESETS: dict[str, dict] = {
+    # SKF 6205 deep-groove ball bearing (as in the Case Western Reserve bearing data): 25 mm bore,
+    # 52 mm outside diameter, 9 balls of 0.3126 in on a 1.537 in pitch circle; C0 clearance.
+    "skf_6205": {"elements": 9, "element_diameter_m": 7.94e-3, "pitch_diameter_m": 39.04e-3,
+                 "contact_angle_rad": 0.0, "radial_clearance_m": 1.0e-5,
+                 "source": "SKF 6205 deep-groove ball bearing (9 x 7.94 mm balls, 39.04 mm pitch diameter)"},
+    # MB Manufacturing ER-10K, the bearings of the PHM Society's 2009 data-challenge gearbox
+    # (phmsociety.org: 8 elements, 0.3125 in rollers, 1.319 in pitch diameter, contact angle 0)
+    "mb_er_10k": {"elements": 8, "element_diameter_m": 0.3125 * INCH, "pitch_diameter_m": 1.319 * INCH,
+                  "contact_angle_rad": 0.0, "radial_clearance_m": 1.0e-5,
+                  "source": "MB Manufacturing ER-10K (PHM 2009 challenge gearbox): 8 x 0.3125 in, "
+                            "1.319 in pitch diameter"},
+}  # fmt: skip
+
+
+class BearingSpec(Frozen):
+    """A rolling-element bearing supporting one shaft: inner ring on the shaft, outer ring in the
+    housing. ``preset`` fills the geometry of a catalogue bearing (any field given overrides it).
+
+    ``radial_clearance_m`` is the radial internal clearance (the ring's total radial play,
+    Harris's P_d); ``slip`` the rms random slip of the cage against its kinematic speed (real
+    bearings: 1-2 %), which makes the defect impacts non-periodic. The bearing's stiffness stays
+    the support's configured one; the geometry sets its characteristic frequencies, its load
+    zone and what a defect does (docs/bearings.md).
+    """
+
+    preset: str | None = None
+    source: str = ""
+    elements: Annotated[int, Field(strict=True, ge=3, le=100)]
+    element_diameter_m: bounded(1e-4, 0.5, "m", hint_above=_LENGTH_HINT)
+    pitch_diameter_m: bounded(1e-3, 5.0, "m", hint_above=_LENGTH_HINT)
+    contact_angle_rad: bounded(0.0, 1.2, "rad", hint_above=_DEG_HINT) = 0.0
+    radial_clearance_m: bounded(0.0, 1e-3, "m", hint_above=_LENGTH_HINT) = 0.0
+    slip: bounded(0.0, 0.1, "(fraction of the cage speed, rms)") = 0.015
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data):
+        if isinstance(data, Mapping) and data.get("preset") is not None:
+            name = data["preset"]
+            if name not in BEARING_PRESETS:
+                known = ", ".join(BEARING_PRESETS)
+                raise ValueError(f"preset = {name!r} is not a known bearing; known: {known}")
+            data = {**BEARING_PRESETS[name], **data}
+        return data
+
+    @model_validator(mode="after")
+    def _geometry(self) -> BearingSpec:
+        d, D = self.element_diameter_m, self.pitch_diameter_m
+        if d >= D:
+            raise ValueError(f"element_diameter_m = {d!r} must be smaller than pitch_diameter_m = {D!r} "
+                             f"(allowed: below {D!r} m)")  # fmt: skip
+        if self.elements * d >= math.pi * D:
+            raise ValueError(f"elements = {self.elements} of element_diameter_m = {d!r} do not fit on the "
+                             f"pitch circle (circumference {math.pi * D:.6g} m): at most "
+                             f"{math.ceil(math.pi * D / d) - 1} elements")  # fmt: skip
+        return self
+
+
+BearingFaultKind = Literal["outer_race", "inner_race", "rolling_element"]
+
+
+class BearingFault(Frozen):
+    """A localised defect (a spall) in a rolling-element bearing: on the outer race (fixed in the
+    housing), the inner race (turning with the shaft) or one rolling element.
+
+    ``width_m`` is its extent along the rolling direction, ``depth_m`` how deep it is (an element
+    narrower than the defect cannot reach the bottom: it drops at most D/2 - sqrt(D^2/4 - w^2/4)).
+    ``position_rad``: outer race, the defect's angle from the centre of the load zone; inner race,
+    its angle from the load direction at shaft angle 0; element, the element's angle from the load
+    direction at the start of the run. ``growth_m_per_revolution`` widens it by that much per
+    revolution of its shaft up to ``max_width_m``.
+    """
+
+    kind: BearingFaultKind
+    bearing: Literal["pinion", "gear"]
+    width_m: bounded(0.0, 0.05, "m", hint_above=_LENGTH_HINT)
+    depth_m: bounded(1e-7, 5e-3, "m", hint_above=_LENGTH_HINT) = 1e-4
+    position_rad: bounded(-2 * math.pi, 2 * math.pi, "rad", hint_above=_DEG_HINT, hint_below=_DEG_HINT) = 0.0
+    growth_m_per_revolution: bounded(0.0, 1e-4, "m") = 0.0
+    max_width_m: bounded(0.0, 0.05, "m", hint_above=_LENGTH_HINT) | None = None
+
+    @model_validator(mode="after")
+    def _sized(self) -> BearingFault:
+        if self.width_m <= 0 and self.growth_m_per_revolution <= 0:
+            raise ValueError(f"a {self.kind} defect needs width_m > 0 (or a growth rate)")
+        if self.growth_m_per_revolution > 0 and self.max_width_m is None:
+            raise ValueError("a growing bearing defect needs max_width_m (where it stops growing)")
+        return self
+
+    def width_after(self, revolutions: float) -> float:
+        """The width [m] after ``revolutions`` of its shaft since the fault was set."""
+        if self.growth_m_per_revolution <= 0 or revolutions <= 0:
+            return self.width_m
+        grown = self.width_m + self.growth_m_per_revolution * revolutions
+        return min(grown, max(self.max_width_m, self.width_m))
+
+
+class BearingsSpec(Frozen):
+    """The shafts' rolling-element bearings (None: a plain linear support, no bearing faults) and
+    the bearing defects in force."""
+
+    pinion: BearingSpec | None = None
+    gear: BearingSpec | None = None
+    faults: tuple[BearingFault, ...] = ()
+
+
 class GearErrors(Frozen):
     """Geometric errors of the gears: the eccentricity of each gear's pitch circle relative to
     its shaft (once per revolution of its own gear). Along the line of action it acts as a
@@ -439,11 +577,32 @@ class GearErrors(Frozen):
 
 
 class SensorsSpec(Frozen):
-    """The rig's transducers (defaults: ideal probes at 7.874 V/mm, 1.27 mm gap)."""
+    """The rig's transducers (defaults: ideal probes at 7.874 V/mm, 1.27 mm gap). ``accelerometer``
+    is the generic housing accelerometer; ``*_bearing_accelerometer`` sit on the bearing housings."""
 
     probes: ProbeSpec = ProbeSpec()
     accelerometer: AccelerometerSpec = AccelerometerSpec()
+    pinion_bearing_accelerometer: AccelerometerSpec = PINION_BEARING_ACCELEROMETER
+    gear_bearing_accelerometer: AccelerometerSpec = GEAR_BEARING_ACCELEROMETER
     tach: TachSpec = TachSpec()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bearing_defaults(cls, data):
+        """A bearing accelerometer given in part keeps its default transfer path (modes) unless
+        the part names its own."""
+        if isinstance(data, Mapping):
+            data = dict(data)
+            for key, default in (("pinion_bearing_accelerometer", PINION_BEARING_ACCELEROMETER),
+                                 ("gear_bearing_accelerometer", GEAR_BEARING_ACCELEROMETER)):  # fmt: skip
+                if isinstance(data.get(key), Mapping) and "modes" not in data[key]:
+                    data[key] = {"modes": default.modes, **data[key]}
+        return data
+
+    def accelerometers(self) -> dict[str, AccelerometerSpec]:
+        """Location -> accelerometer (the channel is ``<location>_acceleration``)."""
+        return {"housing": self.accelerometer, "pinion_bearing": self.pinion_bearing_accelerometer,
+                "gear_bearing": self.gear_bearing_accelerometer}  # fmt: skip
 
 
 class GearboxConfig(Frozen):
@@ -460,28 +619,20 @@ class GearboxConfig(Frozen):
     mesh_stiffness: MeshStiffnessSpec = MeshStiffnessSpec()
     sensors: SensorsSpec = SensorsSpec()
     gear_errors: GearErrors = GearErrors()
+    bearings: BearingsSpec = BearingsSpec()
     operating_point: OperatingPoint
     base_dir: str = Field(default="", exclude=True, description="for relative table paths")
 
     @model_validator(mode="after")
     def _fault_teeth(self) -> GearboxConfig:
         check_tooth_faults(self, self.gear_errors.tooth_faults, "gear_errors.tooth_faults")
+        check_bearing_faults(self, self.bearings.faults, "bearings.faults")
         return self
 
 
 def parse_tooth_faults(text: str, cfg: GearboxConfig, where: str = "tooth_faults") -> tuple[ToothFault, ...]:
     """Tooth faults from YAML/JSON text (a list of ToothFault mappings), checked against ``cfg``."""
-    try:
-        data = yaml.safe_load(text) if text.strip() else []
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{where} is not valid YAML: {err}") from None
-    if data is None:
-        data = []
-    if isinstance(data, Mapping):
-        data = [data]
-    if not isinstance(data, list):
-        raise ConfigError(f"{where} = {text!r}: give a list of faults, e.g. "
-                          "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")  # fmt: skip
+    data = _fault_list(text, where, "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")
     faults = []
     for i, item in enumerate(data):
         try:
@@ -504,6 +655,70 @@ def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
         if f.width_m > spec.face_width_m * (1 + 1e-9):
             raise ValueError(f"{where}.{i}.width_m = {f.width_m!r} exceeds the {f.gear}'s face width "
                              f"{spec.face_width_m!r} m")  # fmt: skip
+
+
+def parse_bearing_faults(text: str, cfg: GearboxConfig,
+                         where: str = "bearing_faults") -> tuple[BearingFault, ...]:  # fmt: skip
+    """Bearing faults from YAML/JSON text (a list of BearingFault mappings), checked against ``cfg``."""
+    data = _fault_list(text, where, "[{kind: outer_race, bearing: pinion, width_m: 0.0005, depth_m: 0.0001}]")
+    faults = []
+    for i, item in enumerate(data):
+        try:
+            faults.append(BearingFault.model_validate(item))
+        except ValidationError as err:
+            raise ConfigError(format_errors(err, f"{where}.{i}")) from None
+    try:
+        check_bearing_faults(cfg, faults, where)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    return tuple(faults)
+
+
+def _fault_list(text: str, where: str, example: str) -> list:
+    try:
+        data = yaml.safe_load(text) if text.strip() else []
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{where} is not valid YAML: {err}") from None
+    if data is None:
+        data = []
+    if isinstance(data, Mapping):
+        data = [data]
+    if not isinstance(data, list):
+        raise ConfigError(f"{where} = {text!r}: give a list of faults, e.g. {example}")
+    return data
+
+
+def defect_limit(bearing: BearingSpec, kind: str) -> float:
+    """The widest defect [m] of ``kind`` the model takes on ``bearing``: on a race, narrower than the
+    arc between two elements there (one element in the defect at a time); on an element, narrower
+    than a quarter of its circumference (it strikes both races once per spin revolution)."""
+    d, D, Z = bearing.element_diameter_m, bearing.pitch_diameter_m, bearing.elements
+    dc = d * math.cos(bearing.contact_angle_rad)
+    if kind == "outer_race":
+        return math.pi * (D + dc) / Z
+    if kind == "inner_race":
+        return math.pi * (D - dc) / Z
+    return math.pi * d / 4
+
+
+def check_bearing_faults(cfg: GearboxConfig, faults, where: str) -> None:
+    """Raise ValueError if a fault names a bearing that is not configured, or is wider than the
+    model allows on its race or element (``defect_limit``)."""
+    for i, f in enumerate(faults):
+        bearing = getattr(cfg.bearings, f.bearing)
+        if bearing is None:
+            known = [b for b in ("pinion", "gear") if getattr(cfg.bearings, b) is not None]
+            raise ValueError(f"{where}.{i}.bearing = {f.bearing!r}: no rolling-element bearing is "
+                             f"configured there (bearings.{f.bearing}); configured: "
+                             f"{', '.join(known) or 'none'}")  # fmt: skip
+        limit = defect_limit(bearing, f.kind)
+        for field in ("width_m", "max_width_m"):
+            w = getattr(f, field)
+            if w is not None and w >= limit:
+                place = "the element's quarter circumference" if f.kind == "rolling_element" else (
+                    f"the {f.kind.replace('_', ' ')} arc between two elements")
+                raise ValueError(f"{where}.{i}.{field} = {w!r} is wider than the {f.bearing} bearing allows: "
+                                 f"below {limit:.6g} m ({place})")  # fmt: skip
 
 
 def format_errors(err: ValidationError, origin: str, what: str = "gearbox configuration") -> str:

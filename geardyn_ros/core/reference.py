@@ -21,10 +21,12 @@ __all__ = ["contact_reference_solution", "reference_solution"]
 
 def reference_solution(model: LTVModel, z0: np.ndarray, t_eval: np.ndarray, *, rtol: float = 1e-10,
                        atol: np.ndarray | float | None = None, method: str = "DOP853",
-                       t_start: float = 0.0, t_from: float | None = None) -> np.ndarray:  # fmt: skip
+                       t_start: float = 0.0, t_from: float | None = None,
+                       force=None) -> np.ndarray:  # fmt: skip
     """States (len(t_eval), n) from z0 (un-augmented) at ``t_from`` (default ``t_start``), the
     mesh phase measured from ``t_start``, the start of a mesh cycle (which may lie before
-    ``t_from``: a segment of a run that started mid-cycle)."""
+    ``t_from``: a segment of a run that started mid-cycle). ``force(t)``, if given, is an external
+    generalised force [N] on the elastic DOFs (shape (n_dof,)), e.g. a bearing defect's."""
     t_from = t_start if t_from is None else t_from
     lam, t_c = model.system.geometry.base_pitch, model.mesh_period
     t_eval = np.asarray(t_eval, dtype=float)
@@ -43,7 +45,11 @@ def reference_solution(model: LTVModel, z0: np.ndarray, t_eval: np.ndarray, *, r
         def rhs(t, y, a=a, b=b, pad=pad):
             te = min(max(t, a + pad), b - pad)
             s = ((te - t_start) % t_c) / t_c * lam
-            return model.rhs(s, y)
+            dz = model.rhs(s, y)
+            if force is not None:
+                N = model.n_dof
+                dz[N : 2 * N] += force(t) / model.mass
+            return dz
 
         sel = (t_eval >= a) & ((t_eval < b) | (b == t_end))
         sol = solve_ivp(rhs, (a, b), z, method=method, rtol=rtol, atol=atol,

@@ -9,9 +9,10 @@ instrument would read:
   electrical harmonics (an apparent gap, in m); then the driver's 2nd-order Butterworth
   low-pass (``bandwidth_hz``), white noise (``noise_rms_v``, after the filter: electronics),
   and the ADC (``adc_bits`` over ``adc_min_v`` ... ``adc_max_v``, rounded and clipped);
-* ``housing_acceleration`` [m/s^2]: the bearing forces through a few structural modes,
+* accelerometers ``housing_acceleration``, ``pinion_bearing_acceleration`` and
+  ``gear_bearing_acceleration`` [m/s^2]: the bearing forces through each one's structural modes,
   H_m(s) = s^2 sum_i g_mi F_i / (s^2 + 2 zeta_m w_m s + w_m^2), discretised with a
-  first-order hold, plus white noise;
+  first-order hold, then its low-pass (2nd-order Butterworth), white noise and ADC;
 * tachometers ``<shaft>_tach`` [V]: a TTL waveform, pulse k starting when the shaft's rotation
   angle passes 2 pi k / pulses_per_rev and high (5 V) for ``duty`` of each pulse period, and the
   rising-edge times, each moved by Gaussian jitter (``jitter_s`` rms).
@@ -53,19 +54,14 @@ class SensorSuite:
         self.tach_duty = float(tach_duty)
         bw = spec.probes.bandwidth_hz
         self._sos = signal.butter(2, bw, fs=self.fs, output="sos") if 0 < bw < 0.5 * self.fs else None
-        self._modes = []
-        for m in spec.accelerometer.modes:
-            w = 2 * np.pi * m.frequency_hz
-            tf = ([1.0, 0.0, 0.0], [1.0, 2 * m.damping_ratio * w, w * w])
-            b, a, _ = signal.cont2discrete(tf, 1 / self.fs, method="foh")
-            gains = np.array([m.gain_pinion_fx, m.gain_pinion_fy, m.gain_gear_fx, m.gain_gear_fy])
-            self._modes.append((np.ravel(b), np.ravel(a), gains))
+        self._accels = {name: _Accelerometer(a, self.fs) for name, a in spec.accelerometers().items()}
         self.reset()
 
     def reset(self) -> None:
         self._probe_zi: np.ndarray | None = None  # (sections, probes, 2)
         self._tach_count: dict[str, float] = {}
-        self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
+        for a in self._accels.values():
+            a.reset()
 
     def _rng(self, k0: int, stream: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, int(k0), stream])
@@ -100,18 +96,8 @@ class SensorSuite:
                 v = np.clip(np.round((v - p.adc_min_v) / lsb) * lsb + p.adc_min_v, p.adc_min_v, p.adc_max_v)
             out[f"{name}_probe"] = v
         forces = np.stack([block[f] for f in _FORCES])
-        acc = np.zeros(block.n)
-        for j, (b, a, gains) in enumerate(self._modes):
-            f = gains @ forces
-            zi = self._mode_zi[j]
-            if zi is None:  # the steady state of a constant force: no acceleration
-                zi = signal.lfilter_zi(b, a) * f[0]
-            y, self._mode_zi[j] = signal.lfilter(b, a, f, zi=zi)
-            acc += y
-        noise = self.spec.accelerometer.noise_rms_m_per_s2
-        if noise > 0:
-            acc = acc + self._rng(k0, _STREAM_ACCEL).normal(0.0, noise, acc.size)
-        out["housing_acceleration"] = acc
+        for i, (name, acc) in enumerate(self._accels.items()):
+            out[f"{name}_acceleration"] = acc.process(forces, self._rng(k0, _STREAM_ACCEL + i))
         return out
 
     def jitter(self, edge_times: np.ndarray, k0: int, shaft: int) -> np.ndarray:
@@ -126,6 +112,50 @@ class SensorSuite:
         shaft's rising-edge times [s of run time], jitter applied."""
         waves, edges = tach_signals(block, self.tach_pulses_per_rev, self.tach_duty, self._tach_count)
         return waves, {shaft: self.jitter(t, k0, i) for i, (shaft, t) in enumerate(edges.items())}
+
+
+class _Accelerometer:
+    """One accelerometer: its transfer path (structural modes), low-pass, noise and ADC."""
+
+    def __init__(self, spec, fs: float) -> None:
+        self.spec = spec
+        self._modes = []
+        for m in spec.modes:
+            w = 2 * np.pi * m.frequency_hz
+            tf = ([1.0, 0.0, 0.0], [1.0, 2 * m.damping_ratio * w, w * w])
+            b, a, _ = signal.cont2discrete(tf, 1 / fs, method="foh")
+            gains = np.array([m.gain_pinion_fx, m.gain_pinion_fy, m.gain_gear_fx, m.gain_gear_fy])
+            self._modes.append((np.ravel(b), np.ravel(a), gains))
+        bw = spec.bandwidth_hz
+        self._sos = signal.butter(2, bw, fs=fs, output="sos") if 0 < bw < 0.5 * fs else None
+        self.reset()
+
+    def reset(self) -> None:
+        self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
+        self._lp_zi: np.ndarray | None = None
+
+    def process(self, forces: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Acceleration [m/s^2] from the bearing forces (4, n); ``rng`` draws the noise."""
+        acc = np.zeros(forces.shape[1])
+        for j, (b, a, gains) in enumerate(self._modes):
+            f = gains @ forces
+            zi = self._mode_zi[j]
+            if zi is None:  # the steady state of a constant force: no acceleration
+                zi = signal.lfilter_zi(b, a) * f[0]
+            y, self._mode_zi[j] = signal.lfilter(b, a, f, zi=zi)
+            acc += y
+        if self._sos is not None:
+            if self._lp_zi is None:
+                self._lp_zi = signal.sosfilt_zi(self._sos) * acc[0]
+            acc, self._lp_zi = signal.sosfilt(self._sos, acc, zi=self._lp_zi)
+        spec = self.spec
+        if spec.noise_rms_m_per_s2 > 0:
+            acc = acc + rng.normal(0.0, spec.noise_rms_m_per_s2, acc.size)
+        if spec.adc_bits:
+            r = spec.range_m_per_s2
+            lsb = 2 * r / 2**spec.adc_bits
+            acc = np.clip(np.round(acc / lsb) * lsb, -r, r)
+        return acc
 
 
 def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dict[str, float]):

@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..core import Block, DivergenceError, GearSystem, OperatingCondition, SensorSuite, Stepper
+from ..core.bearing_stage import BearingStage
 from ..core.stepper import DiscretisationBuilder
 from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
@@ -180,6 +181,7 @@ class Engine:
         self.op = source.initial
         self.stepper = Stepper(system, self.op, sample_rate=settings.sample_rate, initial=settings.initial,
                                builder=builder)  # fmt: skip
+        self.bearings = BearingStage(system, settings.sample_rate, seed=settings.seed)
         self.sensors = SensorSuite(system.config.sensors, settings.sample_rate, seed=settings.seed,
                                    tach_pulses_per_rev=settings.tach_pulses_per_rev,
                                    tach_duty=settings.tach_duty)  # fmt: skip
@@ -205,6 +207,10 @@ class Engine:
         discretisations are started now (any thread), not when the block asks for them."""
         self.stepper.prepare(op)
 
+    def set_bearing_faults(self, faults: tuple | None) -> None:
+        """The bearing defects in force from the next block (None: as configured; any thread)."""
+        self.bearings.set_faults(faults)
+
     def request_reset(self, initial: str = "steady") -> None:
         """Reset the state before the next block (any thread)."""
         self._reset = initial
@@ -220,13 +226,14 @@ class Engine:
         if self._reset is not None:
             initial, self._reset = self._reset, None
             self.stepper.reset(initial)
+            self.bearings.reset()
         k, k0 = self.index, self._samples
         op = self.source.at(k, self.time, self.op)
         if op != self.op:
             self.stepper.set_operating_point(op)
             self.op = op
         c0 = time.perf_counter()
-        physics = self.stepper.advance(n, wait=wait)
+        physics = self.bearings.process(self.stepper.advance(n, wait=wait))
         sensed = self.sensors.process(physics, k0)
         waves, edges = self.sensors.tach(physics, k0)
         block = dataclasses.replace(physics, channels={**physics.channels, **waves, **sensed}, sequence=k)

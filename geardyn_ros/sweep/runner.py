@@ -164,7 +164,7 @@ def _tsa_features(block, teeth: int) -> dict:
         if name in block.channels and revs.size >= 3:
             t = block.times
             edges = np.interp(revs * 2 * math.pi, rot, t)
-            res = cm.residual(cm.tsa(t, block[name], edges), teeth)
+            res = cm.difference(cm.tsa(t, block[name], edges), teeth)
             rms, fm4 = float(np.std(res)), cm.fm4(res)
         out[f"{name}_tsa_residual_rms"], out[f"{name}_tsa_fm4"] = rms, fm4
     return out

@@ -7,6 +7,8 @@ notes:
     the face width with a 1.0 in bore, teeth from the involute profile)."
   - "Assumed (not in the paper): combined shaft-bearing stiffness 20E6 lb/in as Example I,
     bearing damping ratio 0.02, mesh damping ratio 0.05, bore 1.0 in, MIL-PRF-23699 oil."
+  - "Assumed (not in the paper): each shaft runs in SKF 6205 deep-groove ball bearings (25 mm bore),
+    the rolling-element geometry of bearings.pinion and bearings.gear; no bearing defect."
   - "Table 2 prints a profile contact ratio of 1.63, which corresponds to the standard
     outside diameter of 3.75 in; the printed 3.738 in gives 1.57."
   - "Default operating point: 4875 rpm, 500 lb in, 140 degF (Figs. 13-15)."
@@ -74,6 +76,9 @@ friction:
   law: benedict_kelley
   evaluation: mean
   surface_roughness_m: 1.32e-07  # R_avg 0.132 um (Section 6.1)
+bearings:
+  pinion: {preset: skf_6205}
+  gear: {preset: skf_6205}
 operating_point:
   pinion_speed_rad_per_s: 510.5088062083414  # 4875 rpm
   pinion_torque_n_m: 56.49241451380834  # 500 lb in x 0.1129848290276167
