@@ -294,7 +294,7 @@ def test_bag_info_on_a_damaged_file(tmp_path, capsys, sim_bag):
 
 def test_bag_info_json_and_the_embedded_configuration_reproduces_the_run(tmp_path, capsys, sim_bag):
     res = run_cli(capsys, "bag", "info", str(sim_bag), "--config-out", str(tmp_path / "cfg.yaml"))
-    assert res["message_count"] == 30 * 10 + 30 * 3
+    assert res["message_count"] == 30 * 12 + 30 * 3  # 12 block topics, 3 standard-type messages a block
     assert res["duration_s"] == pytest.approx(0.29)
     rates = {t["name"]: t["rate_hz"] for t in res["topics"]}
     assert rates["/gearbox/joint_states"] == pytest.approx(100.0)

@@ -321,6 +321,16 @@ def test_fault_set_while_running(ros):
         0.001,
         "m",
     )
+    # issue 17: a bearing defect through bearing_faults; one wider than the race is refused
+    res = _set(node, ex, bearing_faults="[{kind: outer_race, bearing: pinion, width_m: 0.05}]")
+    assert not res.successful
+    assert "width_m = 0.05 is wider than the pinion bearing allows" in res.reason
+    res = _set(node, ex, bearing_faults="[{kind: outer_race, bearing: pinion, width_m: 0.0005}]")
+    assert res.successful, res.reason
+    n0 = len(got["/gearbox/truth"])
+    assert spin_until(ex, lambda: any(len(t.faults) == 3 for t in got["/gearbox/truth"][n0:]), 10)
+    spall = next(t.faults[2] for t in got["/gearbox/truth"][n0:] if len(t.faults) == 3)
+    assert (spall.kind, spall.gear, spall.tooth, spall.size) == ("outer_race_defect", "pinion", -1, 0.0005)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=20)
 

@@ -163,6 +163,7 @@ def test_view_bag_shows_the_recorded_signals(tmp_path, capsys):
     names = entities(rrd)
     for e in ("/signals/probes", "/signals/bearing_forces", "/signals/dte", "/signals/mesh_forces",
               "/signals/mu_in_force", "/signals/sensor_probes", "/signals/housing_acceleration",
+              "/signals/bearing_accelerations",
               "/gears/contacts", "/spectra/dte", "/state"):  # fmt: skip
         assert e in names, e
     blocks = decoded(bag)["/gearbox/probes"]

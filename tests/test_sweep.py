@@ -231,6 +231,26 @@ def test_bag_output_and_fault_labels(tmp_path):
     assert np.all(df["dte_tsa_fm4"] > 3.0)
 
 
+def test_bearing_fault_axis_and_labels(tmp_path):
+    """Issue 17: a bearing defect's width as a sweep axis; its labels in the index."""
+    data = {
+        "base": "example_ii_b",
+        "set": {"bearings.faults.0": {"kind": "outer_race", "bearing": "pinion", "depth_m": 1e-4}},
+        "axes": {"bearings.faults.0.width_m": [0.1e-3, 0.4e-3]},
+        "run": {"duration_s": 0.1, "discard_s": 0.01},
+    }
+    res = run_sweep(parse_sweep(data), tmp_path, serial=True, progress=False)
+    assert res.ok == 2
+    df = read_index(tmp_path)
+    assert list(df["label_bearing_fault"]) == ["outer_race_defect"] * 2
+    assert list(df["label_bearing_fault_bearing"]) == ["pinion"] * 2
+    assert list(df["label_bearing_fault_width_m"]) == [0.1e-3, 0.4e-3]
+    assert list(df["label_bearing_fault_depth_m"]) == [1e-4, 1e-4]
+    assert list(df["label_fault"]) == ["none", "none"]  # no tooth fault
+    assert json.loads(df["label_faults_json"][1])[0]["characteristic"] == "bpfo"
+    assert df["pinion_bearing_acceleration_rms"][1] > df["pinion_bearing_acceleration_rms"][0]
+
+
 def test_cli_errors(tmp_path, capsys):
     spec = write_spec(tmp_path, {"axes": {"seed": {"range": [0, 1]}}})
     assert main(["sweep", str(spec), "--out", str(tmp_path / "x")]) == 2

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
+from ..core.config import parse_bearing_faults
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 from ..engine import (
     DECIMATED_RATE_HZ,
@@ -78,6 +79,9 @@ def arguments(ps) -> None:
         "--block-duration", type=positive(float), default=0.01, help="block length [s] (node default)"
     )
     ps.add_argument("--seed", type=int, default=0, help="seed of the sensors' noise (same seed, same data)")
+    ps.add_argument("--bearing-faults", metavar="YAML",
+                    help="rolling-element bearing defects instead of the configured ones, e.g. '[{kind: "
+                         "outer_race, bearing: pinion, width_m: 0.0005}]' (docs/bearings.md)")  # fmt: skip
     ps.add_argument(
         "--decimated-rate", type=positive(float), default=DECIMATED_RATE_HZ,
         help="JointState/Wrench rate [Hz]",
@@ -150,6 +154,10 @@ def run(args) -> dict:
     if args.from_bag:
         return _from_bag(args)
     system = system_from(args)
+    if args.bearing_faults is not None:
+        faults = parse_bearing_faults(args.bearing_faults, system.config, "--bearing-faults")
+        bearings = system.config.bearings.model_copy(update={"faults": faults})
+        system = GearSystem.from_config(system.config.model_copy(update={"bearings": bearings}))
     law = FRICTION_CHOICES[args.friction] if args.friction else None
     if args.mu is not None and law not in (None, "constant"):
         raise CliError("--mu sets a constant Coulomb coefficient: use it with --friction constant")

@@ -33,6 +33,9 @@ def fault_record(fault: ToothFault) -> dict:
 def describe_fault(rec: dict) -> str:
     """One line for a fault record: 'root_crack on the pinion tooth 3, 0.001 m'."""
     where = rec["gear"] + (f" tooth {rec['tooth']}" if rec.get("tooth", -1) >= 0 else "")
+    if rec.get("component") == "bearing":
+        size = f"{rec['size']:.4g} m wide, {rec['depth_m']:.4g} m deep"
+        return f"{rec['kind']} in the {rec['gear']} bearing, {size}"
     size = f", {rec['size']:.4g} {rec['size_unit']}" if rec.get("size_unit") else ""
     return f"{rec['kind']} on the {where}{size}"
 

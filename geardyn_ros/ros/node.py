@@ -48,7 +48,7 @@ from ..core import (
     load_config,
     load_example,
 )
-from ..core.config import parse_tooth_faults
+from ..core.config import parse_bearing_faults, parse_tooth_faults
 from ..core.stepper import check_operating_point
 from ..engine import DECIMATED_RATE_HZ, Engine, Pacer, Profile, RunSettings, SetPoints, block_count
 from ..engine.prebuild import ProcessBuilder
@@ -138,6 +138,11 @@ class GearboxNode(Node):
         self.declare_parameter("profile", "", ParameterDescriptor(
             description="play an operating-point profile (CSV or YAML: time_s, speed_rpm or speed_rad_per_s, "
             "torque_n_m[, oil_temperature_c]) from the next block; empty: the set-points"))  # fmt: skip
+        self.declare_parameter("bearing_faults", "configured", ParameterDescriptor(
+            description="rolling-element bearing defects as a YAML list, e.g. [{kind: outer_race, bearing: "
+            "pinion, width_m: 0.0005, depth_m: 0.0001}] (kinds outer_race, inner_race, rolling_element); "
+            "[] none; 'configured': as in the configuration"))  # fmt: skip
+        bearing_faults = self._bearing_faults(self.get_parameter("bearing_faults").value)
         self._faults_text: tuple[str, tuple | None] = ("configured", None)
         op = self._op_from({n: self.get_parameter(n).value for n in _RUNTIME})
         check_operating_point(self._checker, op)
@@ -158,6 +163,8 @@ class GearboxNode(Node):
         sim = p["time_mode"] == "sim"
         self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
         self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
+        if bearing_faults is not None:
+            self.engine.set_bearing_faults(bearing_faults)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         best_effort = p["qos_reliability"] == "best_effort"
@@ -238,7 +245,23 @@ class GearboxNode(Node):
             self._faults_text = (text, parse_tooth_faults(text, self.system.config))
         return self._faults_text[1]
 
+    def _bearing_faults(self, text) -> tuple | None:
+        """The bearing faults of the parameter's text (None: as configured); ValueError if bad."""
+        if not isinstance(text, str):
+            raise ValueError(f"bearing_faults = {text!r} must be a string (a YAML list of faults)")
+        if text.strip() == "configured":
+            return None
+        return parse_bearing_faults(text, self.system.config)
+
     def _on_set_parameters(self, params) -> SetParametersResult:
+        bearing = [prm for prm in params if prm.name == "bearing_faults"]
+        if bearing:
+            try:
+                self.engine.set_bearing_faults(self._bearing_faults(bearing[0].value))
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            if len(params) == 1:
+                return SetParametersResult(successful=True)
         values = {n: self.get_parameter(n).value for n in _RUNTIME}
         for prm in params:
             if prm.name in _RUNTIME:

@@ -15,6 +15,7 @@ import json
 from .. import __version__
 from ..bag import BagWriter, QosSpec, ThreadedBagWriter
 from ..core import GearSystem, OperatingCondition
+from ..core.bearing_stage import bearing_fault_records
 from ..core.model import gear_faults
 from ..engine import ContactTally, RunBlock, RunContext, RunStatus
 from .outputs import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, RosEncoder, block_topics
@@ -46,7 +47,10 @@ def run_metadata(
             "configuration": json.dumps(system.config.model_dump(mode="json")),
             "settings": json.dumps(settings),
             "operating_point": json.dumps(op.as_dict()),
-            "faults": json.dumps(gear_faults(system.config.gear_errors, op)),  # also on the truth topic
+            # also on the truth topic (with any set while running)
+            "faults": json.dumps(
+                gear_faults(system.config.gear_errors, op) + bearing_fault_records(system.config)
+            ),
         }
     }
 

@@ -107,16 +107,22 @@ def _simulate(system, op, point: RunPoint, run: SweepRun, outputs: Outputs, file
 
 
 def _labels(system: GearSystem, op: OperatingCondition) -> dict:
-    """Ground-truth labels: the faults in force (the first tooth fault in columns, all as JSON)."""
+    """Ground-truth labels: the faults in force (the first tooth fault and the first bearing fault in
+    columns, all as JSON)."""
+    from ..core.bearing_stage import bearing_fault_records
     from ..core.model import gear_faults
 
-    faults = gear_faults(system.config.gear_errors, op)
+    bearing = bearing_fault_records(system.config)
+    faults = gear_faults(system.config.gear_errors, op) + bearing
     tooth = [f for f in faults if f["tooth"] >= 0]
     first = tooth[0] if tooth else {"kind": "none", "gear": "", "tooth": -1, "size": 0.0}
+    first_b = bearing[0] if bearing else {"kind": "none", "gear": "", "size": 0.0, "depth_m": 0.0}
     e = system.config.gear_errors
     return {
         "label_fault": first["kind"], "label_fault_gear": first["gear"], "label_fault_tooth": first["tooth"],
         "label_fault_size_m": first["size"], "label_faults_json": json.dumps(faults),
+        "label_bearing_fault": first_b["kind"], "label_bearing_fault_bearing": first_b["gear"],
+        "label_bearing_fault_width_m": first_b["size"], "label_bearing_fault_depth_m": first_b["depth_m"],
         "label_pinion_eccentricity_m": e.pinion_eccentricity_m,
         "label_gear_eccentricity_m": e.gear_eccentricity_m,
         "mesh_frequency_hz": 1.0 / system.geometry.mesh_period(op.speed),
