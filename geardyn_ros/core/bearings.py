@@ -164,17 +164,23 @@ class _Passages:
             self._chunk = (c, np.concatenate([[0.0], np.cumsum(xi)]))
         return self._chunk[1]
 
+    def drift(self, k: int) -> float:
+        """S_k - k: how far slip has moved passage k from its kinematic count (so far)."""
+        return float(self.start(np.array([max(k, 0)]))[0] - max(k, 0))
+
     def start(self, k: np.ndarray) -> np.ndarray:
         """S_k for passages k >= 0 (increasing k expected: earlier chunks' sums are kept)."""
         k = np.asarray(k, dtype=np.int64)
         out = np.empty(k.shape)
-        for i, kk in enumerate(k.flat):
-            c, r = divmod(int(kk), _CHUNK)
+        chunks, rest = np.divmod(k, _CHUNK)
+        for c in np.unique(chunks):
+            c = int(c)
             top = max(self._base)
             while top < c:  # the sums of the chunks before c, in order
                 self._base[top + 1] = self._base[top] + self._xi(top)[-1]
                 top += 1
-            out.flat[i] = kk + self._base[c] + self._xi(c)[r]
+            sel = chunks == c
+            out[sel] = k[sel] + self._base[c] + self._xi(c)[rest[sel]]
         if len(self._base) > 64:
             for old in sorted(self._base)[:-8]:
                 del self._base[old]
@@ -225,22 +231,19 @@ class _Defect:
         width = self.width(float(shaft_angle[0]))
         w_count = width * self.per_m
         h = np.zeros_like(shaft_angle)
-        k = self.next
-        while True:
-            s_k = float(self.passages.start([k])[0]) if k >= 0 else -math.inf
-            if s_k > count[-1]:
-                break
-            if s_k + w_count < count[0]:  # wholly before this block
-                self.next = k + 1
-                k += 1
-                continue
+        # the passages that may touch the block: slip moves a start by far less than a passage
+        last = max(self.next, math.ceil(count[-1] - self.passages.drift(self.next)) + 2)
+        k = np.arange(self.next, last + 1)
+        starts = self.passages.start(k)
+        live = (starts + w_count >= count[0]) & (starts <= count[-1])
+        for s_k in starts[live]:
             lo, hi = np.searchsorted(count, [s_k, s_k + w_count])
             if hi > lo:
-                h[lo:hi] = np.maximum(
-                    h[lo:hi],
-                    defect_profile((count[lo:hi] - s_k) / w_count, width, self.fault.depth_m, self.radius),
-                )
-            k += 1
+                u = (count[lo:hi] - s_k) / w_count
+                h[lo:hi] = np.maximum(h[lo:hi], defect_profile(u, width, self.fault.depth_m, self.radius))
+        done = np.flatnonzero(starts + w_count < count[-1])
+        if done.size:  # passages wholly before the next block
+            self.next = int(k[done[-1]]) + 1
         return h
 
 

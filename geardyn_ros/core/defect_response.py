@@ -34,7 +34,7 @@ __all__ = ["DefectResponse"]
 _FORCE_DOF = (1, 3, 2, 4)  # pinion fx -> x_p, pinion fy -> y_p, gear fx -> x_g, gear fy -> y_g
 _FORCES = ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy")
 _MOTION = ("pinion_x", "pinion_y", "gear_x", "gear_y")
-PASSES = 2
+PASSES = 1
 
 
 @njit(cache=True, nogil=True)
