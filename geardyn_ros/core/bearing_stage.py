@@ -8,7 +8,7 @@ import dataclasses
 
 from .bearings import BearingDefects, characteristic_orders
 from .block import Block
-from .config import BearingFault
+from .config import BearingFault, defect_limit
 from .defect_response import DefectResponse
 from .model import GearSystem, OperatingCondition
 
@@ -64,6 +64,17 @@ class BearingStage:
 
     def reset(self) -> None:
         self.response.reset()
+
+    def warm(self, block: Block) -> None:
+        """Load the compiled kernels now, on a copy with a defect, not in the first real-time block."""
+        if not self.bearings:
+            return
+        name, bearing = next(iter(self.bearings.items()))
+        width = 0.5 * defect_limit(bearing, "outer_race")
+        fault = BearingFault(kind="outer_race", bearing=name, width_m=width)
+        stage = BearingStage(self.system, 1.0 / self.response.h)
+        stage.set_faults((fault,))
+        stage.process(block)
 
     def process(self, block: Block) -> Block:
         """``block`` with the defects' forces and the response to them, and their records."""

@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
 from .config import BearingFault, BearingSpec, ConfigError
@@ -136,17 +137,44 @@ class LoadZone:
         return self.K_n * np.clip(self.compression(phi, load), 0.0, None) ** 1.5
 
 
+@njit(cache=True, nogil=True)
+def _lost(u, width, depth, radius):  # pragma: no cover - compiled
+    """Geometry lost at position u (0 ... 1) across the defect (0 outside)."""
+    if u < 0.0 or u >= 1.0:
+        return 0.0
+    bottom = min(depth, radius - math.sqrt(max(radius * radius - 0.25 * width * width, 0.0)))
+    if u > 1.0 - _EXIT:
+        c = math.cos(0.5 * math.pi * (u - (1.0 - _EXIT)) / _EXIT)
+        return bottom * c * c
+    x = min(min(u, 0.5) * width, radius)
+    return min(depth, radius - math.sqrt(radius * radius - x * x))
+
+
+@njit(cache=True, nogil=True)
+def _passes(count, starts, w_count, width, depth, radius, out):  # pragma: no cover - compiled
+    """out[k] = geometry lost at kinematic passage count count[k] (increasing) over the passages
+    starting at ``starts`` (increasing), each ``w_count`` long."""
+    j = 0
+    for k in range(count.size):
+        c = count[k]
+        while j < starts.size and starts[j] + w_count <= c:
+            j += 1
+        h = 0.0
+        i = j
+        while i < starts.size and starts[i] <= c:
+            h = max(h, _lost((c - starts[i]) / w_count, width, depth, radius))
+            i += 1
+        out[k] = h
+
+
 def defect_profile(u: np.ndarray, width: float, depth: float, radius: float) -> np.ndarray:
     """Geometry lost h [m] at position u (0 ... 1) across a defect of ``width`` and ``depth`` [m]
     by an element of ``radius`` [m]: down the entry edge, along the bottom, and thrown back out
     over the last 5 % (0 outside 0 <= u < 1)."""
-    u = np.asarray(u, dtype=float)
-    x = np.clip(np.minimum(u, 0.5) * width, 0.0, radius)
-    h = np.minimum(depth, radius - np.sqrt(radius * radius - x * x))
-    bottom = min(depth, radius - math.sqrt(max(radius * radius - 0.25 * width * width, 0.0)))
-    exit_ = u > 1 - _EXIT
-    h = np.where(exit_, bottom * np.cos(0.5 * math.pi * (u - (1 - _EXIT)) / _EXIT) ** 2, h)
-    return np.where((u >= 0) & (u < 1), h, 0.0)
+    u = np.ascontiguousarray(u, dtype=float)
+    out = np.empty(u.size)
+    _passes(u.ravel(), np.zeros(1), 1.0, width, depth, radius, out)
+    return out.reshape(u.shape)
 
 
 class _Passages:
@@ -235,12 +263,7 @@ class _Defect:
         last = max(self.next, math.ceil(count[-1] - self.passages.drift(self.next)) + 2)
         k = np.arange(self.next, last + 1)
         starts = self.passages.start(k)
-        live = (starts + w_count >= count[0]) & (starts <= count[-1])
-        for s_k in starts[live]:
-            lo, hi = np.searchsorted(count, [s_k, s_k + w_count])
-            if hi > lo:
-                u = (count[lo:hi] - s_k) / w_count
-                h[lo:hi] = np.maximum(h[lo:hi], defect_profile(u, width, self.fault.depth_m, self.radius))
+        _passes(np.ascontiguousarray(count), starts, w_count, width, self.fault.depth_m, self.radius, h)
         done = np.flatnonzero(starts + w_count < count[-1])
         if done.size:  # passages wholly before the next block
             self.next = int(k[done[-1]]) + 1

@@ -32,31 +32,56 @@ from .block import Block
 __all__ = ["DefectResponse"]
 
 _FORCE_DOF = (1, 3, 2, 4)  # pinion fx -> x_p, pinion fy -> y_p, gear fx -> x_g, gear fy -> y_g
+_DOFS = np.array(_FORCE_DOF, dtype=np.int64)
 _FORCES = ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy")
 _MOTION = ("pinion_x", "pinion_y", "gear_x", "gear_y")
 PASSES = 1
 
 
 @njit(cache=True, nogil=True)
-def _foh(Phi, G0, G1, u, z0, out):  # pragma: no cover - compiled
-    """z_k+1 = Phi z_k + G0 u_k + G1 u_k+1, z_0 = z0; out[k] = z_k (n samples) and returns z_n."""
+def _respond(Phi, G0, G1, dofs, forces, first, k_t, c_t, mesh_k, mesh_c, g, z0, passes,
+             out):  # pragma: no cover - compiled
+    """The response to ``forces`` (4, n) on DOFs ``dofs`` held linearly between samples from ``first``
+    (the previous sample's generalised force), then ``passes`` passes with the mesh's variation about
+    its mean (k_t, c_t; empty: none) as a further force on g. out[k] = state at sample k; returns the
+    final state and the last sample's generalised force."""
     n_state = Phi.shape[0]
-    n_in = u.shape[0]
-    z = z0.copy()
+    N = n_state // 2
+    n = forces.shape[1]
+    u = np.zeros((N, n))
+    for j in range(dofs.size):
+        for k in range(n):
+            u[dofs[j], k] = forces[j, k]
+    base = u.copy()
+    total = passes + 1 if k_t.size else 1
+    z = np.empty(n_state)
     nxt = np.empty(n_state)
-    for k in range(u.shape[1]):
-        for i in range(n_state):
-            out[k, i] = z[i]
-        if k + 1 < u.shape[1]:
+    for p in range(total):
+        z[:] = z0
+        prev = first
+        for k in range(n):
             for i in range(n_state):
                 acc = 0.0
                 for j in range(n_state):
                     acc += Phi[i, j] * z[j]
-                for j in range(n_in):
-                    acc += G0[i, j] * u[j, k] + G1[i, j] * u[j, k + 1]
+                for j in range(N):
+                    acc += G0[i, j] * prev[j] + G1[i, j] * u[j, k]
                 nxt[i] = acc
             z[:] = nxt
-    return z
+            for i in range(n_state):
+                out[k, i] = z[i]
+            prev = u[:, k]
+        if p + 1 < total:  # the mesh's variation acting on this pass's response
+            for k in range(n):
+                d = 0.0
+                dd = 0.0
+                for i in range(N):
+                    d += g[i] * out[k, i]
+                    dd += g[i] * out[k, N + i]
+                extra = (k_t[k] - mesh_k) * d + (c_t[k] - mesh_c) * dd
+                for i in range(N):
+                    u[i, k] = base[i, k] - g[i] * extra
+    return z.copy(), u[:, n - 1].copy()
 
 
 def _mesh_coefficients(block: Block, model) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -124,23 +149,15 @@ class DefectResponse:
         if self.z is None:
             self.z = np.zeros(2 * N)
         n = block.n
-        gen = np.zeros((N, n))  # the defects' forces as generalised forces
-        for j, dof in enumerate(_FORCE_DOF):
-            gen[dof] = forces[j]
-        # the hold runs from the last block's force (none before the first)
-        first = np.zeros((N, 1)) if self.u_last is None else self.u_last[:, None]
         g = model.g
         k_t, c_t = _mesh_coefficients(block, model)
-        states = np.empty((n + 1, 2 * N))
-        u = gen
-        for p in range(PASSES + 1 if k_t is not None else 1):
-            held = np.ascontiguousarray(np.concatenate([first, u], axis=1))
-            z_end = _foh(Phi, G0, G1, held, self.z, states)
-            if p < PASSES and k_t is not None:  # the mesh's variation about its mean acting on the response
-                dk = (k_t - mesh_k) * (states[1:, :N] @ g) + (c_t - mesh_c) * (states[1:, N:] @ g)
-                u = gen - np.outer(g, dk)
-        self.z, self.u_last = z_end, u[:, -1].copy()
-        q, v = states[1:, :N], states[1:, N:]
+        none = np.zeros(0)
+        first = np.zeros(N) if self.u_last is None else self.u_last  # the hold from the last block's force
+        states = np.empty((n, 2 * N))
+        self.z, self.u_last = _respond(Phi, G0, G1, _DOFS, np.ascontiguousarray(forces), first,
+                                       none if k_t is None else k_t, none if c_t is None else c_t,
+                                       mesh_k, mesh_c, g, self.z, PASSES, states)  # fmt: skip
+        q, v = states[:, :N], states[:, N:]
         ch = dict(block.channels)
         d_delta, d_ddelta = q @ g, v @ g
         ch["dte"] = ch["dte"] + d_delta

@@ -48,6 +48,7 @@ from ..core import (
     load_config,
     load_example,
 )
+from ..core.bearing_stage import BearingStage
 from ..core.config import parse_bearing_faults, parse_tooth_faults
 from ..core.stepper import check_operating_point
 from ..engine import DECIMATED_RATE_HZ, Engine, Pacer, Profile, RunSettings, SetPoints, block_count
@@ -157,7 +158,7 @@ class GearboxNode(Node):
         # Load the compiled kernels now, not in the first real-time block (a switch of operating
         # point too: it has kernels of its own).
         warm = Stepper(self.system, start, sample_rate=self.settings.sample_rate)
-        warm.advance(n)
+        BearingStage(self.system, self.settings.sample_rate).warm(warm.advance(n))
         warm.set_operating_point(dataclasses.replace(start, speed=1.01 * start.speed))
         warm.advance(n)
         sim = p["time_mode"] == "sim"
