@@ -8,6 +8,9 @@ notes:
 - 'Assumed (not in the paper): combined shaft-bearing stiffness 20E6 lb/in as Example
   I, bearing damping ratio 0.02, mesh damping ratio 0.05, bore 1.0 in, MIL-PRF-23699
   oil.'
+- 'Assumed (not in the paper): each shaft runs in SKF 6205 deep-groove ball bearings
+  (25 mm bore), the rolling-element geometry of bearings.pinion and bearings.gear;
+  no bearing defect.'
 - Table 2 prints a profile contact ratio of 1.63, which corresponds to the standard
   outside diameter of 3.75 in; the printed 3.738 in gives 1.57.
 - 'Default operating point: 4875 rpm, 500 lb in, 140 degF (Figs. 13-15).'
@@ -121,6 +124,45 @@ sensors:
       gain_gear_fx: 0.0
       gain_gear_fy: 0.0
     noise_rms_m_per_s2: 0.0
+    bandwidth_hz: 0.0
+    adc_bits: 0
+    range_m_per_s2: 500.0
+  pinion_bearing_accelerometer:
+    modes:
+    - frequency_hz: 2600.0
+      damping_ratio: 0.04
+      gain_pinion_fx: 0.02
+      gain_pinion_fy: 0.01
+      gain_gear_fx: -0.004
+      gain_gear_fy: 0.0
+    - frequency_hz: 11500.0
+      damping_ratio: 0.02
+      gain_pinion_fx: 0.03
+      gain_pinion_fy: 0.02
+      gain_gear_fx: 0.0
+      gain_gear_fy: 0.003
+    noise_rms_m_per_s2: 0.0
+    bandwidth_hz: 0.0
+    adc_bits: 0
+    range_m_per_s2: 500.0
+  gear_bearing_accelerometer:
+    modes:
+    - frequency_hz: 2300.0
+      damping_ratio: 0.04
+      gain_pinion_fx: -0.004
+      gain_pinion_fy: 0.0
+      gain_gear_fx: 0.02
+      gain_gear_fy: 0.01
+    - frequency_hz: 9800.0
+      damping_ratio: 0.02
+      gain_pinion_fx: 0.0
+      gain_pinion_fy: 0.003
+      gain_gear_fx: 0.03
+      gain_gear_fy: 0.02
+    noise_rms_m_per_s2: 0.0
+    bandwidth_hz: 0.0
+    adc_bits: 0
+    range_m_per_s2: 500.0
   tach:
     jitter_s: 0.0
 gear_errors:
@@ -136,6 +178,26 @@ gear_errors:
     tooth: 3
     crack_depth_m: 0.001
     crack_angle_rad: 0.7853981633974483
+bearings:
+  pinion:
+    preset: skf_6205
+    source: SKF 6205 deep-groove ball bearing (9 x 7.94 mm balls, 39.04 mm pitch diameter)
+    elements: 9
+    element_diameter_m: 0.00794
+    pitch_diameter_m: 0.03904
+    contact_angle_rad: 0.0
+    radial_clearance_m: 1.0e-05
+    slip: 0.015
+  gear:
+    preset: skf_6205
+    source: SKF 6205 deep-groove ball bearing (9 x 7.94 mm balls, 39.04 mm pitch diameter)
+    elements: 9
+    element_diameter_m: 0.00794
+    pitch_diameter_m: 0.03904
+    contact_angle_rad: 0.0
+    radial_clearance_m: 1.0e-05
+    slip: 0.015
+  faults: []
 operating_point:
   pinion_speed_rad_per_s: 510.5088062083414
   pinion_torque_n_m: 56.49241451380834

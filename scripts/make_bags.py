@@ -56,6 +56,15 @@ SAMPLES = [
         ["--config", "bags/example_ii_b_cracked_pinion.yaml", "--run-up", "3000:4875:0.5",
          "--duration", "0.5"],
     ),
+    (
+        "example_ii_b_outer_race.mcap",
+        "Example II-B at the paper's operating point with a spall 0.2 mm wide and 0.1 mm deep on the outer "
+        "race of the pinion's SKF 6205, at the centre of the load zone (docs/bearings.md): the impacts at "
+        "BPFO (291 Hz, 1.5 % slip) on `/gearbox/sensors/accelerometer/pinion_bearing`, the defect in "
+        "`/gearbox/truth` every block; for envelope analysis (scripts/bearing_example.py); 0.5 s.",
+        ["--example", "example_ii_b", "--duration", "0.5", "--bearing-faults",
+         "[{kind: outer_race, bearing: pinion, width_m: 0.0002, depth_m: 0.0001}]"],
+    ),
 ]
 CRACKED = {"tooth_faults": [{"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 1.0e-3,
                              "crack_angle_rad": 0.7853981633974483}]}  # fmt: skip

@@ -345,3 +345,28 @@ def test_bearing_stage_without_bearings_leaves_the_block_alone():
     st = Stepper(sysm, OperatingCondition.from_config(sysm.config))
     b = st.advance(512)
     assert BearingStage(sysm, st.sample_rate).process(b) is b
+
+
+def test_bag_carries_the_defect_and_reproduces_the_run(tmp_path):
+    """`simulate --bearing-faults --out` records the defect in the truth topic and the bag's metadata;
+    `--from-bag` re-runs it message for message."""
+    from bagtools import decoded
+
+    from geardyn_ros.bag import Bag
+    from geardyn_ros.cli import main
+
+    first, again = tmp_path / "spall.mcap", tmp_path / "again.mcap"
+    fault = "[{kind: inner_race, bearing: gear, width_m: 0.0003, depth_m: 0.0001}]"
+    assert main(["simulate", "--duration", "0.1", "--bearing-faults", fault, "--out", str(first), "--json"]) == 0
+    assert main(["simulate", "--from-bag", str(first), "--out", str(again), "--json"]) == 0
+    run = Bag(first).info().geardyn()
+    (rec,) = run["faults"]
+    assert (rec["kind"], rec["gear"], rec["size"], rec["depth_m"], rec["characteristic"]) == (
+        "inner_race_defect", "gear", 3e-4, 1e-4, "bpfi")  # fmt: skip
+    one, two = decoded(first), decoded(again)
+    truth = one["/gearbox/truth"][0].faults
+    assert [(f.kind, f.gear, f.tooth, f.size) for f in truth] == [("inner_race_defect", "gear", -1, 3e-4)]
+    topic = "/gearbox/sensors/accelerometer/gear_bearing"
+    assert one[topic] == two[topic]
+    assert main(["simulate", "--duration", "0.1", "--bearing-faults", "[{kind: outer_race, bearing: gear, "
+                 "width_m: 0.5}]"]) == 2  # fmt: skip
