@@ -33,6 +33,9 @@ def test_info_json(capsys):
 def test_info_default_is_example_ii_b(capsys):
     res = run_json(capsys, "info")
     assert res["name"] == "example_ii_b"
+    # its SKF 6205 bearings' characteristic frequencies at 4875 rpm (81.25 Hz)
+    assert res["bearings"]["pinion"]["bpfo_hz"] == pytest.approx(3.5848 * 81.25, rel=1e-4)
+    assert res["bearings"]["gear"]["bsf_hz"] == pytest.approx(2.3567 * 81.25, rel=1e-4)
     assert res["mesh_frequency_hz"] == pytest.approx(2275.0)
 
 

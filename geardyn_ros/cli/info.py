@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..core import eq21_frequencies, ste_harmonics
+from ..core.bearings import BearingKinematics
 from ..core.units import rpm_from_rad_per_s
 from .base import Command, add_op, add_source, op_from, system_from
 
@@ -42,10 +43,25 @@ def run(args) -> dict:
         "ste_mean_m": float(np.mean(table.uniform(1024)[1])),
         "geometry": geo.summary(),
         "bodies": {k: getattr(b, k) for k in ("m_p", "m_g", "J_p", "J_g", "K_px", "K_py", "K_gx", "K_gy")},
+        "bearings": _bearings(system, op.speed),
         "derived": list(b.derived),
         "notes": list(system.config.notes),
     }
     out["t_b_s"], out["t_p_s"] = out.pop("t_b"), out.pop("t_p")
+    return out
+
+
+def _bearings(system, pinion_speed: float) -> dict:
+    """Each configured rolling-element bearing: its geometry and characteristic frequencies [Hz] at
+    its shaft's speed."""
+    out = {}
+    ratio = system.geometry.z_p / system.geometry.z_g
+    for name, speed in (("pinion", pinion_speed), ("gear", pinion_speed * ratio)):
+        bearing = getattr(system.config.bearings, name)
+        if bearing is not None:
+            freq = BearingKinematics(bearing).frequencies(speed)
+            out[name] = {"preset": bearing.preset, "source": bearing.source, "elements": bearing.elements,
+                         **{f"{k}_hz": v for k, v in freq.items()}}  # fmt: skip
     return out
 
 
@@ -60,6 +76,9 @@ def human(res: dict) -> None:
     print("  Eq. 21 3-DOF (Hz): " + ", ".join(f"{f:.0f}" for f in res["natural_frequencies_3dof_hz"])
           + f"; SDOF {res['sdof_natural_frequency_hz']:.0f} Hz")  # fmt: skip
     print("  STE mesh harmonics 1-5 (um): " + ", ".join(f"{a * 1e6:.4f}" for a in res["ste_harmonics_m"]))
+    for name, b in res["bearings"].items():
+        print(f"  {name} bearing ({b['preset'] or str(b['elements']) + ' elements'}): FTF {b['ftf_hz']:.2f}, "
+              f"BPFO {b['bpfo_hz']:.2f}, BPFI {b['bpfi_hz']:.2f}, BSF {b['bsf_hz']:.2f} Hz")  # fmt: skip
     for d in res["derived"]:
         print(f"  note: {d}")
 
