@@ -67,10 +67,8 @@ def engine_costs(blocks: int, turns: int) -> dict:
 
 
 def node_runs(seconds: float) -> dict:
-    import contextlib
-
     import rclpy
-    from bench_node import _cpu_seconds, _run
+    from bench_node import measure_realtime
     from diagnostic_msgs.msg import DiagnosticArray
     from geardyn_msgs.msg import SignalBlock
 
@@ -80,31 +78,11 @@ def node_runs(seconds: float) -> dict:
     node = rclpy.create_node("bench_bearings")
     blocks: list[float] = []
     diags: list[DiagnosticArray] = []
-    node.create_subscription(SignalBlock, "/gearbox/mesh", lambda m: blocks.append(time.monotonic()), 1000)
+    node.create_subscription(SignalBlock, "/gearbox/mesh", lambda m: blocks.append(m), 1000)
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100)
 
     def realtime(params: list[str]) -> dict:
-        cpu: dict[str, float] = {}
-        blocks.clear()
-        diags.clear()
-
-        def sample_cpu(proc):
-            n = len(blocks)
-            if "t1" not in cpu and n >= 100:
-                cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
-            if "t1" in cpu and n <= int(seconds * 100) - 20 and proc.poll() is None:
-                with contextlib.suppress(FileNotFoundError, ProcessLookupError):
-                    cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
-
-        _run(node, [f"max_duration:={seconds}", *params], sample_cpu, seconds + 30)
-        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
-        return {
-            "cpu_fraction": (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"]),
-            "lateness_p99_ms": float(values["block_latency_p99_ms"]),
-            "lateness_max_ms": float(values["block_latency_max_ms"]),
-            "deadline_misses": int(values["deadline_misses"]),
-            "blocks_received": len(blocks),
-        }
+        return measure_realtime(node, blocks, diags, seconds, params)
 
     try:
         healthy = realtime([])

@@ -56,6 +56,35 @@ def _run(node, params: list[str], on_block, timeout: float, options: tuple[str, 
     return proc
 
 
+def measure_realtime(node, blocks: list, diags: list, seconds: float, params: list[str],
+                     options: tuple[str, ...] = ()) -> dict:  # fmt: skip
+    """Run the node in real time for ``seconds`` with ``params``: its CPU over the steady part (from
+    /proc, once 100 blocks are in until 20 before the end) and the lateness and misses it reports
+    (/diagnostics). ``blocks`` and ``diags`` are the lists the caller's subscriptions append to."""
+    cpu: dict[str, float] = {}
+    blocks.clear()
+    diags.clear()
+
+    def sample_cpu(proc):
+        n = len(blocks)
+        if "t1" not in cpu and n >= 100:  # 1 s in: the start-up is over
+            cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+        if "t1" in cpu and n <= int(seconds * 100) - 20 and proc.poll() is None:
+            with contextlib.suppress(FileNotFoundError, ProcessLookupError):  # the steady part
+                cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+
+    _run(node, [f"max_duration:={seconds}", *params], sample_cpu, seconds + 30, options)
+    values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    return {
+        "cpu_fraction": (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"]),
+        "lateness_p50_ms": float(values["block_latency_p50_ms"]),
+        "lateness_p99_ms": float(values["block_latency_p99_ms"]),
+        "lateness_max_ms": float(values["block_latency_max_ms"]),
+        "deadline_misses": int(values["deadline_misses"]),
+        "blocks_received": len(blocks),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -78,28 +107,7 @@ def main() -> None:
     total = args.seconds
 
     def realtime(options: tuple[str, ...] = ()) -> dict:
-        cpu: dict[str, float] = {}
-        blocks.clear()
-        diags.clear()
-
-        def sample_cpu(proc):
-            n = len(blocks)
-            if "t1" not in cpu and n >= 100:  # 1 s in: the start-up is over
-                cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
-            if "t1" in cpu and n <= int(total * 100) - 20 and proc.poll() is None:
-                with contextlib.suppress(FileNotFoundError, ProcessLookupError):  # the steady part
-                    cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
-
-        _run(node, [f"max_duration:={total}"], sample_cpu, total + 30, options)
-        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
-        return {
-            "cpu_fraction": (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"]),
-            "lateness_p50_ms": float(values["block_latency_p50_ms"]),
-            "lateness_p99_ms": float(values["block_latency_p99_ms"]),
-            "lateness_max_ms": float(values["block_latency_max_ms"]),
-            "deadline_misses": int(values["deadline_misses"]),
-            "blocks_received": len(blocks),
-        }
+        return measure_realtime(node, blocks, diags, total, [], options)
 
     plain = realtime()
     with tempfile.TemporaryDirectory() as tmp:

@@ -632,18 +632,8 @@ class GearboxConfig(Frozen):
 
 def parse_tooth_faults(text: str, cfg: GearboxConfig, where: str = "tooth_faults") -> tuple[ToothFault, ...]:
     """Tooth faults from YAML/JSON text (a list of ToothFault mappings), checked against ``cfg``."""
-    data = _fault_list(text, where, "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]")
-    faults = []
-    for i, item in enumerate(data):
-        try:
-            faults.append(ToothFault.model_validate(item))
-        except ValidationError as err:
-            raise ConfigError(format_errors(err, f"{where}.{i}")) from None
-    try:
-        check_tooth_faults(cfg, faults, where)
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    return tuple(faults)
+    example = "[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]"
+    return _parse_faults(text, cfg, where, ToothFault, check_tooth_faults, example)
 
 
 def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
@@ -660,21 +650,13 @@ def check_tooth_faults(cfg: GearboxConfig, faults, where: str) -> None:
 def parse_bearing_faults(text: str, cfg: GearboxConfig,
                          where: str = "bearing_faults") -> tuple[BearingFault, ...]:  # fmt: skip
     """Bearing faults from YAML/JSON text (a list of BearingFault mappings), checked against ``cfg``."""
-    data = _fault_list(text, where, "[{kind: outer_race, bearing: pinion, width_m: 0.0005, depth_m: 0.0001}]")
-    faults = []
-    for i, item in enumerate(data):
-        try:
-            faults.append(BearingFault.model_validate(item))
-        except ValidationError as err:
-            raise ConfigError(format_errors(err, f"{where}.{i}")) from None
-    try:
-        check_bearing_faults(cfg, faults, where)
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    return tuple(faults)
+    example = "[{kind: outer_race, bearing: pinion, width_m: 0.0005, depth_m: 0.0001}]"
+    return _parse_faults(text, cfg, where, BearingFault, check_bearing_faults, example)
 
 
-def _fault_list(text: str, where: str, example: str) -> list:
+def _parse_faults(text: str, cfg: GearboxConfig, where: str, kind: type[Frozen], check,
+                  example: str) -> tuple:  # fmt: skip
+    """A YAML/JSON list of ``kind`` mappings, each validated, then ``check``ed against ``cfg``."""
     try:
         data = yaml.safe_load(text) if text.strip() else []
     except yaml.YAMLError as err:
@@ -685,7 +667,17 @@ def _fault_list(text: str, where: str, example: str) -> list:
         data = [data]
     if not isinstance(data, list):
         raise ConfigError(f"{where} = {text!r}: give a list of faults, e.g. {example}")
-    return data
+    faults = []
+    for i, item in enumerate(data):
+        try:
+            faults.append(kind.model_validate(item))
+        except ValidationError as err:
+            raise ConfigError(format_errors(err, f"{where}.{i}")) from None
+    try:
+        check(cfg, faults, where)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    return tuple(faults)
 
 
 def defect_limit(bearing: BearingSpec, kind: str) -> float:
