@@ -27,8 +27,9 @@ tutorial", MSSP 25, 2011):
 * ``spectral_kurtosis`` = <|X(t, f)|^4> / <|X(t, f)|^2>^2 - 2 over a short-time Fourier transform
   (Antoni 2006: 0 for Gaussian noise, -1 for a pure tone, large in bands of repetitive
   impulses); ``kurtogram_band`` the band of highest spectral kurtosis over window lengths.
-* ``envelope_spectrum``: band-pass (a band picked by spectral kurtosis), Hilbert envelope, its
-  amplitude spectrum: the bearing's defect frequencies and their sidebands.
+* ``envelope`` / ``envelope_spectrum``: band-pass (a band picked by spectral kurtosis), Hilbert
+  envelope, its amplitude spectrum: the bearing's defect frequencies and their sidebands (on a
+  run-up: order-track the envelope, ``order_track``, and take its ``order_spectrum``).
 
 Angle domain:
 
@@ -44,8 +45,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "difference", "energy_ratio", "envelope_spectrum", "fm0", "fm4", "kurtogram_band", "m6a", "m8a",
-    "mesh_envelope", "na4", "nb4", "order_map", "order_spectrum", "order_track", "regular", "residual",
+    "difference", "energy_ratio", "envelope", "envelope_spectrum", "fm0", "fm4", "kurtogram_band", "m6a",
+    "m8a", "mesh_envelope", "na4", "nb4", "order_map", "order_spectrum", "order_track", "regular", "residual",
     "revolutions", "sideband_index", "sideband_level_factor", "spectral_kurtosis", "tsa",
 ]  # fmt: skip
 
@@ -208,11 +209,10 @@ def kurtogram_band(x: np.ndarray, fs: float, windows=(16, 32, 64, 128, 256, 512)
     return best
 
 
-def envelope_spectrum(x: np.ndarray, fs: float, band: tuple[float, float] | None = None, *,
-                      squared: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(frequencies [Hz], amplitude) of the envelope of x band-passed to ``band`` [Hz] (4th-order
-    Butterworth, zero phase; None: picked by ``kurtogram_band``): the Hilbert envelope (or its
-    square), mean removed, Hann window, amplitude-corrected."""
+def envelope(x: np.ndarray, fs: float, band: tuple[float, float] | None = None, *,
+             squared: bool = False) -> np.ndarray:  # fmt: skip
+    """The Hilbert envelope (or its square) of x band-passed to ``band`` [Hz] (4th-order Butterworth,
+    zero phase; None: the band of ``kurtogram_band``); order-track it for a run-up."""
     from scipy import signal
 
     x = np.asarray(x, dtype=float)
@@ -223,8 +223,15 @@ def envelope_spectrum(x: np.ndarray, fs: float, band: tuple[float, float] | None
         raise ValueError(f"band = {band!r} Hz must lie inside 0 ... {0.5 * fs:g} Hz (low < high)")
     sos = signal.butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
     env = np.abs(signal.hilbert(signal.sosfiltfilt(sos, x - x.mean())))
-    if squared:
-        env = env**2
+    return env**2 if squared else env
+
+
+def envelope_spectrum(x: np.ndarray, fs: float, band: tuple[float, float] | None = None, *,
+                      squared: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(frequencies [Hz], amplitude) of the envelope of x band-passed to ``band`` [Hz] (4th-order
+    Butterworth, zero phase; None: picked by ``kurtogram_band``): the Hilbert envelope (or its
+    square), mean removed, Hann window, amplitude-corrected."""
+    env = envelope(x, fs, band, squared=squared)
     env = env - env.mean()
     w = np.hanning(env.size)
     return np.fft.rfftfreq(env.size, 1.0 / fs), 2.0 * np.abs(np.fft.rfft(env * w)) / w.sum()

@@ -178,6 +178,27 @@ def test_element_defect_shows_twice_bsf_with_cage_sidebands(system):
     assert peak(f, amp, ftf) > 5 * base
 
 
+def test_defect_frequencies_follow_a_run_up(system):
+    """On a run-up the defect follows the integrated shaft angle: the order-tracked envelope shows BPFO
+    at 3.585 shaft orders while the speed rises by 60 %."""
+    from geardyn_ros.engine.profile import Profile, ProfileSource
+
+    op = OperatingCondition.from_config(system.config)
+    profile = Profile.ramp(0.625 * op.speed, op.speed, 1.0, op.torque)
+    eng = Engine(system, RunSettings(), ProfileSource(profile, op, block_seconds=0.01))
+    eng.set_bearing_faults((BearingFault(kind="outer_race", bearing="pinion", width_m=2e-4),))
+    runs = [eng.step() for _ in range(100)]
+    b = concatenate([r.block for r in runs])
+    edges = np.concatenate([r.tach_edges["pinion"] for r in runs])
+    env = cm.envelope(b["pinion_bearing_acceleration"], FS, (15000.0, 24000.0))
+    points = 64
+    orders, amp = cm.order_spectrum(cm.order_track(b.times, env, edges, points), points)
+    bpfo = characteristic_orders(system.config.bearings.pinion)["bpfo"]
+    near = np.abs(orders - bpfo) < 0.05
+    assert amp[near].max() > 10 * np.median(amp[(orders > 0.5) & (orders < 20)])
+    assert orders[np.argmax(np.where((orders > 2) & (orders < 5), amp, 0))] == pytest.approx(bpfo, abs=0.03)
+
+
 def test_envelope_peak_grows_with_the_defect(system):
     bpfo = characteristic_orders(system.config.bearings.pinion)["bpfo"] * shaft_hz(system)
     peaks = []
