@@ -391,3 +391,17 @@ def test_bag_carries_the_defect_and_reproduces_the_run(tmp_path):
     assert one[topic] == two[topic]
     assert main(["simulate", "--duration", "0.1", "--bearing-faults", "[{kind: outer_race, bearing: gear, "
                  "width_m: 0.5}]"]) == 2  # fmt: skip
+
+
+def test_a_defect_growing_from_nothing(system):
+    """width_m 0 with a growth rate: no force at first, then the defect appears and widens."""
+    eng = Engine(system, RunSettings())
+    eng.set_bearing_faults((BearingFault(kind="outer_race", bearing="pinion", width_m=0.0,
+                                         growth_m_per_revolution=5e-6, max_width_m=2e-4),))  # fmt: skip
+    healthy = Engine(system, RunSettings())
+    first = [eng.step().block for _ in range(30)]
+    base = [healthy.step().block for _ in range(30)]
+    assert np.array_equal(first[0]["pinion_bearing_fx"], base[0]["pinion_bearing_fx"])  # no width yet
+    late = first[-1]["pinion_bearing_fx"] - base[-1]["pinion_bearing_fx"]
+    assert np.all(np.isfinite(late))
+    assert np.abs(late).max() > 10.0  # 24 revolutions on: 0.12 mm wide

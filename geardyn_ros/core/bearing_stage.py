@@ -88,8 +88,7 @@ class BearingStage:
             return block
         rec = block.record
         load = rec.static_mesh_load if rec is not None else 0.0
-        if self.defects.faults or not self.response.quiet:
-            block = self.response.apply(block, self.defects.forces(angles, load))
+        block = self.response.apply(block, self.defects.forces(angles, load))  # the response rings on
         if rec is None or not self.defects.faults:
             return block
         widths = self.defects.widths({n: float(a[0]) for n, a in angles.items()})

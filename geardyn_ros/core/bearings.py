@@ -259,6 +259,8 @@ class _Defect:
         width = self.width(float(shaft_angle[0]))
         w_count = width * self.per_m
         h = np.zeros_like(shaft_angle)
+        if w_count <= 0:  # a growing defect not yet begun
+            return h
         # the passages that may touch the block: slip moves a start by far less than a passage
         last = max(self.next, math.ceil(count[-1] - self.passages.drift(self.next)) + 2)
         k = np.arange(self.next, last + 1)
