@@ -405,3 +405,27 @@ def test_a_defect_growing_from_nothing(system):
     late = first[-1]["pinion_bearing_fx"] - base[-1]["pinion_bearing_fx"]
     assert np.all(np.isfinite(late))
     assert np.abs(late).max() > 10.0  # 24 revolutions on: 0.12 mm wide
+
+
+@pytest.mark.parametrize("slip", [0.0, 0.015])
+def test_impact_intervals_vary_by_the_stated_slip(slip):
+    """The outer-race impacts (the starts of the defect's force) come at BPFO on average, their
+    intervals scattered by the configured slip (sample quantisation adds ~0.3 %)."""
+    from geardyn_ros.core.bearings import BearingDefects
+
+    bearing = BearingSpec.model_validate({"preset": "skf_6205", "slip": slip})
+    fault = BearingFault(kind="outer_race", bearing="pinion", width_m=2e-4)
+    defects = BearingDefects({"pinion": bearing}, {"pinion": 2e8}, {"pinion": 1500.0}, (fault,), seed=3)
+    speed, n = 500.0, int(4 * FS)  # rad/s, 4 s
+    theta = speed * np.arange(n) / FS
+    f = np.concatenate([defects.forces({"pinion": theta[k : k + 512]}, 1500.0)[0] for k in range(0, n, 512)])
+    on = np.abs(f) > 0
+    starts = np.flatnonzero(on[1:] & ~on[:-1]) / FS
+    gaps = np.diff(starts)
+    bpfo = characteristic_orders(bearing)["bpfo"] * speed / (2 * math.pi)
+    assert np.mean(gaps) == pytest.approx(1 / bpfo, rel=2e-3)
+    spread = np.std(gaps) / np.mean(gaps)
+    if slip:
+        assert spread == pytest.approx(math.hypot(slip, 0.003), rel=0.15)
+    else:
+        assert spread < 0.005
