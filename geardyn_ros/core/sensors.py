@@ -26,6 +26,7 @@ noise only.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -97,7 +98,8 @@ class SensorSuite:
             out[f"{name}_probe"] = v
         forces = np.stack([block[f] for f in _FORCES])
         for i, (name, acc) in enumerate(self._accels.items()):
-            out[f"{name}_acceleration"] = acc.process(forces, self._rng(k0, _STREAM_ACCEL + i))
+            noise = functools.partial(self._rng, k0, _STREAM_ACCEL + i)
+            out[f"{name}_acceleration"] = acc.process(forces, noise)
         return out
 
     def jitter(self, edge_times: np.ndarray, k0: int, shaft: int) -> np.ndarray:
@@ -134,8 +136,9 @@ class _Accelerometer:
         self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
         self._lp_zi: np.ndarray | None = None
 
-    def process(self, forces: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Acceleration [m/s^2] from the bearing forces (4, n); ``rng`` draws the noise."""
+    def process(self, forces: np.ndarray, rng) -> np.ndarray:
+        """Acceleration [m/s^2] from the bearing forces (4, n); ``rng()`` gives the noise's generator
+        (made only when there is noise: a generator costs ~25 us)."""
         acc = np.zeros(forces.shape[1])
         for j, (b, a, gains) in enumerate(self._modes):
             f = gains @ forces
@@ -150,7 +153,7 @@ class _Accelerometer:
             acc, self._lp_zi = signal.sosfilt(self._sos, acc, zi=self._lp_zi)
         spec = self.spec
         if spec.noise_rms_m_per_s2 > 0:
-            acc = acc + rng.normal(0.0, spec.noise_rms_m_per_s2, acc.size)
+            acc = acc + rng().normal(0.0, spec.noise_rms_m_per_s2, acc.size)
         if spec.adc_bits:
             r = spec.range_m_per_s2
             lsb = 2 * r / 2**spec.adc_bits
