@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_trajectory.py
 	$(BIN)/python scripts/bench_headroom.py
 	$(BIN)/python scripts/bench_contact.py
+	$(BIN)/python scripts/bench_bearings.py
 
 soak: $(STAMP)
 	$(BIN)/python scripts/soak_node.py
