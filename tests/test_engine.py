@@ -249,3 +249,16 @@ def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_res
     assert events == [e for k in range(3) for e in (("stage", k), ("due", k), ("publish", k), ("record", k))]
     assert 0.0 < pacer.lead <= 0.4 * settings.block_seconds / 4.0 + 1e-12
     assert len(pacer.work_s) == 3
+
+
+def test_collector_with_keep_holds_only_the_kept_blocks_and_their_edges():
+    """A long run summarised by its tail (`geardyn simulate` without --out) keeps bounded memory: the
+    tachometer edges of the blocks dropped go with them (they had piled up, ~0.7 MB/s)."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    tail, whole = Collector(keep=3), Collector()
+    Engine(system, RunSettings()).run([tail, whole], samples=512 * 20)
+    assert len(tail.blocks) == 3
+    assert [len(v) for v in tail.edges.values()] == [3, 3]
+    kept = whole.tach_edges()["pinion"]
+    t0 = tail.blocks[0].t0
+    np.testing.assert_array_equal(tail.tach_edges()["pinion"], kept[kept >= t0 - 1e-12])

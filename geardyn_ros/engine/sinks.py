@@ -18,11 +18,12 @@ __all__ = ["ArraysSink", "Collector"]
 
 
 class Collector:
-    """Keeps the blocks of a run (the last ``keep`` blocks if given) and the tachometer edges."""
+    """Keeps the blocks of a run (the last ``keep`` blocks if given) and their tachometer edges
+    (so a long run with ``keep`` holds bounded memory)."""
 
     def __init__(self, keep: int | None = None) -> None:
         self.blocks: deque[Block] = deque(maxlen=keep)
-        self.edges: dict[str, list[np.ndarray]] = {}
+        self._edges: deque[dict[str, np.ndarray]] = deque(maxlen=keep)
         self.context: RunContext | None = None
 
     def open(self, run: RunContext) -> None:
@@ -30,8 +31,16 @@ class Collector:
 
     def write(self, block: RunBlock) -> None:
         self.blocks.append(block.block)
-        for shaft, t in block.tach_edges.items():
-            self.edges.setdefault(shaft, []).append(t)
+        self._edges.append(block.tach_edges)
+
+    @property
+    def edges(self) -> dict[str, list[np.ndarray]]:
+        """Each shaft's edge times [s], block by block (those of the kept blocks)."""
+        out: dict[str, list[np.ndarray]] = {}
+        for edges in self._edges:
+            for shaft, t in edges.items():
+                out.setdefault(shaft, []).append(t)
+        return out
 
     def close(self) -> None:
         pass
@@ -41,6 +50,7 @@ class Collector:
         return concatenate(list(self.blocks))
 
     def tach_edges(self) -> dict[str, np.ndarray]:
+        """Each shaft's edge times [s] over the kept blocks."""
         return {shaft: np.concatenate(ts) if ts else np.zeros(0) for shaft, ts in self.edges.items()}
 
 
