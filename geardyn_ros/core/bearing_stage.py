@@ -27,10 +27,9 @@ def bearing_fault_record(fault: BearingFault, bearing, width: float | None = Non
             "characteristic": order, "order": characteristic_orders(bearing)[order]}  # fmt: skip
 
 
-def bearing_fault_records(config, faults: tuple[BearingFault, ...] | None = None) -> list[dict]:
-    """Records of the bearing faults (default: the configured ones) at their initial widths."""
-    faults = config.bearings.faults if faults is None else faults
-    return [bearing_fault_record(f, getattr(config.bearings, f.bearing)) for f in faults]
+def bearing_fault_records(config) -> list[dict]:
+    """Records of the configured bearing faults at their initial widths."""
+    return [bearing_fault_record(f, getattr(config.bearings, f.bearing)) for f in config.bearings.faults]
 
 
 class BearingStage:
@@ -53,10 +52,6 @@ class BearingStage:
                                           cfg.bearings.faults, seed)  # fmt: skip
         self.response = DefectResponse(sample_rate)
         self._pending: tuple[BearingFault, ...] | None = None
-
-    @property
-    def faults(self) -> tuple[BearingFault, ...]:
-        return self.defects.faults if self.defects is not None else ()
 
     def set_faults(self, faults: tuple[BearingFault, ...] | None) -> None:
         """The defects in force from the next block on (None: as configured); any thread."""
@@ -81,9 +76,10 @@ class BearingStage:
         if self.defects is None:
             return block
         angles = {"pinion": block["pinion_rotation_angle"], "gear": block["gear_rotation_angle"]}
+        first = {n: float(a[0]) for n, a in angles.items()}
         if self._pending is not None:
             faults, self._pending = self._pending, None
-            self.defects.set_faults(faults, {n: float(a[0]) for n, a in angles.items()})
+            self.defects.set_faults(faults, first)
         if not self.defects.faults and self.response.quiet:
             return block
         rec = block.record
@@ -91,7 +87,7 @@ class BearingStage:
         block = self.response.apply(block, self.defects.forces(angles, load))  # the response rings on
         if rec is None or not self.defects.faults:
             return block
-        widths = self.defects.widths({n: float(a[0]) for n, a in angles.items()})
+        widths = self.defects.widths(first)
         records = tuple(bearing_fault_record(f, self.bearings[f.bearing], w)
                         for f, w in zip(self.defects.faults, widths, strict=True))  # fmt: skip
         return dataclasses.replace(block, record=dataclasses.replace(rec, faults=rec.faults + records))

@@ -53,8 +53,7 @@ class SensorSuite:
         self.seed = int(seed)
         self.tach_pulses_per_rev = int(tach_pulses_per_rev)
         self.tach_duty = float(tach_duty)
-        bw = spec.probes.bandwidth_hz
-        self._sos = signal.butter(2, bw, fs=self.fs, output="sos") if 0 < bw < 0.5 * self.fs else None
+        self._sos = _lowpass(spec.probes.bandwidth_hz, self.fs)
         self._accels = {name: _Accelerometer(a, self.fs) for name, a in spec.accelerometers().items()}
         self.reset()
 
@@ -92,10 +91,7 @@ class SensorSuite:
             v = volts[i]
             if p.noise_rms_v > 0:
                 v = v + self._rng(k0, i).normal(0.0, p.noise_rms_v, v.size)
-            if p.adc_bits:
-                lsb = (p.adc_max_v - p.adc_min_v) / 2**p.adc_bits
-                v = np.clip(np.round((v - p.adc_min_v) / lsb) * lsb + p.adc_min_v, p.adc_min_v, p.adc_max_v)
-            out[f"{name}_probe"] = v
+            out[f"{name}_probe"] = _adc(v, p.adc_bits, p.adc_min_v, p.adc_max_v)
         forces = np.stack([block[f] for f in _FORCES])
         for i, (name, acc) in enumerate(self._accels.items()):
             noise = functools.partial(self._rng, k0, _STREAM_ACCEL + i)
@@ -116,6 +112,19 @@ class SensorSuite:
         return waves, {shaft: self.jitter(t, k0, i) for i, (shaft, t) in enumerate(edges.items())}
 
 
+def _lowpass(bandwidth_hz: float, fs: float) -> np.ndarray | None:
+    """A 2nd-order Butterworth low-pass at ``bandwidth_hz`` (None: 0, or at or above Nyquist)."""
+    return signal.butter(2, bandwidth_hz, fs=fs, output="sos") if 0 < bandwidth_hz < 0.5 * fs else None
+
+
+def _adc(v: np.ndarray, bits: int, lo: float, hi: float) -> np.ndarray:
+    """``v`` rounded to a ``bits``-bit converter over ``lo`` ... ``hi`` and clipped (0 bits: as is)."""
+    if not bits:
+        return v
+    lsb = (hi - lo) / 2**bits
+    return np.clip(np.round((v - lo) / lsb) * lsb + lo, lo, hi)
+
+
 class _Accelerometer:
     """One accelerometer: its transfer path (structural modes), low-pass, noise and ADC."""
 
@@ -128,8 +137,7 @@ class _Accelerometer:
             b, a, _ = signal.cont2discrete(tf, 1 / fs, method="foh")
             gains = np.array([m.gain_pinion_fx, m.gain_pinion_fy, m.gain_gear_fx, m.gain_gear_fy])
             self._modes.append((np.ravel(b), np.ravel(a), gains))
-        bw = spec.bandwidth_hz
-        self._sos = signal.butter(2, bw, fs=fs, output="sos") if 0 < bw < 0.5 * fs else None
+        self._sos = _lowpass(spec.bandwidth_hz, fs)
         self.reset()
 
     def reset(self) -> None:
@@ -154,11 +162,8 @@ class _Accelerometer:
         spec = self.spec
         if spec.noise_rms_m_per_s2 > 0:
             acc = acc + rng().normal(0.0, spec.noise_rms_m_per_s2, acc.size)
-        if spec.adc_bits:
-            r = spec.range_m_per_s2
-            lsb = 2 * r / 2**spec.adc_bits
-            acc = np.clip(np.round(acc / lsb) * lsb, -r, r)
-        return acc
+        r = spec.range_m_per_s2
+        return _adc(acc, spec.adc_bits, -r, r)
 
 
 def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dict[str, float]):
