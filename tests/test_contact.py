@@ -56,6 +56,27 @@ def test_where_contact_is_kept_the_model_is_the_linear_one():
     assert np.all(nl["mesh_back_force"] == 0)
 
 
+def test_a_pair_barely_pulling_is_not_switched_and_that_costs_nothing_measurable(monkeypatch):
+    """Example II-B at 471.5 rad/s and 76.1 N m: a pair at the end of its contact pulls by up to 0.1 %
+    of the mesh load, four times a block. Those changes are not switched (the contact tolerance,
+    1e-3 of the static mesh load); switching them (a tolerance of 1e-5) changes the DTE and the
+    bearing forces by less than 5e-5 of their variation, within the model's accuracy against its
+    reference (tests below), at a cost of about a millisecond each in real time."""
+    import geardyn_ros.core.stepper as stepper
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    op = OperatingCondition.from_config(system.config, speed=471.5, torque=76.1)
+    st, kept = _run(system, op, 40)
+    assert stepper.CONTACT_TOLERANCE == 1e-3
+    assert st.contact_events == 0
+    monkeypatch.setattr(stepper, "CONTACT_TOLERANCE", 1e-5)
+    st, switched = _run(GearSystem.from_config(system.config), op, 40)
+    assert st.contact_events > 100  # the pair does pull, by more than 1e-5 of the load
+    for name in _OBSERVED:
+        err = np.sqrt(np.mean((kept[name] - switched[name]) ** 2)) / switched[name].std()
+        assert err < 5e-5, (name, err)
+
+
 def test_light_load_near_resonance_separates_and_the_mesh_never_pulls(ii_a):
     """The linear model's mesh force goes negative at 9 400 rpm (the issue: -134 N); with unilateral
     contact no pair or mesh force is negative, the teeth separate in every mesh cycle and strike

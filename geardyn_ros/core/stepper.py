@@ -52,7 +52,15 @@ _EPS = 1e-9  # relative nudge to take one-sided limits at nodes
 SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings' bound too)
 
 
-CONTACT_TOLERANCE = 1e-5  # contact changes whose force stays below this x the static mesh load: not switched
+Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: every pair in drive contact)
+RECENT_BLOCKS = 20  # contact states used within this many blocks are built ahead for a new point
+MAX_RECENT = 12  # ... at most this many of them
+
+# contact changes whose force stays below this x the static mesh load are not switched: no chattering at
+# grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
+# changes the DTE and bearing forces by < 3e-5 of their variation where it matters, and saves a
+# millisecond of real time per change; tests/test_contact.py)
+CONTACT_TOLERANCE = 1e-3
 _MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
 
 
@@ -328,11 +336,12 @@ def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = Non
 class DiscretisationBuilder(Protocol):
     """Builds discretisations away from the stepping thread (see ``engine.prebuild``)."""
 
-    def request(self, op: OperatingCondition, keys: list[tuple]) -> None:
-        """Build the discretisations of ``op`` for these fault keys (the newest request next)."""
+    def request(self, op: OperatingCondition, variants: list[Variant]) -> None:
+        """Build the discretisations of ``op`` for these (fault key, contact state) variants (the
+        newest request next)."""
 
     def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
-        """The newest finished operating point and :meth:`DiscreteCycle.arrays` by key, once
+        """The newest finished operating point and :meth:`DiscreteCycle.arrays` by variant, once
         (waiting up to ``wait`` s for the one in progress when none is ready); each may carry
         ``tables``: the stiffness tables its model reads, by fault key."""
 
@@ -361,6 +370,8 @@ class Stepper:
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
+        self._used: dict[Variant, int] = {}  # contact-state variants by the block that last used them
+        self._recent: tuple[Variant, ...] = ()  # ... those of the last RECENT_BLOCKS blocks (any thread)
         self.waited = 0.0  # how long the last block waited for the builder [s]
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
@@ -444,7 +455,7 @@ class Stepper:
         """Have the builder start on ``op`` now (any thread), ahead of ``set_operating_point``: for a
         set-point that arrives between blocks. Without a builder, nothing."""
         if self.builder is not None:
-            self.builder.request(op, self._keys(op))
+            self.builder.request(op, self._variants(op))
 
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
         """The next ``n_samples`` samples. With a builder, the block may wait up to ``wait`` seconds
@@ -468,6 +479,8 @@ class Stepper:
         block = Block(t0=t_first, sample_rate=self.sample_rate, channels=channels, sequence=self._sequence,
                       record=self._record(channels))  # fmt: skip
         self._sequence += 1
+        if self._used:
+            self._note_recent()
         return block
 
     # ---- internals ---------------------------------------------------------------------------
@@ -476,6 +489,8 @@ class Stepper:
         """The discretisation at ``op`` of a cycle with the faulty teeth of ``key`` in mesh and the
         contact state ``regime`` (None: every pair in drive contact, the linear model's)."""
         regime = None if regime == self._all_drive else regime
+        if regime is not None:
+            self._used[(key, regime)] = self._sequence
         disc = self._cache.get((op, key) if regime is None else (op, key, regime))
         if disc is None:
             disc = DiscreteCycle.build(self.system.model(op, key, regime), min_points=self.min_points)
@@ -496,6 +511,21 @@ class Stepper:
             keys = self._period_keys[faults] = list(dict.fromkeys(schedule.keys(np.arange(schedule.period))))
         return keys
 
+    def _variants(self, op: OperatingCondition) -> list[Variant]:
+        """What a new point ``op`` needs built: its fault keys with every pair in drive contact, and
+        the contact states (separations, coast-flank contact) the stepper used lately with those keys.
+        Near a contact loss the next point will likely meet them too; built ahead, they are not built
+        on the stepping path when it does."""
+        keys = self._keys(op)
+        known = set(keys)
+        return [(key, None) for key in keys] + [v for v in self._recent if v[0] in known]
+
+    def _note_recent(self) -> None:
+        """Keep the contact states of the last RECENT_BLOCKS blocks (the newest first)."""
+        old = self._sequence - RECENT_BLOCKS
+        used = self._used = {v: k for v, k in self._used.items() if k >= old}
+        self._recent = tuple(sorted(used, key=used.__getitem__, reverse=True)[:MAX_RECENT])
+
     def _prebuilt(self, op: OperatingCondition, wait: float = 0.0) -> OperatingCondition | None:
         """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
         newest one the builder finished (a step towards it; waiting up to ``wait`` s for the one in
@@ -503,14 +533,14 @@ class Stepper:
         keys = self._keys(op)
         if all((op, key) in self._cache for key in keys):
             return op
-        self.builder.request(op, keys)
+        self.builder.request(op, self._variants(op))
         t0 = time.monotonic()
         got = self.builder.newest(wait)
         self.waited = time.monotonic() - t0
         if got is None:
             return None
         done, arrays = got
-        for key, a in arrays.items():
+        for (key, regime), a in arrays.items():  # (each fault key's drive-contact variant first)
             a = dict(a)
             for k, table in a.pop("tables", {}).items():  # the loaded contact analysis, already done
                 self.system.stiffness.seed(table, k)
@@ -518,7 +548,7 @@ class Stepper:
                 torque, state = a.pop("friction")
                 self.system.friction.seed(state, torque=torque, speed=done.speed, oil_temp_c=done.oil_temp_c,
                                           law=done.friction_law, mu=done.mu)  # fmt: skip
-            self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key), a))
+            self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key, regime), a), regime)
         return done if done != self._op else None
 
     def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle,

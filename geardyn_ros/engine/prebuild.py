@@ -6,6 +6,11 @@ of work that holds the interpreter. :class:`ProcessBuilder` builds them in one w
 arrays; the stepper keeps the current operating point until they are there
 (:class:`~geardyn_ros.core.Stepper`'s ``builder``). Only the newest request waits: a set-point
 stream that moves on makes older requests moot.
+
+The large arrays (the node products and the Hermite coefficients, about 1.2 MB a variant) travel
+through one shared-memory segment per result, not the pool's pipe: pickling them and pushing them
+through the pipe cost the worker more than building them, and unpickling them cost the stepping
+process as much again (measured with py-spy at set-points moving every block).
 """
 
 from __future__ import annotations
@@ -17,15 +22,20 @@ import os
 import signal
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
+from multiprocessing import shared_memory
+from typing import NamedTuple
+
+import numpy as np
 
 from ..core import GearSystem, OperatingCondition
 from ..core.config import GearboxConfig
-from ..core.stepper import DiscreteCycle
+from ..core.stepper import DiscreteCycle, Variant
 
 __all__ = ["ProcessBuilder"]
 
 _SYSTEM: GearSystem | None = None
 _MIN_POINTS = 256
+_SHARED_BYTES = 1 << 14  # arrays from this size on go through shared memory
 
 
 def _start(config: GearboxConfig, min_points: int, parent: int) -> None:
@@ -50,18 +60,71 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def _build(op: OperatingCondition, keys: tuple) -> dict:
-    """The arrays of ``op``'s discretisation for each fault key, with the stiffness tables and the
-    friction state its model read (the stepping process need not repeat them)."""
+def _build(op: OperatingCondition, variants: tuple[Variant, ...]) -> dict:
+    """The arrays of ``op``'s discretisation for each (fault key, contact state) variant; each fault
+    key's drive-contact variant also carries the stiffness tables and the friction state its model
+    read (the stepping process need not repeat them)."""
     out = {}
-    for key in keys:
-        model = _SYSTEM.model(op, key)
-        tables = {key: model.table}
-        if key:  # the friction law reads the healthy table at the same load
-            tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
-        out[key] = {**DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays(), "tables": tables,
-                    "friction": (model.torque, model.friction)}  # fmt: skip
-    return out
+    for key, regime in variants:
+        model = _SYSTEM.model(op, key, regime)
+        arrays = DiscreteCycle.build(model, min_points=_MIN_POINTS).arrays()
+        if regime is None:
+            tables = {key: model.table}
+            if key:  # the friction law reads the healthy table at the same load
+                tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
+            arrays.update(tables=tables, friction=(model.torque, model.friction))
+        out[(key, regime)] = arrays
+    return _to_shared(out)
+
+
+def _to_shared(result: dict) -> tuple[str | None, dict]:
+    """(segment name, result): the result's large arrays copied into one new shared-memory segment,
+    each replaced by its place there, ``(offset, shape, dtype)``. The receiver unlinks the segment
+    (:func:`_from_shared`)."""
+    big = [(v, name, a) for v, arrays in result.items() for name, a in arrays.items()
+           if isinstance(a, np.ndarray) and a.nbytes >= _SHARED_BYTES]  # fmt: skip
+    if not big:
+        return None, result
+    places, size = [], 0
+    for _, _, a in big:
+        places.append(size)
+        size += -(-a.nbytes // 64) * 64  # 64-byte aligned
+    segment = shared_memory.SharedMemory(create=True, size=size)
+    try:
+        for (v, name, a), offset in zip(big, places, strict=True):
+            np.ndarray(a.shape, a.dtype, buffer=segment.buf, offset=offset)[...] = a
+            result[v][name] = _Shared(offset, a.shape, a.dtype.str)
+    except BaseException:
+        segment.close()
+        segment.unlink()
+        raise
+    segment.close()
+    return segment.name, result
+
+
+class _Shared(NamedTuple):
+    """Where an array lies in a result's shared-memory segment."""
+
+    offset: int  # [bytes]
+    shape: tuple
+    dtype: str
+
+
+def _from_shared(name: str | None, result: dict) -> dict:
+    """The result with its arrays copied out of the segment ``name``, which is then unlinked."""
+    if name is None:
+        return result
+    segment = shared_memory.SharedMemory(name=name)
+    try:
+        for arrays in result.values():
+            for key, value in arrays.items():
+                if isinstance(value, _Shared):
+                    offset, shape, dtype = value
+                    arrays[key] = np.ndarray(shape, dtype, buffer=segment.buf, offset=offset).copy()
+    finally:
+        segment.close()
+        segment.unlink()
+    return result
 
 
 def _warm() -> bool:
@@ -70,7 +133,7 @@ def _warm() -> bool:
 
 class ProcessBuilder:
     """Discretisations of ``config`` built in one spawned process, for the newest requested
-    operating point: an operating point is finished (all its fault keys) once started; then the
+    operating point: an operating point is finished (all its variants) once started; then the
     newest request is built next, older ones are skipped."""
 
     def __init__(self, config: GearboxConfig, *, min_points: int = 256) -> None:
@@ -79,23 +142,24 @@ class ProcessBuilder:
                                          initargs=(config, min_points, os.getpid()))  # fmt: skip
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
-        self._target: tuple[OperatingCondition, tuple] | None = None  # the newest request (op, keys)
+        self._target: tuple[OperatingCondition, tuple] | None = None  # the newest request (op, variants)
         self._work: OperatingCondition | None = None  # the point being built
-        self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished (op, arrays by key)
+        self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished
         self._started: OperatingCondition | None = None
         self._error: BaseException | None = None
         self._pool.submit(_warm).result()  # the worker has imported and built its system
 
-    def request(self, op: OperatingCondition, keys: list[tuple]) -> None:
-        """Build ``op``'s discretisations for ``keys`` (after the one in progress)."""
+    def request(self, op: OperatingCondition, variants: list[Variant]) -> None:
+        """Build ``op``'s discretisations for these (fault key, contact state) variants (after the
+        one in progress)."""
         with self._lock:
             if self._error is not None:
                 raise self._error
-            self._target = (op, tuple(keys))
+            self._target = (op, tuple(variants))
             self._begin()
 
     def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
-        """The newest finished operating point and its arrays by key (once), or None; waits up to
+        """The newest finished operating point and its arrays by variant (once), or None; waits up to
         ``wait`` s for the point in progress to finish if none is ready."""
         with self._lock:
             if self._ready is None and self._work is not None and wait > 0:
@@ -111,10 +175,10 @@ class ProcessBuilder:
         """Start on the newest request if the worker is free (lock held)."""
         if self._work is not None or self._target is None or self._target[0] == self._started:
             return
-        op, keys = self._target
+        op, variants = self._target
         self._started = self._work = op
         try:
-            future = self._pool.submit(_build, op, keys)  # all keys in one round trip
+            future = self._pool.submit(_build, op, variants)  # all variants in one round trip
         except RuntimeError:  # shut down
             self._work = None
             return
@@ -127,7 +191,7 @@ class ProcessBuilder:
             if future.exception() is not None:
                 self._error, self._work = future.exception(), None
             else:
-                self._ready, self._work = (self._work, future.result()), None
+                self._ready, self._work = (self._work, _from_shared(*future.result())), None
                 self._begin()
             self._done.notify_all()
 
