@@ -80,3 +80,92 @@ def test_a_block_may_wait_for_the_build_in_progress():
         assert engine.stepper.waited == 0.0
     finally:
         builder.close()
+
+
+def test_the_arrays_come_back_through_shared_memory_and_the_segment_goes():
+    from multiprocessing import shared_memory
+
+    from geardyn_ros.engine.prebuild import _from_shared, _to_shared
+
+    big = np.arange(40_000, dtype=float).reshape(200, 200)
+    small = np.ones(3)
+    result = {((), None): {"P": big.copy(), "kS": small.copy(), "uniform_step": 256}}
+    name, packed = _to_shared(result)
+    assert name is not None
+    assert not isinstance(packed[((), None)]["P"], np.ndarray)
+    back = _from_shared(name, packed)[((), None)]
+    np.testing.assert_array_equal(back["P"], big)
+    np.testing.assert_array_equal(back["kS"], small)
+    assert back["uniform_step"] == 256
+    with pytest.raises(FileNotFoundError):
+        shared_memory.SharedMemory(name=name)
+
+
+def _counting_builds(monkeypatch):
+    """The discretisations built in this process (not the builder's)."""
+    from geardyn_ros.core import stepper
+
+    built = []
+    build = stepper.DiscreteCycle.build.__func__
+
+    def counted(cls, model, **kwargs):
+        built.append(model.regime)
+        return build(cls, model, **kwargs)
+
+    monkeypatch.setattr(stepper.DiscreteCycle, "build", classmethod(counted))
+    return built
+
+
+def test_near_a_contact_loss_the_builder_brings_the_contact_states_too(monkeypatch):
+    """Example II-A at 9 400 rpm and 11.3 N m separates every mesh cycle: a new point nearby needs
+    the same contact states, and the builder makes them with it, so none is built on the stepping
+    path when the new point takes over."""
+    import math
+
+    system = GearSystem.from_config(load_example("example_ii_a"))
+    base = OperatingCondition.from_config(system.config, speed=9400 * math.pi / 30, torque=11.3)
+    settings = RunSettings(block_duration=0.005)
+    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
+    builder = ProcessBuilder(system.config)
+    try:
+        engine = Engine(system, settings, setpoints, builder=builder)
+        for _ in range(4):
+            engine.step()
+        assert engine.stepper.contact_events > 0
+        built = _counting_builds(monkeypatch)
+        target = dataclasses.replace(base, speed=1.001 * base.speed)
+        setpoints.set(target)
+        rb = engine.step(wait=60.0)
+        assert rb.op == target
+        events = engine.stepper.contact_events
+        for _ in range(4):
+            engine.step()
+        assert engine.stepper.contact_events > events
+        assert built == []
+    finally:
+        builder.close()
+
+
+def test_an_idle_builder_makes_the_one_pair_separations_of_the_point_in_force():
+    """At a standing point the builder has time: it builds, one by one, the contact states a
+    transient would meet first (each drive pair let go alone), and the stepper caches them."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config)
+    settings = RunSettings(block_duration=0.005)
+    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
+    builder = ProcessBuilder(system.config)
+    try:
+        engine = Engine(system, settings, setpoints, builder=builder)
+        engine.step()
+        target = dataclasses.replace(base, torque=1.1 * base.torque)
+        setpoints.set(target)
+        assert engine.step(wait=60.0).op == target
+        drive, coast = engine.stepper._all_drive
+        wanted = {(target, (), ((*drive[:i], False, *drive[i + 1:]), coast)) for i in range(len(drive))}
+        deadline = time.monotonic() + 60.0
+        while not wanted <= engine.stepper._cache.keys() and time.monotonic() < deadline:
+            time.sleep(0.01)
+            engine.step()
+        assert wanted <= engine.stepper._cache.keys()
+    finally:
+        builder.close()

@@ -14,6 +14,7 @@ from geardyn_ros.core import (
     OperatingCondition,
     Stepper,
     concatenate,
+    load_example,
     parse_config,
 )
 from geardyn_ros.core.reference import reference_solution
@@ -197,3 +198,11 @@ def test_reset_modes(systems):
     assert st.advance(1)["dte"][0] > 0
     with pytest.raises(ValueError, match="initial"):
         st.reset("warm")
+
+
+def test_warming_the_contact_kernels_leaves_the_run_as_it_is():
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    op = OperatingCondition.from_config(system.config)
+    plain, warmed = Stepper(system, op), Stepper(system, op)
+    warmed.warm()
+    np.testing.assert_array_equal(plain.advance(512)["dte"], warmed.advance(512)["dte"])

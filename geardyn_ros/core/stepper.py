@@ -53,8 +53,9 @@ SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings
 
 
 Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: every pair in drive contact)
-RECENT_BLOCKS = 20  # contact states used within this many blocks are built ahead for a new point
+RECENT_BLOCKS = 20  # contact states used within this many blocks are built with a new point
 MAX_RECENT = 12  # ... at most this many of them
+MAX_LATER = 12  # contact states built for the point in force while the builder is idle
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
@@ -336,9 +337,12 @@ def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = Non
 class DiscretisationBuilder(Protocol):
     """Builds discretisations away from the stepping thread (see ``engine.prebuild``)."""
 
-    def request(self, op: OperatingCondition, variants: list[Variant]) -> None:
+    def request(self, op: OperatingCondition, variants: list[Variant], later: list[Variant] = ()) -> None:
         """Build the discretisations of ``op`` for these (fault key, contact state) variants (the
-        newest request next)."""
+        newest request next), then, while no newer request waits, those of ``later`` one by one."""
+
+    def extras(self) -> list[tuple[OperatingCondition, dict]]:
+        """The ``later`` variants finished since the last call, as (op, arrays by variant)."""
 
     def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
         """The newest finished operating point and :meth:`DiscreteCycle.arrays` by variant, once
@@ -372,6 +376,7 @@ class Stepper:
         self._sequence = 0
         self._used: dict[Variant, int] = {}  # contact-state variants by the block that last used them
         self._recent: tuple[Variant, ...] = ()  # ... those of the last RECENT_BLOCKS blocks (any thread)
+        self._seen: tuple[Regime, ...] = ()  # every contact state used, the latest first (any thread)
         self.waited = 0.0  # how long the last block waited for the builder [s]
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
@@ -444,6 +449,12 @@ class Stepper:
         self._anchor(self.time)
         self._z_cs = z
 
+    def warm(self) -> None:
+        """Load the compiled kernels a contact change uses (a normal block does not), so that the first
+        change in real time does not load them (about 8 ms)."""
+        d = self._current_disc()
+        self._margins(d, self._z_cs, np.array([0.5 * self._lam]), 0)
+
     def set_operating_point(self, op: OperatingCondition) -> None:
         """Change speed/torque/friction/oil temperature from the next block on."""
         if op.kind != self._op.kind:
@@ -455,7 +466,7 @@ class Stepper:
         """Have the builder start on ``op`` now (any thread), ahead of ``set_operating_point``: for a
         set-point that arrives between blocks. Without a builder, nothing."""
         if self.builder is not None:
-            self.builder.request(op, self._variants(op))
+            self._request(op)
 
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
         """The next ``n_samples`` samples. With a builder, the block may wait up to ``wait`` seconds
@@ -468,6 +479,9 @@ class Stepper:
         k_stop = self._k + n_samples
         target = self._pending
         self.waited = 0.0
+        if self.builder is not None:
+            for done, arrays in self.builder.extras():
+                self._take(done, arrays)
         if target is not None and self.builder is not None:
             target = self._prebuilt(target, wait)
         if target is not None:  # the change enters at the block's first sample
@@ -520,11 +534,28 @@ class Stepper:
         known = set(keys)
         return [(key, None) for key in keys] + [v for v in self._recent if v[0] in known]
 
+    def _later(self, op: OperatingCondition, variants: list[Variant]) -> list[Variant]:
+        """The contact states worth having at ``op`` before they are met, for the builder's idle time:
+        those used in the run, then each one-pair separation from full drive contact (where a
+        transient first lets go), with each fault key, less what ``variants`` has."""
+        if self.system.contact_law(op) != "nonlinear":
+            return []
+        drive, coast = self._all_drive
+        single = [((*drive[:i], False, *drive[i + 1:]), coast) for i in range(len(drive))]
+        have = set(variants)
+        out = [(key, r) for r in dict.fromkeys((*self._seen, *single)) for key in self._keys(op)]
+        return [v for v in out if v not in have][:MAX_LATER]
+
+    def _request(self, op: OperatingCondition) -> None:
+        variants = self._variants(op)
+        self.builder.request(op, variants, self._later(op, variants))
+
     def _note_recent(self) -> None:
         """Keep the contact states of the last RECENT_BLOCKS blocks (the newest first)."""
         old = self._sequence - RECENT_BLOCKS
         used = self._used = {v: k for v, k in self._used.items() if k >= old}
         self._recent = tuple(sorted(used, key=used.__getitem__, reverse=True)[:MAX_RECENT])
+        self._seen = tuple(dict.fromkeys((*(r for _, r in self._recent), *self._seen)))[:MAX_LATER]
 
     def _prebuilt(self, op: OperatingCondition, wait: float = 0.0) -> OperatingCondition | None:
         """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
@@ -533,13 +564,17 @@ class Stepper:
         keys = self._keys(op)
         if all((op, key) in self._cache for key in keys):
             return op
-        self.builder.request(op, self._variants(op))
+        self._request(op)
         t0 = time.monotonic()
         got = self.builder.newest(wait)
         self.waited = time.monotonic() - t0
         if got is None:
             return None
-        done, arrays = got
+        self._take(*got)
+        return got[0] if got[0] != self._op else None
+
+    def _take(self, done: OperatingCondition, arrays: dict) -> None:
+        """Cache what the builder made for ``done`` (arrays by variant)."""
         for (key, regime), a in arrays.items():  # (each fault key's drive-contact variant first)
             a = dict(a)
             for k, table in a.pop("tables", {}).items():  # the loaded contact analysis, already done
@@ -549,7 +584,6 @@ class Stepper:
                 self.system.friction.seed(state, torque=torque, speed=done.speed, oil_temp_c=done.oil_temp_c,
                                           law=done.friction_law, mu=done.mu)  # fmt: skip
             self._store(done, key, DiscreteCycle.from_arrays(self.system.model(done, key, regime), a), regime)
-        return done if done != self._op else None
 
     def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle,
                regime: Regime | None = None) -> None:  # fmt: skip

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import multiprocessing
 import os
 import signal
 import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from multiprocessing import shared_memory
 from typing import NamedTuple
@@ -36,6 +38,7 @@ __all__ = ["ProcessBuilder"]
 _SYSTEM: GearSystem | None = None
 _MIN_POINTS = 256
 _SHARED_BYTES = 1 << 14  # arrays from this size on go through shared memory
+QUIET_S = 0.05  # a request this long after the one before is a step: its ``later`` variants are built
 
 
 def _start(config: GearboxConfig, min_points: int, parent: int) -> None:
@@ -142,21 +145,40 @@ class ProcessBuilder:
                                          initargs=(config, min_points, os.getpid()))  # fmt: skip
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
-        self._target: tuple[OperatingCondition, tuple] | None = None  # the newest request (op, variants)
+        self._target: tuple[OperatingCondition, tuple, tuple] | None = None  # newest (op, variants, later)
         self._work: OperatingCondition | None = None  # the point being built
+        self._speculative = False  # ... for one of its ``later`` variants
+        self._later: list[tuple[OperatingCondition, Variant]] = []  # still to build while idle
+        self._extras: list[tuple[OperatingCondition, dict]] = []  # ... built
+        self._asked = -math.inf  # when another point was last asked for [monotonic s]
+        self._quiet = True  # ... more than QUIET_S before the newest request
         self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished
         self._started: OperatingCondition | None = None
         self._error: BaseException | None = None
         self._pool.submit(_warm).result()  # the worker has imported and built its system
 
-    def request(self, op: OperatingCondition, variants: list[Variant]) -> None:
+    def request(self, op: OperatingCondition, variants: list[Variant], later: list[Variant] = ()) -> None:
         """Build ``op``'s discretisations for these (fault key, contact state) variants (after the
-        one in progress)."""
+        one in progress), then those of ``later``, one per job, while no newer request waits — if
+        ``op`` is a step from a standing point (no other point asked for in the last QUIET_S): a
+        set-point that moves every block leaves no time for them, and they would only compete for
+        the CPU with the stepping process."""
         with self._lock:
             if self._error is not None:
                 raise self._error
-            self._target = (op, tuple(variants))
+            now = time.monotonic()
+            if self._target is None or self._target[0] != op:
+                self._quiet, self._asked = now - self._asked > QUIET_S, now
+            self._target = (op, tuple(variants), tuple(later) if self._quiet else ())
             self._begin()
+
+    def extras(self) -> list[tuple[OperatingCondition, dict]]:
+        """The ``later`` variants built since the last call: [(op, arrays by variant)]."""
+        if not self._extras:
+            return []
+        with self._lock:
+            out, self._extras = self._extras, []
+        return out
 
     def newest(self, wait: float = 0.0) -> tuple[OperatingCondition, dict] | None:
         """The newest finished operating point and its arrays by variant (once), or None; waits up to
@@ -169,14 +191,26 @@ class ProcessBuilder:
             ready, self._ready = self._ready, None
             if ready is not None and self._started == ready[0]:
                 self._started = None  # handed out: asked for again (a cleared cache), it is built again
+                if self._target is not None and self._target[0] == ready[0]:
+                    self._target = None  # (not before)
             return ready
 
     def _begin(self) -> None:
-        """Start on the newest request if the worker is free (lock held)."""
-        if self._work is not None or self._target is None or self._target[0] == self._started:
+        """Start on the newest request if the worker is free, else on a ``later`` variant (lock held)."""
+        if self._work is not None:
             return
-        op, variants = self._target
-        self._started = self._work = op
+        if self._target is not None and self._target[0] != self._started:
+            op, variants, later = self._target
+            self._later = [(op, v) for v in later]
+            self._speculative = False
+        elif self._later:
+            op, variant = self._later.pop(0)
+            variants, self._speculative = (variant,), True
+        else:
+            return
+        if not self._speculative:
+            self._started = op
+        self._work = op
         try:
             future = self._pool.submit(_build, op, variants)  # all variants in one round trip
         except RuntimeError:  # shut down
@@ -191,7 +225,12 @@ class ProcessBuilder:
             if future.exception() is not None:
                 self._error, self._work = future.exception(), None
             else:
-                self._ready, self._work = (self._work, _from_shared(*future.result())), None
+                done = (self._work, _from_shared(*future.result()))
+                if self._speculative:
+                    self._extras.append(done)
+                else:
+                    self._ready = done
+                self._work = None
                 self._begin()
             self._done.notify_all()
 

@@ -161,6 +161,7 @@ class GearboxNode(Node):
         BearingStage(self.system, self.settings.sample_rate).warm(warm.advance(n))
         warm.set_operating_point(dataclasses.replace(start, speed=1.01 * start.speed))
         warm.advance(n)
+        warm.warm()  # and those of a contact change
         sim = p["time_mode"] == "sim"
         self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
         self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
