@@ -9,8 +9,9 @@
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
   lateness p99 (its /diagnostics), then ten torque steps and the wall time from each to the first
   /gearbox/state that reports it, median and max (target: one block + 5 ms); without and with the
-  tooth fault; and the same node at a standing operating point (no set-points; the steps at the end
-  only), what messaging alone costs.
+  tooth fault; the same again with the stepping thread under SCHED_FIFO (``realtime_priority``)
+  where this machine permits it, as a rig would run it; and the same node at a standing operating
+  point (no set-points; the steps at the end only), what messaging alone costs.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
 """
@@ -66,10 +67,25 @@ def offline(seconds: float, faults: tuple) -> dict:
             "ratio": wall["run_up"] / wall["constant"]}  # fmt: skip
 
 
+RT_PRIORITY = 50  # SCHED_FIFO priority of the node's stepping thread in the real-time-scheduled runs
+
+
+def _fifo_permitted() -> bool:
+    """Whether this process may use SCHED_FIFO (tried on this thread, then put back)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
 STEPS = 10  # torque steps at the end of a HIL run, 0.25 s apart (at random phases of the blocks)
 
 
-def hil(node, executor, seconds: float, faults: str, moving: bool = True) -> dict:
+def hil(node, executor, seconds: float, faults: str, moving: bool = True, params: tuple = ()) -> dict:
     diags: list[DiagnosticArray] = []
     states: list[tuple[float, float]] = []  # (arrival, pinion torque)
     subs = [node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100),
@@ -82,7 +98,7 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True) -> dic
         bag = Path(tmp) / "hil.mcap"
         args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--ros-args",
                 "-p", f"max_duration:={seconds + 0.5 + 0.25 * STEPS + 1.0}", "-p", "wait_for_subscribers:=1",
-                "-p", f"tooth_faults:={faults}"]  # fmt: skip
+                "-p", f"tooth_faults:={faults}"] + [a for p in params for a in ("-p", p)]  # fmt: skip
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         t0 = None
         next_send = 0.0
@@ -142,6 +158,10 @@ def main() -> None:
     executor.add_node(node)
     res["hil"] = {"healthy": hil(node, executor, args.seconds, "configured"),
                   "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER)}  # fmt: skip
+    if _fifo_permitted():  # what a rig would run: the stepping thread under SCHED_FIFO
+        rt = (f"realtime_priority:={RT_PRIORITY}",)
+        for name, faults in (("healthy", "configured"), ("cracked", CRACK_PARAMETER)):
+            res["hil"][f"{name}, realtime_priority"] = hil(node, executor, args.seconds, faults, params=rt)
     # the same node, recording, at a standing operating point: what messaging alone costs
     res["standing"] = {"healthy": hil(node, executor, args.seconds, "configured", moving=False),
                        "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, moving=False)}

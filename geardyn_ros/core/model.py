@@ -291,6 +291,20 @@ class OperatingCondition:
             if v is not None and not (math.isfinite(v) and 0.0 <= v <= 1e-3):
                 raise ValueError(f"{name} = {v!r} is outside 0 to 1e-3 m")
 
+    def __hash__(self) -> int:
+        # computed once: the stepper's caches are keyed by operating points, and hashing the faults'
+        # models each time cost a tenth of a millisecond a block
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+            object.__setattr__(self, "_hash", h)
+        return h
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_hash", None)  # (string hashes differ between processes)
+        return state
+
     @classmethod
     def from_config(cls, cfg: GearboxConfig, **overrides) -> OperatingCondition:
         """The configuration's default operating point (``operating_point``), with any field

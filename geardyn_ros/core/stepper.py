@@ -587,10 +587,10 @@ class Stepper:
 
     def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle,
                regime: Regime | None = None) -> None:  # fmt: skip
-        """Cache a discretisation; beyond 128, the oldest of other operating points go first (never
-        the point in force: dropping it would rebuild it on the stepping path)."""
+        """Cache a discretisation; beyond 160, the oldest of other operating points go, down to 128
+        (never the point in force: dropping it would rebuild it on the stepping path)."""
         self._cache[(op, key) if regime is None else (op, key, regime)] = disc
-        if len(self._cache) > 128:
+        if len(self._cache) > 160:
             keep = {getattr(self, "_op", None), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
                 del self._cache[k]
