@@ -12,9 +12,9 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "cycle_starts",
-    "hermite_states", "locate", "mesh_channels", "pair_margin",
-]
+    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
+    "cycle_starts", "find_crossing", "hermite_states", "locate", "mesh_channels", "pair_margin",
+]  # fmt: skip
 
 BASE_CHANNELS = (
     "dte", "dte_velocity", "mesh_normal_force", "mesh_friction_force", "mesh_stiffness",
@@ -278,6 +278,50 @@ def pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, exc
         m = k * x
         f = m + c_damp * np.sqrt(k) * dx
         out[s] = f if f < m else m
+
+
+@njit(cache=True, nogil=True)
+def cycle_margins(s, nodes, cell_first, inv_cell, C, z0, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, excR,
+                  excc, excRc, pair, out):  # pragma: no cover  # fmt: skip
+    """out[i] = the contact margin of one pair at roll distance s[i] of the cycle that starts in the
+    augmented state z0: ``locate``, ``hermite_states`` and ``pair_margin`` in one call."""
+    j = np.empty(s.size, dtype=np.int64)
+    theta = np.empty(s.size)
+    locate(s, nodes, cell_first, inv_cell, j, theta)
+    z = np.empty((s.size, C.shape[1]))
+    hermite_states(C, j, theta, np.zeros(s.size, dtype=np.int64), z0.reshape(1, -1), z)
+    pair_margin(z, j, theta, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, excR, excc, excRc, pair, out)
+
+
+@njit(cache=True, nogil=True)
+def find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, nodes, cell_first, inv_cell, C, z0,
+                  g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc, excR, excc, excRc,
+                  pair):  # pragma: no cover  # fmt: skip
+    """(lo, hi, m_lo, m_hi) narrowed to ``resolution`` [s] around the first instant after ``lo`` at
+    which the pair's margin has the wrong sign for its state ``on`` (< 0 in contact, > 0 apart): nested
+    33-point grids over [lo, hi] of cycle time (the cycle starting at t_c0, of period t_c)."""
+    T = np.empty(33)
+    ph = np.empty(33)
+    m = np.empty(33)
+    while hi - lo > resolution:
+        step = (hi - lo) / 32.0
+        for i in range(33):
+            T[i] = i * step + lo
+        T[32] = hi
+        for i in range(33):
+            ph[i] = min(max((T[i] - t_c0) / t_c, 0.0), 1.0) * lam
+        cycle_margins(ph, nodes, cell_first, inv_cell, C, z0, g, gc, backlash, kS, kE, kcS, kcE, c_damp, exc,
+                      excR, excc, excRc, pair, m)  # fmt: skip
+        m[0] = m_lo
+        m[32] = m_hi
+        i = 32
+        for k in range(33):
+            if (m[k] < 0.0) if on else (m[k] > 0.0):
+                i = k
+                break
+        a = i - 1 if i > 0 else 32
+        lo, hi, m_lo, m_hi = T[a], T[i], m[a], m[i]
+    return lo, hi, m_lo, m_hi
 
 
 @njit(cache=True, nogil=True, fastmath=True)

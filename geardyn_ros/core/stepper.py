@@ -33,7 +33,9 @@ from ._kernels import (
     build_cycle,
     channel_names,
     coast_channels,
+    cycle_margins,
     cycle_starts,
+    find_crossing,
     hermite_states,
     locate,
     mesh_channels,
@@ -305,13 +307,49 @@ class DiscreteCycle:
         backlash = m.backlash if m.contact == "nonlinear" else 0.0
         return m.g, m.g_coast, backlash, c_damp, m.exc, excR, m.exc_coast, excRc
 
+    def cycle_margins(self, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
+        """The contact margin [N] of one pair at roll distances s of the cycle that starts in the
+        augmented state Z0."""
+        if self.C is None:  # exact sampling (very low speed)
+            j, theta = self.locate(s)
+            z = self.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
+            return self.margins(j, theta, z, pair)
+        out = np.empty(s.size)
+        cycle_margins(s, self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C, Z0,
+                      *self._margin_args, pair, out)  # fmt: skip
+        return out
+
+    def crossing(self, Z0: np.ndarray, t_c0: float, lo: float, hi: float, m_lo: float, m_hi: float, on: bool,
+                 resolution: float, pair: int) -> tuple[float, float, float, float]:  # fmt: skip
+        """[lo, hi] (cycle time [s], the cycle starting at t_c0 in state Z0) narrowed to
+        ``resolution`` around where the pair's margin first takes the wrong sign for its state ``on``:
+        nested 33-point grids (``_kernels.find_crossing``), with the margins there."""
+        t_c, lam = self.model.mesh_period, self.s_nodes[-1]
+        if self.C is not None:
+            return find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, self.s_nodes,
+                                 self._cell_first, self.uniform_step / lam, self.C, Z0, *self._margin_args,
+                                 pair)  # fmt: skip
+        while hi - lo > resolution:
+            T = np.linspace(lo, hi, 33)
+            m = self.cycle_margins(Z0, np.clip((T - t_c0) / t_c, 0.0, 1.0) * lam, pair)
+            m[0], m[-1] = m_lo, m_hi
+            bad = m < 0.0 if on else m > 0.0
+            bad[-1] = True
+            i = int(np.argmax(bad))
+            lo, hi, m_lo, m_hi = T[i - 1], T[i], m[i - 1], m[i]
+        return lo, hi, m_lo, m_hi
+
+    @cached_property
+    def _margin_args(self) -> tuple:
+        """The ``pair_margin`` arguments between the states and the pair."""
+        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
+        return g, gc, b, self.kS, self.kE, self.kcS, self.kcE, c_damp, exc, excR, excc, excRc
+
     def margins(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, pair: int) -> np.ndarray:
         """The contact margin [N] of one pair (drive slots, then coast slots) at states z in intervals
         j at fractions theta (``_kernels.pair_margin``)."""
-        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
         out = np.empty(j.size)
-        pair_margin(z, j, theta, g, gc, b, self.kS, self.kE, self.kcS, self.kcE, c_damp, exc, excR, excc,
-                    excRc, pair, out)  # fmt: skip
+        pair_margin(z, j, theta, *self._margin_args, pair, out)
         return out
 
 
@@ -454,6 +492,8 @@ class Stepper:
         change in real time does not load them (about 8 ms)."""
         d = self._current_disc()
         self._margins(d, self._z_cs, np.array([0.5 * self._lam]), 0)
+        t = self._t_c
+        d.crossing(np.ascontiguousarray(self._z_cs), 0.0, 0.0, 2e-7 * t, 1.0, 1.0, True, 1e-7 * t, 0)
 
     def set_operating_point(self, op: OperatingCondition) -> None:
         """Change speed/torque/friction/oil temperature from the next block on."""
@@ -840,9 +880,7 @@ class Stepper:
     def _margins(self, disc: DiscreteCycle, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
         """The contact margin [N] (``DiscreteCycle.margins``) of one pair at phases s of the cycle that
         starts in state Z0 (augmented)."""
-        j, theta = disc.locate(s)
-        z = disc.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
-        return disc.margins(j, theta, z, pair)
+        return disc.cycle_margins(np.ascontiguousarray(Z0), s, pair)
 
     def _locate_change(self, span: _Span, first: int, pair: int,
                        t_seg: float) -> tuple[float, int, Regime, bool]:  # fmt: skip
@@ -877,15 +915,8 @@ class Stepper:
             lo = hi = max(t_seg, t_c0)
         m_lo = float(self._margins(disc, z0, phase([lo]), p)[0])
         m_hi = float(self._margins(disc, z0, phase([hi]), p)[0])
-        resolution = 1e-7 / self.sample_rate
-        while hi - lo > resolution:
-            T = np.linspace(lo, hi, 33)
-            m = self._margins(disc, z0, phase(T), p)
-            m[0], m[-1] = m_lo, m_hi
-            bad = wrong(m)
-            bad[-1] = True
-            i = int(np.argmax(bad))
-            lo, hi, m_lo, m_hi = T[i - 1], T[i], m[i - 1], m[i]
+        lo, hi, m_lo, m_hi = disc.crossing(np.ascontiguousarray(z0), t_c0, lo, hi, m_lo, m_hi, on,
+                                           1e-7 / self.sample_rate, p)  # fmt: skip
         t_sw = hi if m_lo == m_hi or not wrong(m_hi) else lo + (hi - lo) * m_lo / (m_lo - m_hi)
         # the new state: the pair flips; a flank that closes (compression crossing zero) brings all
         # its pairs in mesh into contact at once, as they share the compression
