@@ -57,12 +57,12 @@ SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings
 Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: every pair in drive contact)
 RECENT_BLOCKS = 20  # contact states used within this many blocks are built with a new point
 MAX_RECENT = 12  # ... at most this many of them
-MAX_LATER = 12  # contact states built for the point in force while the builder is idle
+MAX_LATER = 24  # contact states built for the point in force while the builder is idle
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
-# changes the DTE and bearing forces by < 3e-5 of their variation where it matters, and saves a
-# millisecond of real time per change; tests/test_contact.py)
+# changes the DTE and bearing forces by < 3e-5 of their variation where it matters, and saves 0.7 ms
+# of real time per change; tests/test_contact.py)
 CONTACT_TOLERANCE = 1e-3
 _MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
 
@@ -595,7 +595,7 @@ class Stepper:
         old = self._sequence - RECENT_BLOCKS
         used = self._used = {v: k for v, k in self._used.items() if k >= old}
         self._recent = tuple(sorted(used, key=used.__getitem__, reverse=True)[:MAX_RECENT])
-        self._seen = tuple(dict.fromkeys((*(r for _, r in self._recent), *self._seen)))[:MAX_LATER]
+        self._seen = tuple(dict.fromkeys((*(r for _, r in self._recent), *self._seen)))[:MAX_RECENT]
 
     def _prebuilt(self, op: OperatingCondition, wait: float = 0.0) -> OperatingCondition | None:
         """The operating point to switch to now: ``op`` if its discretisations are at hand, else the
