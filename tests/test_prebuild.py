@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -60,16 +62,24 @@ def test_the_operating_point_holds_until_built_and_the_record_replays_the_run(fa
             np.testing.assert_allclose(r.block[name], b.block[name], rtol=1e-9, atol=1e-12 * np.abs(b.block[name]).max())
 
 
-def test_a_block_may_wait_for_the_build_in_progress():
-    """With a wait (a paced block's slack), the block that asks for a new point takes it once the
-    builder has it, instead of holding the old one; ``waited`` says how long it waited."""
-    system = GearSystem.from_config(load_example("example_ii_b"))
-    base = OperatingCondition.from_config(system.config)
+@contextlib.contextmanager
+def _engine_with_builder(example: str = "example_ii_b", **point):
+    """(engine, its set-points, the starting point) of 5 ms blocks with a builder process."""
+    system = GearSystem.from_config(load_example(example))
+    base = OperatingCondition.from_config(system.config, **point)
     settings = RunSettings(block_duration=0.005)
     setpoints = SetPoints(base, block_seconds=settings.block_seconds)
     builder = ProcessBuilder(system.config)
     try:
-        engine = Engine(system, settings, setpoints, builder=builder)
+        yield Engine(system, settings, setpoints, builder=builder), setpoints, base
+    finally:
+        builder.close()
+
+
+def test_a_block_may_wait_for_the_build_in_progress():
+    """With a wait (a paced block's slack), the block that asks for a new point takes it once the
+    builder has it, instead of holding the old one; ``waited`` says how long it waited."""
+    with _engine_with_builder() as (engine, setpoints, base):
         engine.step()
         target = dataclasses.replace(base, torque=1.3 * base.torque)
         setpoints.set(target)
@@ -78,8 +88,6 @@ def test_a_block_may_wait_for_the_build_in_progress():
         assert 0.0 < engine.stepper.waited < 60.0
         assert engine.step().op == target
         assert engine.stepper.waited == 0.0
-    finally:
-        builder.close()
 
 
 def test_the_arrays_come_back_through_shared_memory_and_the_segment_goes():
@@ -120,15 +128,8 @@ def test_near_a_contact_loss_the_builder_brings_the_contact_states_too(monkeypat
     """Example II-A at 9 400 rpm and 11.3 N m separates every mesh cycle: a new point nearby needs
     the same contact states, and the builder makes them with it, so none is built on the stepping
     path when the new point takes over."""
-    import math
-
-    system = GearSystem.from_config(load_example("example_ii_a"))
-    base = OperatingCondition.from_config(system.config, speed=9400 * math.pi / 30, torque=11.3)
-    settings = RunSettings(block_duration=0.005)
-    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
-    builder = ProcessBuilder(system.config)
-    try:
-        engine = Engine(system, settings, setpoints, builder=builder)
+    light = {"speed": 9400 * math.pi / 30, "torque": 11.3}
+    with _engine_with_builder("example_ii_a", **light) as (engine, setpoints, base):
         for _ in range(4):
             engine.step()
         assert engine.stepper.contact_events > 0
@@ -142,20 +143,12 @@ def test_near_a_contact_loss_the_builder_brings_the_contact_states_too(monkeypat
             engine.step()
         assert engine.stepper.contact_events > events
         assert built == []
-    finally:
-        builder.close()
 
 
 def test_an_idle_builder_makes_the_one_pair_separations_of_the_point_in_force():
     """At a standing point the builder has time: it builds, one by one, the contact states a
     transient would meet first (each drive pair let go alone), and the stepper caches them."""
-    system = GearSystem.from_config(load_example("example_ii_b"))
-    base = OperatingCondition.from_config(system.config)
-    settings = RunSettings(block_duration=0.005)
-    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
-    builder = ProcessBuilder(system.config)
-    try:
-        engine = Engine(system, settings, setpoints, builder=builder)
+    with _engine_with_builder() as (engine, setpoints, base):
         engine.step()
         target = dataclasses.replace(base, torque=1.1 * base.torque)
         setpoints.set(target)
@@ -167,5 +160,3 @@ def test_an_idle_builder_makes_the_one_pair_separations_of_the_point_in_force():
             time.sleep(0.01)
             engine.step()
         assert wanted <= engine.stepper._cache.keys()
-    finally:
-        builder.close()
