@@ -963,11 +963,24 @@ class Stepper:
         self._restart(z, s_sw)
         self.contact_events += 1
 
-    def _restart(self, z: np.ndarray, s: float) -> None:
+    def _restart(self, z: np.ndarray, s: float, transition=None) -> None:
         """Continue from state z at roll distance s of the cycle in progress, under the discretisation
         now in force: the virtual cycle start from which it reaches z at s."""
-        self._z_cs = np.linalg.solve(self._partial(self._current_disc(), s), z)
+        self._z_cs = np.linalg.solve((transition or self._partial)(self._current_disc(), s), z)
         self._z_cs[-1] = 1.0
+
+    @staticmethod
+    def _hermite(disc: DiscreteCycle, s: float) -> np.ndarray:
+        if disc.C is None:
+            return Stepper._partial(disc, s)
+        j, theta = disc.locate(np.array([s]))
+        na = disc.P.shape[1]
+        C = disc.C[j[0]]
+        t = float(theta[0])
+        out = np.zeros((na, na))
+        out[:-1] = C[:, :na] + t * (C[:, na:2 * na] + t * (C[:, 2 * na:3 * na] + t * C[:, 3 * na:]))
+        out[-1, -1] = 1.0
+        return out
 
     @staticmethod
     def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
@@ -993,7 +1006,7 @@ class Stepper:
         s_sw = min((t_sw - self._t_cs) / self._t_c, 1.0) * self._lam
         # Exact state at the switch (the old discretisation's node products, then the rest of the interval).
         old = self._current_disc()
-        z = self._partial(old, s_sw) @ self._z_cs
+        z = self._hermite(old, s_sw) @ self._z_cs
         self._rot0 += self._op.speed * (t_sw - self._t_cs)
         old_model = self._model
         self._use(op)
@@ -1002,7 +1015,7 @@ class Stepper:
             N = m.n_dof
             w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
             z = np.concatenate([z[: 2 * N], w, [1.0]])
-        self._restart(z, s_sw)
+        self._restart(z, s_sw, self._hermite)
         self._anchor(t_sw - s_sw / self._lam * self._t_c)
         self._rot0 -= self._op.speed * (t_sw - self._t_cs)
 
