@@ -61,7 +61,7 @@ def test_a_pair_barely_pulling_is_not_switched_and_that_costs_nothing_measurable
     of the mesh load, four times a block. Those changes are not switched (the contact tolerance,
     1e-3 of the static mesh load); switching them (a tolerance of 1e-5) changes the DTE and the
     bearing forces by less than 5e-5 of their variation, within the model's accuracy against its
-    reference (tests below), at a cost of 0.7 ms each in real time."""
+    reference (tests below), at a cost of 0.46 ms each in real time."""
     import geardyn_ros.core.stepper as stepper
 
     system = GearSystem.from_config(load_example("example_ii_b"))

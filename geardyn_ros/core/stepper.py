@@ -14,9 +14,9 @@ node are formed once. Then
   vectorised over all samples of a block. Where the grid cannot be made fine enough
   (very low speed), samples are propagated exactly from their node instead.
 
-Operating-point changes take effect at the next sample (a block's first): the state there is
-exact (the node products, then the rest of its interval), and the new discretisation continues
-from it with the mesh phase continuous, so run-ups and load steps give real transients.
+Operating-point changes take effect at the next sample (a block's first): the state there is the
+node states' Hermite interpolant, and the new discretisation continues from it with the mesh
+phase continuous, so run-ups and load steps give real transients.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ MAX_LATER = 24  # contact states built for the point in force while the builder 
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
-# changes the DTE and bearing forces by < 3e-5 of their variation where it matters, and saves 0.7 ms
+# changes the DTE and bearing forces by < 3e-5 of their variation where it matters, and saves 0.46 ms
 # of real time per change; tests/test_contact.py)
 CONTACT_TOLERANCE = 1e-3
 _MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
@@ -952,25 +952,29 @@ class Stepper:
         return lo if (m >= 0.0 if on else m <= 0.0) else None
 
     def _change_contact(self, span: _Span, t_sw: float, c: int, regime: Regime) -> None:
-        """Switch to contact state ``regime`` at t_sw, in cycle c of the span: the state there exactly
-        (the node products, then the rest of the interval), the anchor moved to that cycle with a
-        virtual cycle start from which the new state's discretisation reaches it."""
+        """Switch to contact state ``regime`` at t_sw, in cycle c of the span: the state there (the old
+        discretisation's ``_transition``), the anchor moved to that cycle with a virtual cycle start
+        from which the new state's discretisation reaches it."""
         old = self._span_disc(span, c)
         s_sw = min(max((t_sw - self._t_cs - c * self._t_c) / self._t_c, 0.0), 1.0) * self._lam
-        z = self._partial(old, s_sw) @ span.Z0[c]
+        z = self._transition(old, s_sw) @ span.Z0[c]
         self._advance_anchor(c)
         self._set_regime(regime)
         self._restart(z, s_sw)
         self.contact_events += 1
 
-    def _restart(self, z: np.ndarray, s: float, transition=None) -> None:
+    def _restart(self, z: np.ndarray, s: float) -> None:
         """Continue from state z at roll distance s of the cycle in progress, under the discretisation
         now in force: the virtual cycle start from which it reaches z at s."""
-        self._z_cs = np.linalg.solve((transition or self._partial)(self._current_disc(), s), z)
+        self._z_cs = np.linalg.solve(self._transition(self._current_disc(), s), z)
         self._z_cs[-1] = 1.0
 
     @staticmethod
-    def _hermite(disc: DiscreteCycle, s: float) -> np.ndarray:
+    def _transition(disc: DiscreteCycle, s: float) -> np.ndarray:
+        """Transition of the augmented state from the cycle start to roll distance s: the cubic
+        Hermite one between the exact node states, the interpolant every sample takes (against the
+        references it is as accurate as a Magnus step over the rest of the interval, at a tenth of
+        the cost); the node product and that Magnus step where the samples are exact (very low speed)."""
         if disc.C is None:
             return Stepper._partial(disc, s)
         j, theta = disc.locate(np.array([s]))
@@ -1004,9 +1008,9 @@ class Stepper:
         op, self._pending = self._pending, None
         t_sw = self.time
         s_sw = min((t_sw - self._t_cs) / self._t_c, 1.0) * self._lam
-        # Exact state at the switch (the old discretisation's node products, then the rest of the interval).
+        # The state at the switch, on the old discretisation.
         old = self._current_disc()
-        z = self._hermite(old, s_sw) @ self._z_cs
+        z = self._transition(old, s_sw) @ self._z_cs
         self._rot0 += self._op.speed * (t_sw - self._t_cs)
         old_model = self._model
         self._use(op)
@@ -1015,7 +1019,7 @@ class Stepper:
             N = m.n_dof
             w = m.oscillator(self._rot0, self._rot0 / self.system.geometry.gear_ratio)
             z = np.concatenate([z[: 2 * N], w, [1.0]])
-        self._restart(z, s_sw, self._hermite)
+        self._restart(z, s_sw)
         self._anchor(t_sw - s_sw / self._lam * self._t_c)
         self._rot0 -= self._op.speed * (t_sw - self._t_cs)
 
