@@ -272,6 +272,17 @@ class DiscreteCycle:
         part = _magnus(self.model, s_a, s, (s - s_a) / lam * t_c)
         return np.einsum("sij,sj->si", part, z_node)[:, :-1]
 
+    def hermite_transition(self, s: float) -> np.ndarray:
+        """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
+        Hermite coefficients give (``states`` applies it sample by sample)."""
+        j, theta = self.locate(np.array([s]))
+        na = self.P.shape[1]
+        C, t = self.C[j[0]], float(theta[0])
+        out = np.zeros((na, na))
+        out[:-1] = C[:, :na] + t * (C[:, na : 2 * na] + t * (C[:, 2 * na : 3 * na] + t * C[:, 3 * na :]))
+        out[-1, -1] = 1.0
+        return out
+
     def channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Output channels (S, len(channel_names)) from states z (S, n)."""
         return self.contact_channels(j, theta, z)[0]
@@ -977,14 +988,7 @@ class Stepper:
         the cost); the node product and that Magnus step where the samples are exact (very low speed)."""
         if disc.C is None:
             return Stepper._partial(disc, s)
-        j, theta = disc.locate(np.array([s]))
-        na = disc.P.shape[1]
-        C = disc.C[j[0]]
-        t = float(theta[0])
-        out = np.zeros((na, na))
-        out[:-1] = C[:, :na] + t * (C[:, na:2 * na] + t * (C[:, 2 * na:3 * na] + t * C[:, 3 * na:]))
-        out[-1, -1] = 1.0
-        return out
+        return disc.hermite_transition(s)
 
     @staticmethod
     def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
