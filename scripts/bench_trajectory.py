@@ -71,14 +71,14 @@ RT_PRIORITY = 50  # SCHED_FIFO priority of the node's stepping thread in the rea
 
 
 def _fifo_permitted() -> bool:
-    """Whether this process may use SCHED_FIFO (tried on this thread, then put back)."""
-    if not hasattr(os, "sched_setscheduler"):
-        return False
+    """Whether the node may run its stepping thread under SCHED_FIFO here (its own start-up check)."""
+    from geardyn_ros.core import ConfigError
+    from geardyn_ros.ros.node import _check_scheduling
+
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
-    except OSError:
+        _check_scheduling(-1, RT_PRIORITY)
+    except ConfigError:
         return False
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     return True
 
 
