@@ -86,9 +86,10 @@ STEPS = 10  # torque steps at the end of a HIL run, 0.25 s apart (at random phas
 
 
 def hil(node, executor, seconds: float, faults: str, moving: bool = True, params: tuple = ()) -> dict:
-    diags: list[DiagnosticArray] = []
+    diags: list[tuple[float, DiagnosticArray]] = []  # (arrival, message)
     states: list[tuple[float, float]] = []  # (arrival, pinion torque)
-    subs = [node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100),
+    subs = [node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(
+                (time.monotonic(), m)), 100),
             node.create_subscription(GearboxState, "/gearbox/state", lambda m: states.append(
                 (time.monotonic(), m.pinion_torque)), 1000)]  # fmt: skip
     torque = node.create_publisher(Float64, "/gearbox/cmd/torque", 10)
@@ -124,20 +125,30 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         node.destroy_subscription(s)
     if not diags:
         raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
-    values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    values = _values(diags[-1][1])
+    # misses by the last status before the steps began (the status comes once a second)
+    first_step = steps[0][0] if steps else math.inf
+    before = [m for a, m in diags if a < first_step]
+    misses_before = int(_values(before[-1])["deadline_misses"]) if before else 0
     delays = []
     for sent, value in steps:  # the first state after the command that reports it
         seen = [a for a, m in states if a >= sent and abs(m - value) < 1e-9]
         delays.append((seen[0] - sent) * 1e3 if seen else math.inf)
     return {
         "deadline_misses": int(values["deadline_misses"]),
+        "deadline_misses_before_steps": misses_before,
         "lateness_p99_ms": float(values["block_latency_p99_ms"]),
         "lateness_max_ms": float(values["block_latency_max_ms"]),
         "step_to_state_ms_median": float(np.median(delays)) if delays else None,
         "step_to_state_ms_max": max(delays) if delays else None,
+        "step_to_state_ms": delays,
         "states_received": len(states),
         "exit_status": proc.returncode,
     }
+
+
+def _values(msg: DiagnosticArray) -> dict[str, str]:
+    return {kv.key: kv.value for kv in msg.status[0].values}
 
 
 def main() -> None:
@@ -181,7 +192,9 @@ def main() -> None:
     rows += [(f"{name}, standing (no set-points)", r) for name, r in res["standing"].items()]
     for name, r in rows:
         print(
-            f"  {name}: {r['deadline_misses']} deadline misses, lateness p99 {r['lateness_p99_ms']:.1f} ms "
+            f"  {name}: {r['deadline_misses']} deadline misses "
+            f"({r['deadline_misses_before_steps']} before the steps), "
+            f"lateness p99 {r['lateness_p99_ms']:.1f} ms "
             f"(max {r['lateness_max_ms']:.1f}), {STEPS} torque steps -> state median "
             f"{r['step_to_state_ms_median']:.1f} ms, max {r['step_to_state_ms_max']:.1f} ms"
         )

@@ -160,3 +160,43 @@ def test_an_idle_builder_makes_the_one_pair_separations_of_the_point_in_force():
             time.sleep(0.01)
             engine.step()
         assert wanted <= engine.stepper._cache.keys()
+
+
+class _Requests:
+    """A builder that builds nothing and keeps what it was asked for."""
+
+    def __init__(self) -> None:
+        self.asked: list[tuple] = []
+
+    def request(self, op, variants, later=()):
+        self.asked.append((op, list(variants), list(later)))
+
+    def extras(self):
+        return []
+
+    def newest(self, wait=0.0):
+        return None
+
+
+def test_a_step_is_not_kept_waiting_for_the_contact_states_before_it():
+    """Near a contact loss, a point close to the one in force (within stepper.NEARBY) is asked for
+    with the contact states used lately; a large step only with its drive-contact variants, and
+    those states come after it, in the builder's idle time."""
+    from geardyn_ros.core import Stepper
+    from geardyn_ros.core.stepper import NEARBY
+
+    system = GearSystem.from_config(load_example("example_ii_a"))
+    base = OperatingCondition.from_config(system.config, speed=9400 * math.pi / 30, torque=11.3)
+    stepper = Stepper(system, base, sample_rate=51200.0)
+    for _ in range(3):
+        stepper.advance(256)
+    assert stepper.contact_events > 0
+    stepper.builder = builder = _Requests()
+    near = dataclasses.replace(base, torque=(1 + 0.5 * NEARBY) * base.torque)
+    far = dataclasses.replace(base, torque=(1 + 2 * NEARBY) * base.torque)
+    stepper.prepare(near)
+    stepper.prepare(far)
+    (_, v_near, _), (_, v_far, later_far) = builder.asked
+    assert v_far == [((), None)]
+    assert any(regime is not None for _, regime in v_near)
+    assert set(v_near[1:]) <= set(later_far)

@@ -147,6 +147,7 @@ class MeshStiffnessModel:
     points_per_cycle: int = 256
     user_table: tuple[np.ndarray, np.ndarray] | None = None
     _tables: dict[tuple, CycleTable] = field(default_factory=dict, repr=False)
+    _unloaded: dict[tuple, tuple] = field(default_factory=dict, repr=False)
     _cracked: dict[tuple, ToothCompliance] = field(default_factory=dict, repr=False)
 
     @classmethod
@@ -308,7 +309,14 @@ class MeshStiffnessModel:
         self._tables[key] = table
         return table
 
-    def _analyse(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
+    def _unloaded_cycle(self, slot_faults: tuple[tuple[int, ToothFault], ...]) -> tuple:
+        """What the loaded analysis of a cycle starts from and the load does not change (cached by
+        ``slot_faults``): the grid s, its segments, each slot's u, whether it is on the path, its
+        unloaded stiffness and its separation (the tooth compliances along the path: the costly
+        part of an analysis, ~1 ms with a faulty tooth, is then done once per fault set)."""
+        out = self._unloaded.get(slot_faults)
+        if out is not None:
+            return out
         g = self.geometry
         lam, n = g.base_pitch, g.n
         u_end = self.contact_end
@@ -347,6 +355,18 @@ class MeshStiffnessModel:
         for slot, fault in slot_faults:
             if fault.kind == "profile_error":
                 e[:, slot] += fault.deviation_m
+        if len(self._unloaded) > 64:
+            self._unloaded.clear()
+        out = (s, segment, u, in_path, k_pair, e, s_exit)
+        for a in out[:-1]:
+            a.setflags(write=False)  # shared by the tables of every load
+        self._unloaded[slot_faults] = out
+        return out
+
+    def _analyse(self, torque: float, slot_faults: tuple[tuple[int, ToothFault], ...] = ()) -> CycleTable:
+        g = self.geometry
+        lam = g.base_pitch
+        s, segment, u, in_path, k_pair, e, s_exit = self._unloaded_cycle(slot_faults)
         W = max(torque, 1e-9) / g.r_bp
         try:
             delta = _compatible_deflection(W, np.where(in_path & (k_pair > 0), k_pair, 0.0), e)
@@ -363,7 +383,7 @@ class MeshStiffnessModel:
         k_eff = load / delta[:, None]
         return CycleTable(s=s, segment=segment, k=k_eff, load=load, ste=delta, u=u,
                           in_contact=active, s_exit=s_exit, base_pitch=lam, torque=torque,
-                          total_load=W, offsets=offsets)  # fmt: skip
+                          total_load=W, offsets=self.slot_offsets)  # fmt: skip
 
     def single_pair_curve(self, torque: float, points: int = 400) -> tuple[np.ndarray, np.ndarray]:
         """k(tau) of one pair followed through its mesh (Eq. 3): (u from A [m], k [N/m])."""

@@ -58,6 +58,7 @@ Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: ever
 RECENT_BLOCKS = 20  # contact states used within this many blocks are built with a new point
 MAX_RECENT = 12  # ... at most this many of them
 MAX_LATER = 24  # contact states built for the point in force while the builder is idle
+NEARBY = 0.05  # ... with a new point within this fraction of the speed and torque in force
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
@@ -577,24 +578,33 @@ class Stepper:
         return keys
 
     def _variants(self, op: OperatingCondition) -> list[Variant]:
-        """What a new point ``op`` needs built: its fault keys with every pair in drive contact, and
-        the contact states (separations, coast-flank contact) the stepper used lately with those keys.
-        Near a contact loss the next point will likely meet them too; built ahead, they are not built
-        on the stepping path when it does."""
-        keys = self._keys(op)
-        known = set(keys)
-        return [(key, None) for key in keys] + [v for v in self._recent if v[0] in known]
+        """What a new point ``op`` needs built: its fault keys with every pair in drive contact, and,
+        if ``op`` is near the point in force (within NEARBY of its speed and torque), the contact
+        states (separations, coast-flank contact) the stepper used lately with those keys. Near a
+        contact loss the next point will likely meet them too; built ahead, they are not built on the
+        stepping path when it does. A larger step starts a transient of its own, whose contact states
+        need not be those before it: it is not kept waiting for them (measured: a cracked tooth's
+        step from 100 to 60 N m waited 62 ms for twelve of them, and then met others), and the
+        builder's idle time makes them after it (``_later``)."""
+        keys = [(key, None) for key in self._keys(op)]
+        cur = self._op
+        d_speed, d_torque = abs(op.speed - cur.speed), abs(op.torque - cur.torque)
+        if d_speed > NEARBY * abs(cur.speed) or d_torque > NEARBY * abs(cur.torque):
+            return keys
+        known = {key for key, _ in keys}
+        return keys + [v for v in self._recent if v[0] in known]
 
     def _later(self, op: OperatingCondition, variants: list[Variant]) -> list[Variant]:
         """The contact states worth having at ``op`` before they are met, for the builder's idle time:
-        those used in the run, then each one-pair separation from full drive contact (where a
-        transient first lets go), with each fault key, less what ``variants`` has."""
+        each one-pair separation from full drive contact (where a transient first lets go: a step
+        of the load meets them in its first cycles), then those used in the run, with each fault
+        key, less what ``variants`` has."""
         if self.system.contact_law(op) != "nonlinear":
             return []
         drive, coast = self._all_drive
         single = [((*drive[:i], False, *drive[i + 1:]), coast) for i in range(len(drive))]
         have = set(variants)
-        out = [(key, r) for r in dict.fromkeys((*self._seen, *single)) for key in self._keys(op)]
+        out = [(key, r) for r in dict.fromkeys((*single, *self._seen)) for key in self._keys(op)]
         return [v for v in out if v not in have][:MAX_LATER]
 
     def _request(self, op: OperatingCondition) -> None:
