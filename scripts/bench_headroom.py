@@ -16,7 +16,8 @@ speed (hosts of one kind differ 2-3x):
 * the node with recording and Rerun to a file both on: deadline misses and lateness p99
   (target 0, < 2 ms);
 * the node in simulated time, as fast as it goes: its real-time factor against the physics'
-  (target >= 1/2), and ``geardyn simulate --out run.mcap`` the same (target >= 1/3).
+  (target >= 1/2), and ``geardyn simulate --out run.mcap`` the same (target >= 1/3), with its
+  start-up and at the margin (runs of 1 s and 1 s + ``--seconds``).
 
     python scripts/bench_headroom.py [--seconds 10] [--param cpu_affinity:=1] [--json]
 """
@@ -65,6 +66,22 @@ def _cpu_seconds(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as fh:
         fields = fh.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children_cpu_seconds(pid: int) -> float:
+    """CPU of the live child processes of ``pid`` (the node's bag writer and builder) [s]."""
+    total = 0.0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 def _steady_cpu(proc: subprocess.Popen, start: float, stop: float) -> float:
@@ -133,8 +150,10 @@ def node_run(seconds: float, *params: str, options: tuple[str, ...] = (), sim: b
         ex.spin_once(timeout_sec=0.05)
         if not sim and diags and "t1" not in cpu and time.monotonic() - diags[0][0] > 1.0:
             cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+            cpu["k1"] = _children_cpu_seconds(proc.pid)
         if "t1" in cpu and time.monotonic() - cpu["t1"] < seconds - 2.5:
             cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+            cpu["k2"] = _children_cpu_seconds(proc.pid)
     err = proc.stderr.read()
     for _ in range(20):
         ex.spin_once(timeout_sec=0.02)
@@ -150,15 +169,22 @@ def node_run(seconds: float, *params: str, options: tuple[str, ...] = (), sim: b
     }
     if "t2" in cpu:
         out["cpu_fraction"] = (cpu["c2"] - cpu["c1"]) / (cpu["t2"] - cpu["t1"])
+        out["children_cpu_fraction"] = (cpu["k2"] - cpu["k1"]) / (cpu["t2"] - cpu["t1"])
     return out
 
 
-def simulate_rtf(seconds: float) -> float:
+def simulate_rtf(seconds: float) -> dict:
+    """``geardyn simulate --out run.mcap``: the real-time factor of a ``seconds`` run, start-up
+    included, and at the margin (from the same run 1 s and 1 s + ``seconds`` long)."""
+    wall = {}
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.monotonic()
-        subprocess.run([sys.executable, "-m", "geardyn_ros", "simulate", "--duration", str(seconds), "--out",
-                        str(Path(tmp) / "run.mcap")], check=True, stdout=subprocess.DEVNULL)  # fmt: skip
-        return seconds / (time.monotonic() - t0)
+        for d in (1.0, 1.0 + seconds, seconds):
+            t0 = time.monotonic()
+            subprocess.run([sys.executable, "-m", "geardyn_ros", "simulate", "--duration", str(d), "--out",
+                            str(Path(tmp) / "run.mcap")], check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+            wall[d] = time.monotonic() - t0
+    return {"rtf": seconds / wall[seconds], "marginal_rtf": seconds / (wall[1.0 + seconds] - wall[1.0]),
+            "startup_s": wall[1.0] - (wall[1.0 + seconds] - wall[1.0]) / seconds}  # fmt: skip
 
 
 def main() -> None:
@@ -194,7 +220,7 @@ def main() -> None:
         res["node_record_rerun"] = node_run(s, *params, options=("--record", str(Path(tmp) / "r.mcap"),
                                                         "--rerun", str(Path(tmp) / "r.rrd")))  # fmt: skip
     res["node_sim_time"] = node_run(s, *params, sim=True)
-    res["simulate_out_rtf"] = simulate_rtf(min(s, 5.0))
+    res["simulate_out"] = simulate_rtf(s)
     rclpy.shutdown()
     phys = res["physics"]["cpu_fraction"]
     res["ratios"] = {
@@ -203,7 +229,8 @@ def main() -> None:
         "node_subscribed_over_physics_plus_bare": res["node_subscribed"]["cpu_fraction"]
         / (phys + res["bare_publisher_subscribed"]["cpu_fraction"]),
         "sim_rtf_over_physics_rtf": res["node_sim_time"]["rtf"] / res["physics"]["rtf"],
-        "simulate_out_rtf_over_physics_rtf": res["simulate_out_rtf"] / res["physics"]["rtf"],
+        "simulate_out_rtf_over_physics_rtf": res["simulate_out"]["rtf"] / res["physics"]["rtf"],
+        "simulate_out_marginal_over_physics_rtf": res["simulate_out"]["marginal_rtf"] / res["physics"]["rtf"],
     }
     if args.json:
         print(json.dumps(res))
@@ -223,11 +250,15 @@ def main() -> None:
     rr = res["node_record_rerun"]
     print(f"  node, recording + Rerun to a file: {rr['deadline_misses']} deadline misses, lateness p99 "
           f"{rr['lateness_p99_ms']:.2f} ms, max {rr['lateness_max_ms']:.2f} ms (targets 0, < 2 ms); CPU "
-          f"{pct(rr.get('cpu_fraction', float('nan')))}")
+          f"{pct(rr.get('cpu_fraction', float('nan')))}, its bag writer and builder processes "
+          f"{pct(rr.get('children_cpu_fraction', float('nan')))}")
     print(f"  node in simulated time: real-time factor {res['node_sim_time']['rtf']:.1f}, "
           f"{r['sim_rtf_over_physics_rtf']:.2f} of the physics' (target >= 0.5)")
-    print(f"  geardyn simulate --out run.mcap: real-time factor {res['simulate_out_rtf']:.1f}, "
-          f"{r['simulate_out_rtf_over_physics_rtf']:.2f} of the physics' (target >= 0.33)")
+    so = res["simulate_out"]
+    print(f"  geardyn simulate --out run.mcap, {s:g} s: real-time factor {so['rtf']:.1f} with its start-up "
+          f"({so['startup_s']:.1f} s), {r['simulate_out_rtf_over_physics_rtf']:.2f} of the physics'; "
+          f"at the margin {so['marginal_rtf']:.1f}, {r['simulate_out_marginal_over_physics_rtf']:.2f} "
+          "(target >= 0.33)")
 
 
 if __name__ == "__main__":

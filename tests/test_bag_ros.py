@@ -17,7 +17,7 @@ from bagtools import decoded  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from test_node import _LazyExecutor, spin_until  # noqa: E402
 
-from geardyn_ros.bag import Bag, BagError, scan_file  # noqa: E402
+from geardyn_ros.bag import Bag, BagError  # noqa: E402
 from geardyn_ros.cli import main  # noqa: E402
 from geardyn_ros.ros.outputs import message_class  # noqa: E402
 
@@ -108,7 +108,9 @@ def test_signal_during_real_time_recording_leaves_a_finished_file(ros, tmp_path,
     assert seq == list(range(blocks))  # nothing lost, nothing out of order
 
 
-def test_hard_kill_loses_at_most_the_chunk_in_progress(ros, tmp_path):
+def test_a_hard_kill_of_the_node_leaves_a_complete_bag(ros, tmp_path):
+    """The node's bag is written by a process of its own, which finishes the file when the node dies
+    outright (SIGKILL: no handler, no exit code runs): every block handed over is in it, in order."""
     path = tmp_path / "killed.mcap"
     proc = geardyn("node", "--record", str(path))
     t0 = time.monotonic()
@@ -117,18 +119,18 @@ def test_hard_kill_loses_at_most_the_chunk_in_progress(ros, tmp_path):
     time.sleep(3.0)
     proc.kill()
     proc.communicate(timeout=10)
-    with pytest.raises(BagError, match="geardyn bag repair"):
-        Bag(path)
-    scan = scan_file(path)
-    assert scan.chunks >= 1
-    # chunks close after 1 s of log time at the latest: at most ~1 s (+ the queue) is lost
-    assert scan.last_ns - scan.first_ns > 1.0e9
-    fixed = tmp_path / "fixed.mcap"
-    assert main(["bag", "repair", str(path), "-o", str(fixed), "--json"]) == 0
-    got = decoded(fixed)
-    seq = [m.sequence for m in got["/gearbox/probes"]]
+    deadline = time.monotonic() + 30.0
+    while True:
+        try:
+            info = Bag(path).info()
+            break
+        except BagError:  # the writer is still writing what was queued
+            assert time.monotonic() < deadline, "the bag was not finished"
+            time.sleep(0.1)
+    seq = [m.sequence for m in decoded(path)["/gearbox/probes"]]
     assert seq == list(range(len(seq)))
-    assert len(seq) >= 100
+    assert len(seq) >= 250  # 3 s at 100 blocks/s, less what was in flight
+    assert info.message_count >= 15 * len(seq)
 
 
 # ---- replay -----------------------------------------------------------------------------------------

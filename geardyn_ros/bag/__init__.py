@@ -3,17 +3,18 @@
 Replay through a ROS graph lives in :mod:`geardyn_ros.ros.replay`.
 """
 
+from .process_writer import ProcessBagWriter
 from .reader import Bag, BagError, BagInfo, repair, scan_file
 from .schema import message_definition, type_hash
-from .writer import BagWriter, QosSpec, ThreadedBagWriter
+from .writer import BagWriter, QosSpec
 
 __all__ = [
     "Bag",
     "BagError",
     "BagInfo",
     "BagWriter",
+    "ProcessBagWriter",
     "QosSpec",
-    "ThreadedBagWriter",
     "message_definition",
     "repair",
     "scan_file",

@@ -21,14 +21,35 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
-from ..background import Background
 from .schema import message_definition, normalise_type, type_hash
 
-__all__ = ["COMPRESSIONS", "BagWriter", "QosSpec", "ThreadedBagWriter"]
+__all__ = ["COMPRESSIONS", "BagWriter", "QosSpec", "check_options"]
 
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 LIBRARY = f"geardyn_ros {__version__} (mcap python)"
 _UNSET_DURATION = {"sec": 0, "nsec": 0}  # RMW_DURATION_UNSPECIFIED
+
+
+def check_options(path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
+                  chunk_duration: float = 1.0, split_size: int | None = None,
+                  split_duration: float | None = None, metadata: dict | None = None) -> None:  # fmt: skip
+    """Raise ValueError, naming the option, its value and what is allowed, for options of
+    :class:`BagWriter` that it would refuse (the file is not touched)."""
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"compression = {compression!r} is not allowed; allowed: {', '.join(COMPRESSIONS)}")
+    for name, value, low in (
+        ("chunk_size", chunk_size, 1024),
+        ("chunk_duration", chunk_duration, 1e-3),
+        ("split_size", split_size, 64 * 1024),
+        ("split_duration", split_duration, 1e-3),
+    ):
+        if value is not None and not value >= low:
+            raise ValueError(f"{name} = {value!r} is not allowed; allowed: >= {low}")
+    path = Path(path)
+    if path.suffix != ".mcap":
+        raise ValueError(f"bag path {str(path)!r} must end in .mcap")
+    if not path.parent.is_dir():
+        raise ValueError(f"bag path {str(path)!r}: directory {str(path.parent)!r} does not exist")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,25 +139,9 @@ class BagWriter:
         split_duration: float | None = None,
         metadata: dict[str, dict[str, str]] | None = None,
     ) -> None:
-        if compression not in COMPRESSIONS:
-            raise ValueError(
-                f"compression = {compression!r} is not allowed; allowed: {', '.join(COMPRESSIONS)}"
-            )
-        for name, value, low in (
-            ("chunk_size", chunk_size, 1024),
-            ("chunk_duration", chunk_duration, 1e-3),
-            ("split_size", split_size, 64 * 1024),
-            ("split_duration", split_duration, 1e-3),
-        ):
-            if value is not None and not value >= low:
-                raise ValueError(f"{name} = {value!r} is not allowed; allowed: >= {low}")
+        check_options(path, compression=compression, chunk_size=chunk_size, chunk_duration=chunk_duration,
+                      split_size=split_size, split_duration=split_duration)  # fmt: skip
         self.path = Path(path)
-        if self.path.suffix != ".mcap":
-            raise ValueError(f"bag path {str(self.path)!r} must end in .mcap")
-        if not self.path.parent.is_dir():
-            raise ValueError(
-                f"bag path {str(self.path)!r}: directory {str(self.path.parent)!r} does not exist"
-            )
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.chunk_ns = round(chunk_duration * 1e9)
@@ -150,9 +155,13 @@ class BagWriter:
 
     # ---- files -------------------------------------------------------------------------------
     def _part_path(self) -> Path:
-        if self.split_size is None and self.split_ns is None:
-            return self.path
-        return self.path.with_name(f"{self.path.stem}_{len(self.paths)}{self.path.suffix}")
+        split = self.split_size is not None or self.split_ns is not None
+        return self.part_path(self.path, len(self.paths), split=split)
+
+    @staticmethod
+    def part_path(path: Path, index: int, *, split: bool) -> Path:
+        """File ``index`` of the bag ``path`` (``run.mcap``; split: ``run_0.mcap``, ``run_1.mcap`` ...)."""
+        return path.with_name(f"{path.stem}_{index}{path.suffix}") if split else path
 
     def _open_file(self) -> None:
         path = self._part_path()
@@ -275,6 +284,11 @@ class BagWriter:
         if self._chunk_bytes >= self.chunk_size or log_time_ns - self._chunk_first_ns >= self.chunk_ns:
             self.flush()
 
+    def write_many(self, items: list[tuple[str, int, bytes]]) -> None:
+        """``(topic, log_time_ns, CDR bytes)`` messages, in order."""
+        for topic, t_ns, data in items:
+            self.write(topic, t_ns, data)
+
     def flush(self) -> None:
         """Close the chunk in progress and hand everything to the operating system."""
         self._writer.flush()
@@ -301,31 +315,3 @@ class BagWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-class ThreadedBagWriter:
-    """A :class:`BagWriter` fed by a thread of its own, so compression and file writes never
-    hold up the caller (the node's real-time loop). ``write_many`` takes a list of
-    ``(topic, log_time_ns, data)``; errors of the writer thread are raised on the next call.
-    The queue is bounded (``max_pending`` lists): when the disk cannot keep up, the caller
-    waits rather than data being dropped."""
-
-    def __init__(self, writer: BagWriter, *, max_pending: int = 1000) -> None:
-        self.writer = writer
-        self._worker = Background("geardyn-bag-writer", max_pending=max_pending)
-
-    def write_many(self, items: list[tuple[str, int, bytes]]) -> None:
-        def job() -> None:
-            for topic, t_ns, data in items:
-                self.writer.write(topic, t_ns, data)
-
-        self._worker.submit(job)
-
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._worker.submit(lambda: self.writer.add_metadata(name, data))
-
-    def close(self) -> None:
-        """Write out everything queued, then finish the file."""
-        self._worker.close()
-        self.writer.close()
-        self._worker.check()

@@ -223,6 +223,7 @@ def _run(args, system: GearSystem, settings: RunSettings, source: OperatingPoint
             ramp=ramp,
             extra={"duration": samples / settings.sample_rate,
                    **({"profile": profile.as_dict()} if profile is not None else {})},
+            process=True,
         )
         sinks.append(bag)
     elif suffix:

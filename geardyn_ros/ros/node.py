@@ -37,7 +37,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from .. import __version__
-from ..bag import BagWriter, QosSpec
+from ..bag import ProcessBagWriter, QosSpec
 from ..core import (
     EXAMPLES,
     ConfigError,
@@ -343,7 +343,7 @@ class GearboxNode(Node):
     def _make_recorder(self, encoder: RosEncoder, qos: QosSpec) -> BagSink:
         p = self.p
         settings = {k: v for k, v in p.items() if k in _RECORDED_SETTINGS}
-        writer = BagWriter(
+        writer = ProcessBagWriter(
             p["record"],
             compression=p["record_compression"],
             split_size=round(p["record_split_size"] * 1e6) if p["record_split_size"] else None,
@@ -359,7 +359,7 @@ class GearboxNode(Node):
             ),
         )
         return BagSink(
-            writer, encoder, namespace=self.get_namespace(), qos=qos, diagnostics=True, threaded=True
+            writer, encoder, namespace=self.get_namespace(), qos=qos, diagnostics=True
         )
 
     def _make_viz(self):

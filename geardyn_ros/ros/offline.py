@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from ..bag import BagWriter, QosSpec
+from ..bag import BagWriter, ProcessBagWriter, QosSpec
 from ..core import GearSystem, OperatingCondition
 from ..engine import RunSettings
 from ..engine.sources import Ramp
@@ -52,10 +52,13 @@ def bag_sink(
     ramp: Ramp | None = None,
     extra: dict | None = None,
     created: str | None = None,
+    process: bool = False,
 ) -> BagSink:
     """A bag sink writing the node's block topics under /gearbox to ``out``. ``created``: a fixed
-    text for the metadata's creation time (a sweep's: the bag then depends on its inputs only)."""
-    writer = BagWriter(
+    text for the metadata's creation time (a sweep's: the bag then depends on its inputs only).
+    ``process``: the bag is written by a process of its own, on another core, while this one steps
+    (a long run; a short one, as a sweep's, would spend more on starting it than it saves)."""
+    writer = (ProcessBagWriter if process else BagWriter)(
         out,
         compression=compression,
         split_size=split_size,

@@ -13,7 +13,7 @@ import datetime
 import json
 
 from .. import __version__
-from ..bag import BagWriter, QosSpec, ThreadedBagWriter
+from ..bag import BagWriter, ProcessBagWriter, QosSpec
 from ..core import GearSystem, OperatingCondition
 from ..core.bearing_stage import bearing_fault_records
 from ..core.model import gear_faults
@@ -58,11 +58,11 @@ def run_metadata(
 class BagSink:
     """The block topics of one namespace into a bag, logged at each block's publication instant
     (its end); ``/clock`` (simulated time, at the block's start) and ``/diagnostics`` (each
-    status) when the encoder makes them. ``threaded``: writes happen in a thread of their own
-    (the node), else in the caller's."""
+    status) when the encoder makes them. ``writer``: a :class:`BagWriter` (writes in the caller's
+    thread) or a :class:`ProcessBagWriter` (in a process of its own: the node, ``simulate``)."""
 
-    def __init__(self, writer: BagWriter, encoder: RosEncoder, *, namespace: str, qos: QosSpec,
-                 diagnostics: bool = False, threaded: bool = False) -> None:  # fmt: skip
+    def __init__(self, writer: BagWriter | ProcessBagWriter, encoder: RosEncoder, *, namespace: str,
+                 qos: QosSpec, diagnostics: bool = False) -> None:  # fmt: skip
         self.writer = writer
         self.encoder = encoder
         self.diagnostics = diagnostics
@@ -76,7 +76,6 @@ class BagSink:
         for name, type_name in extra:
             writer.add_topic(name, type_name, QosSpec())
             self.names[name] = name
-        self._thread = ThreadedBagWriter(writer) if threaded else None
         self.history: list[dict] = []
         self._truncated = False
         self._contact = ContactTally()
@@ -92,18 +91,11 @@ class BagSink:
         for rel, data in self.encoder.messages(rb):
             log_ns = rb.stamp_ns if rel == CLOCK_TOPIC[0] else rb.end_ns
             items.append((self.names[rel], log_ns, data))
-        self._write(items)
+        self.writer.write_many(items)
 
     def status(self, st: RunStatus) -> None:
         if self.diagnostics:
-            self._write([(DIAGNOSTICS_TOPIC[0], st.stamp_ns, self.encoder.status(st))])
-
-    def _write(self, items: list[tuple[str, int, bytes]]) -> None:
-        if self._thread is not None:
-            self._thread.write_many(items)
-        else:
-            for topic, ns, data in items:
-                self.writer.write(topic, ns, data)
+            self.writer.write_many([(DIAGNOSTICS_TOPIC[0], st.stamp_ns, self.encoder.status(st))])
 
     def _operating_point(self, block: int, t_s: float, op: OperatingCondition) -> None:
         """Note the operating point in force from ``block`` on (kept only when it changed)."""
@@ -118,10 +110,9 @@ class BagSink:
     def close(self) -> None:
         meta = {"history": json.dumps(self.history), "truncated": str(self._truncated).lower()}
         contact = {k: str(v) for k, v in self._contact.take().items()}  # over the whole run
-        writer = self._thread if self._thread is not None else self.writer
-        writer.add_metadata("geardyn.operating_points", meta)
-        writer.add_metadata("geardyn.contact", contact)
-        writer.close()
+        self.writer.add_metadata("geardyn.operating_points", meta)
+        self.writer.add_metadata("geardyn.contact", contact)
+        self.writer.close()
 
     @property
     def paths(self):

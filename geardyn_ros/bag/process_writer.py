@@ -1,0 +1,164 @@
+"""A :class:`~geardyn_ros.bag.BagWriter` in a process of its own (the node's and ``simulate``'s bags).
+
+The pure-Python ``mcap`` writer costs about 20 µs a message, plus compression, and in a thread it
+holds the interpreter the stepping thread needs: measured, a recording added about 0.45 ms of
+work to every 10 ms block. Here the parent only hands each block's serialised messages to a
+bounded queue (pickled and written to a pipe by the queue's own thread), and a spawned process
+writes the bag on another core.
+
+Nothing recorded is lost when the parent goes: the writer process ignores SIGINT (a Ctrl-C at
+the terminal reaches the whole process group; the parent decides when the bag ends), and on
+SIGTERM, or when its parent dies however it dies (Linux's parent-death signal, then SIGTERM), it
+writes what is queued and finishes the file: summary, index and the ``rosbag2`` record.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import multiprocessing
+import os
+import queue
+import signal
+from pathlib import Path
+
+from .writer import BagWriter, QosSpec, check_options
+
+__all__ = ["ProcessBagWriter"]
+
+_CLOSE_TIMEOUT_S = 600.0  # a long queue of blocks to compress and write (a slow disk)
+
+
+class ProcessBagWriter:
+    """Writes one bag in a spawned process; takes :class:`BagWriter`'s arguments, which are checked
+    here, at once. ``max_pending``: blocks queued at most; when the disk cannot keep up, the caller
+    waits rather than data being dropped. A failure of the writer (a full disk) is raised on the
+    next call."""
+
+    def __init__(self, path: str | Path, *, max_pending: int = 1000, **options) -> None:
+        check_options(path, **options)
+        ctx = multiprocessing.get_context("spawn")  # the caller's threads are never forked
+        self._inbox = ctx.Queue(maxsize=max_pending)
+        self._replies, child_end = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_serve, name="geardyn-bag-writer", daemon=True,
+                                 args=(str(path), options, self._inbox, child_end, os.getpid()))  # fmt: skip
+        self._proc.start()
+        child_end.close()
+        self.path = Path(path)
+        self._split = bool(options.get("split_size") or options.get("split_duration"))
+        self._paths: list[Path] | None = None
+        self._closed = False
+
+    @property
+    def paths(self) -> list[Path]:
+        """The bag's files (all of them once closed; before that, the first)."""
+        if self._paths is not None:
+            return self._paths
+        return [BagWriter.part_path(self.path, 0, split=self._split)]
+
+    def add_topic(self, name: str, type_name: str, qos: QosSpec | None = None) -> None:
+        self._send(("topic", name, type_name, qos))
+
+    def write_many(self, items: list[tuple[str, int, bytes]]) -> None:
+        """``(topic, log_time_ns, CDR bytes)`` messages, in order."""
+        self._send(("write", items))
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._send(("metadata", name, data))
+
+    def close(self) -> None:
+        """Write out everything queued, finish the file and end the process. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(ValueError, OSError):  # the process already gone: its reply says why
+            self._inbox.put(None)
+        reply = self._reply(_CLOSE_TIMEOUT_S)
+        self._proc.join(timeout=10.0)
+        self._inbox.close()
+        if reply is None:
+            raise RuntimeError(f"the bag writer of {self.path} ended without finishing the file "
+                               f"(exit code {self._proc.exitcode})")  # fmt: skip
+        kind, value = reply
+        if kind == "error":
+            raise RuntimeError(f"writing {self.path} failed: {value}")
+        self._paths = [Path(p) for p in value]
+
+    def _send(self, job: tuple) -> None:
+        if self._closed:
+            raise RuntimeError("the bag is closed")
+        if self._replies.poll():  # the process only ever speaks to fail or to say it closed
+            self._closed = True
+            _, value = self._replies.recv()
+            raise RuntimeError(f"writing {self.path} failed: {value}")
+        while True:  # (a full queue: the disk is behind; a dead writer must not hang the caller)
+            try:
+                self._inbox.put(job, timeout=1.0)
+                return
+            except queue.Full:
+                if not self._proc.is_alive():
+                    self._closed = True
+                    raise RuntimeError(f"the bag writer of {self.path} ended (exit code "
+                                       f"{self._proc.exitcode})") from None  # fmt: skip
+
+    def _reply(self, timeout: float) -> tuple | None:
+        try:
+            if self._replies.poll(timeout):
+                return self._replies.recv()
+        except (EOFError, OSError):
+            pass
+        return None
+
+
+def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pragma: no cover - child
+    ending = False
+
+    def end(*_):
+        nonlocal ending
+        ending = True
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, end)
+    _term_with(parent)
+    writer = None
+    try:
+        writer = BagWriter(path, **options)
+        while True:
+            try:
+                job = inbox.get(timeout=0.2)
+            except queue.Empty:
+                if ending or os.getppid() != parent:
+                    break  # nothing more is coming
+                continue
+            if job is None:
+                break
+            _do(writer, job)
+        writer.close()
+        replies.send(("closed", [str(p) for p in writer.paths]))
+    except BaseException as err:
+        if writer is not None:
+            with contextlib.suppress(BaseException):
+                writer.close()  # what was written stays readable
+        with contextlib.suppress(OSError):
+            replies.send(("error", f"{type(err).__name__}: {err}"))
+
+
+def _do(writer: BagWriter, job: tuple) -> None:  # pragma: no cover - child
+    kind = job[0]
+    if kind == "write":
+        for topic, t_ns, data in job[1]:
+            writer.write(topic, t_ns, data)
+    elif kind == "topic":
+        writer.add_topic(*job[1:])
+    elif kind == "metadata":
+        writer.add_metadata(*job[1:])
+
+
+def _term_with(parent: int) -> None:  # pragma: no cover - child
+    """SIGTERM this process when ``parent`` ends (Linux's parent-death signal)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's absence is noticed by polling
+        return
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGTERM)
