@@ -1,10 +1,12 @@
 """A :class:`~geardyn_ros.bag.BagWriter` in a process of its own (the node's and ``simulate``'s bags).
 
 The pure-Python ``mcap`` writer costs about 20 µs a message, plus compression, and in a thread it
-holds the interpreter the stepping thread needs: measured, a recording added about 0.45 ms of
+holds the interpreter the stepping thread needs: measured, a recording added about 0.3 ms of
 work to every 10 ms block. Here the parent only hands each block's serialised messages to a
-bounded queue (pickled and written to a pipe by the queue's own thread), and a spawned process
-writes the bag on another core.
+bounded queue, a thread of its sends them down a pipe, and a spawned process writes the bag on
+another core. The pipe is widened to 1 MB where Linux allows: a block's messages (about 90 kB at
+the defaults) then go in one write, where a 64 kB pipe took several hand-overs between the two
+processes, each a wake-up (measured: the writer process then waited for data half the time).
 
 Nothing recorded is lost when the parent goes: the writer process ignores SIGINT (a Ctrl-C at
 the terminal reaches the whole process group; the parent decides when the bag ends), and on
@@ -16,17 +18,19 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
 import multiprocessing
 import os
-import queue
 import signal
 from pathlib import Path
 
+from ..background import Background
 from .writer import BagWriter, QosSpec, check_options
 
 __all__ = ["ProcessBagWriter"]
 
 _CLOSE_TIMEOUT_S = 600.0  # a long queue of blocks to compress and write (a slow disk)
+_PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged process (fs.pipe-max-size)
 
 
 class ProcessBagWriter:
@@ -38,12 +42,16 @@ class ProcessBagWriter:
     def __init__(self, path: str | Path, *, max_pending: int = 1000, **options) -> None:
         check_options(path, **options)
         ctx = multiprocessing.get_context("spawn")  # the caller's threads are never forked
-        self._inbox = ctx.Queue(maxsize=max_pending)
+        inbox, self._outbox = ctx.Pipe(duplex=False)
         self._replies, child_end = ctx.Pipe(duplex=False)
+        with contextlib.suppress(OSError, AttributeError):  # F_SETPIPE_SZ: Linux only
+            fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         self._proc = ctx.Process(target=_serve, name="geardyn-bag-writer", daemon=True,
-                                 args=(str(path), options, self._inbox, child_end, os.getpid()))  # fmt: skip
+                                 args=(str(path), options, inbox, child_end, os.getpid()))  # fmt: skip
         self._proc.start()
+        inbox.close()
         child_end.close()
+        self._feeder = Background("geardyn-bag-feeder", max_pending=max_pending)
         self.path = Path(path)
         self._split = bool(options.get("split_size") or options.get("split_duration"))
         self._paths: list[Path] | None = None
@@ -71,11 +79,11 @@ class ProcessBagWriter:
         if self._closed:
             return
         self._closed = True
-        with contextlib.suppress(ValueError, OSError):  # the process already gone: its reply says why
-            self._inbox.put(None)
+        self._feeder.submit(lambda: self._outbox.send(None))
+        self._feeder.close()  # (a send that failed: the writer's reply says why)
+        self._outbox.close()
         reply = self._reply(_CLOSE_TIMEOUT_S)
         self._proc.join(timeout=10.0)
-        self._inbox.close()
         if reply is None:
             raise RuntimeError(f"the bag writer of {self.path} ended without finishing the file "
                                f"(exit code {self._proc.exitcode})")  # fmt: skip
@@ -91,15 +99,10 @@ class ProcessBagWriter:
             self._closed = True
             _, value = self._replies.recv()
             raise RuntimeError(f"writing {self.path} failed: {value}")
-        while True:  # (a full queue: the disk is behind; a dead writer must not hang the caller)
-            try:
-                self._inbox.put(job, timeout=1.0)
-                return
-            except queue.Full:
-                if not self._proc.is_alive():
-                    self._closed = True
-                    raise RuntimeError(f"the bag writer of {self.path} ended (exit code "
-                                       f"{self._proc.exitcode})") from None  # fmt: skip
+        if not self._proc.is_alive():
+            self._closed = True
+            raise RuntimeError(f"the bag writer of {self.path} ended (exit code {self._proc.exitcode})")
+        self._feeder.submit(lambda: self._outbox.send(job))  # waits while max_pending jobs wait
 
     def _reply(self, timeout: float) -> tuple | None:
         try:
@@ -124,12 +127,14 @@ def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pr
     try:
         writer = BagWriter(path, **options)
         while True:
-            try:
-                job = inbox.get(timeout=0.2)
-            except queue.Empty:
+            if not inbox.poll(0.2):
                 if ending or os.getppid() != parent:
                     break  # nothing more is coming
                 continue
+            try:
+                job = inbox.recv()
+            except EOFError:  # the parent closed its end (it is gone): all it sent has been read
+                break
             if job is None:
                 break
             _do(writer, job)
