@@ -186,17 +186,33 @@ class _CdrTemplate:
     def one(self, values: dict) -> bytes:
         """One message; a field's value may be a list of arrays, its rows in order (no copy
         into one array first), else anything numpy ravels to the field's values."""
-        raw = np.frombuffer(bytearray(self.buf), dtype=np.uint8)
+        buf = bytearray(self.buf)
+        places = self._places
         for name, value in values.items():
-            off, dtype, count = self.fields[name]
-            view = raw[off : off + np.dtype(dtype).itemsize * count].view(dtype)
+            off, dtype, count, packer = places[name]
+            if packer is not None and not isinstance(value, (list, tuple, np.ndarray)):
+                try:  # one scalar of the field's kind
+                    packer.pack_into(buf, off, value)
+                    continue
+                except struct.error:  # (a float for an integer field: numpy converts it below)
+                    pass
+            view = np.frombuffer(buf, dtype, count, off)
             if isinstance(value, list) and value and isinstance(value[0], np.ndarray):
-                view = view.reshape(len(value), -1)
-                for i, row in enumerate(value):
-                    view[i] = row
+                np.stack(value, out=view.reshape(len(value), -1))
             else:
                 view[:] = np.ravel(value)
-        return raw.tobytes()
+        return bytes(buf)
+
+    @functools.cached_property
+    def _places(self) -> dict[str, tuple]:
+        """name -> (offset, dtype, count, a struct packer for a single scalar, else None)."""
+        codes = {"i4": "i", "u4": "I", "u8": "Q", "f8": "d", "u1": "B", "i8": "q"}
+        out = {}
+        for name, (off, dtype, count) in self.fields.items():
+            dt = np.dtype(dtype)
+            code = codes.get(dt.str[1:]) if count == 1 else None
+            out[name] = (off, dt, count, struct.Struct("<" + code) if code else None)
+        return out
 
 
 def _stamps(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
