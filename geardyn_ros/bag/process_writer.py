@@ -123,6 +123,8 @@ def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pr
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, end)
     _term_with(parent)
+    with contextlib.suppress(OSError):  # background work: the stepping thread wins the CPU
+        os.nice(10)
     writer = None
     try:
         writer = BagWriter(path, **options)
