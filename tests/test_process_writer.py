@@ -117,3 +117,20 @@ def _alive(pid: int) -> bool:
             return f.read().split(") ")[-1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def test_sigterm_finishes_the_file_and_the_owner_is_told(tmp_path):
+    """SIGTERM to the writer process (a service manager stopping it): what it had is written, the
+    file is finished, and the owner's next call says so instead of writing into the void."""
+    import os
+
+    w = ProcessBagWriter(tmp_path / "x.mcap")
+    w.add_topic("/x", "std_msgs/msg/Float64")
+    w.write_many(_messages(50))
+    time.sleep(0.5)  # handed over
+    os.kill(w._proc.pid, signal.SIGTERM)
+    w._proc.join(timeout=60.0)
+    assert w._proc.exitcode == 0
+    with pytest.raises(RuntimeError, match="told to finish"):
+        w.write_many(_messages(1))
+    assert Bag(tmp_path / "x.mcap").info().message_count == 50

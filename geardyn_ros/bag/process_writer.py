@@ -8,10 +8,13 @@ another core. The pipe is widened to 1 MB where Linux allows: a block's messages
 the defaults) then go in one write, where a 64 kB pipe took several hand-overs between the two
 processes, each a wake-up (measured: the writer process then waited for data half the time).
 
-Nothing recorded is lost when the parent goes: the writer process ignores SIGINT (a Ctrl-C at
-the terminal reaches the whole process group; the parent decides when the bag ends), and on
-SIGTERM, or when its parent dies however it dies (Linux's parent-death signal, then SIGTERM), it
-writes what is queued and finishes the file: summary, index and the ``rosbag2`` record.
+What reached the pipe is not lost when the parent goes (the feeder sends each block at once, so
+a crash loses at most the blocks it had not sent yet): the writer process ignores SIGINT (a
+Ctrl-C at the terminal reaches the whole process group; the parent decides when the bag ends),
+and on SIGTERM, or when its parent dies however it dies (Linux's parent-death signal, then
+SIGTERM), it writes what is queued and finishes the file: summary, index and the ``rosbag2``
+record. The parent-death signal comes when the *thread* that made the writer ends: make it from
+one that lives as long as the writer (the main thread, as the node and ``simulate`` do).
 """
 
 from __future__ import annotations
@@ -97,7 +100,10 @@ class ProcessBagWriter:
             raise RuntimeError("the bag is closed")
         if self._replies.poll():  # the process only ever speaks to fail or to say it closed
             self._closed = True
-            _, value = self._replies.recv()
+            kind, value = self._replies.recv()
+            if kind == "closed":  # SIGTERM, or the thread that made this writer ended (see above)
+                raise RuntimeError(f"the bag writer of {self.path} was told to finish; "
+                                   f"written: {', '.join(value)}")  # fmt: skip
             raise RuntimeError(f"writing {self.path} failed: {value}")
         if not self._proc.is_alive():
             self._closed = True
