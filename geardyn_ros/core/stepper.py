@@ -58,7 +58,7 @@ Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: ever
 RECENT_BLOCKS = 20  # contact states used within this many blocks are built with a new point
 MAX_RECENT = 12  # ... at most this many of them
 MAX_LATER = 24  # contact states built for the point in force while the builder is idle
-NEARBY = 0.05  # ... with a new point within this fraction of the speed and torque in force
+NEARBY = 0.05  # those of RECENT_BLOCKS go with a new point only this close (fraction of speed and torque)
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
