@@ -15,6 +15,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 
 from geardyn_ros.bag import Bag, BagWriter, ProcessBagWriter
+from geardyn_ros.bag.process_writer import TERM_GRACE_S
 
 
 def _messages(n: int) -> list[tuple[str, int, bytes]]:
@@ -80,6 +81,8 @@ _FEEDER = textwrap.dedent("""
     print(w._proc.pid, flush=True)
     if sys.argv[2] == "kill":
         os.kill(os.getpid(), signal.SIGKILL)  # a crash: no close, no exit handlers
+    if sys.argv[2] == "exit":
+        sys.exit(0)  # an owner that forgets to close: the exit hooks run
     try:
         os.killpg(0, signal.SIGINT)  # a Ctrl-C at the terminal: the whole group
         time.sleep(0.5)
@@ -89,11 +92,12 @@ _FEEDER = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("how", ["kill", "ctrl-c"])
+@pytest.mark.parametrize("how", ["kill", "ctrl-c", "exit"])
 def test_the_file_is_finished_when_the_feeder_crashes_or_is_interrupted(tmp_path, how):
     """Killed, the feeder leaves a complete file with every message it handed over (in-process, the
     chunk in progress would be lost); a Ctrl-C reaches the writer too, which leaves the end of the
-    bag to its owner: the owner's close finishes it."""
+    bag to its owner: the owner's close finishes it; an owner that exits without closing it closes
+    it on the way out."""
     path = tmp_path / "x.mcap"
     proc = subprocess.run([sys.executable, "-c", _FEEDER, str(path), how], capture_output=True, text=True,
                           timeout=120, start_new_session=True)  # fmt: skip
@@ -120,17 +124,20 @@ def _alive(pid: int) -> bool:
 
 
 def test_sigterm_finishes_the_file_and_the_owner_is_told(tmp_path):
-    """SIGTERM to the writer process (a service manager stopping it): what it had is written, the
-    file is finished, and the owner's next call says so instead of writing into the void."""
+    """SIGTERM to the writer process alone, its owner idle: once nothing has come for TERM_GRACE_S,
+    what it had is written, the file is finished, and the owner's next call says so instead of
+    writing into the void."""
     import os
 
     w = ProcessBagWriter(tmp_path / "x.mcap")
     w.add_topic("/x", "std_msgs/msg/Float64")
     w.write_many(_messages(50))
     time.sleep(0.5)  # handed over
+    t0 = time.monotonic()
     os.kill(w._proc.pid, signal.SIGTERM)
     w._proc.join(timeout=60.0)
     assert w._proc.exitcode == 0
+    assert time.monotonic() - t0 >= TERM_GRACE_S - 0.5  # (while the owner might still be writing)
     with pytest.raises(RuntimeError, match="told to finish"):
         w.write_many(_messages(1))
     assert Bag(tmp_path / "x.mcap").info().message_count == 50

@@ -3,28 +3,32 @@
 The pure-Python ``mcap`` writer costs about 20 µs a message, plus compression, and in a thread it
 holds the interpreter the stepping thread needs: measured, a recording added about 0.3 ms of
 work to every 10 ms block. Here the parent only hands each block's serialised messages to a
-bounded queue, a thread of its sends them down a pipe, and a spawned process writes the bag on
-another core. The pipe is widened to 1 MB where Linux allows: a block's messages (about 90 kB at
-the defaults) then go in one write, where a 64 kB pipe took several hand-overs between the two
-processes, each a wake-up (measured: the writer process then waited for data half the time).
+bounded queue, a thread of its own sends them down a pipe, and a spawned process writes the bag
+on another core. The pipe is widened to 1 MB where Linux allows, so a block's messages (about
+90 kB at the defaults) go in one write instead of two through 64 kB.
 
 What reached the pipe is not lost when the parent goes (the feeder sends each block at once, so
-a crash loses at most the blocks it had not sent yet): the writer process ignores SIGINT (a
-Ctrl-C at the terminal reaches the whole process group; the parent decides when the bag ends),
-and on SIGTERM, or when its parent dies however it dies (Linux's parent-death signal, then
-SIGTERM), it writes what is queued and finishes the file: summary, index and the ``rosbag2``
-record. The parent-death signal comes when the *thread* that made the writer ends: make it from
-one that lives as long as the writer (the main thread, as the node and ``simulate`` do).
+a crash loses at most the blocks it had not sent yet). The writer process ignores SIGINT: a
+Ctrl-C at the terminal reaches the whole process group, and the parent decides when the bag
+ends. When its parent dies, however it dies (Linux's parent-death signal, then SIGTERM), it
+writes what is queued and finishes the file: summary, index and the ``rosbag2`` record. A
+SIGTERM while the parent lives (a service manager stopping the whole group) lets the parent
+finish first: the writer ends with the parent's close, or once nothing has come for
+``TERM_GRACE_S``. A parent that exits without closing the writer closes it on the way out. The
+parent-death signal comes when the *thread* that made the writer ends: make it from one that
+lives as long as the writer (the main thread, as the node and ``simulate`` do).
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import fcntl
 import multiprocessing
 import os
 import signal
+import time
 from pathlib import Path
 
 from ..background import Background
@@ -34,6 +38,7 @@ __all__ = ["ProcessBagWriter"]
 
 _CLOSE_TIMEOUT_S = 600.0  # a long queue of blocks to compress and write (a slow disk)
 _PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged process (fs.pipe-max-size)
+TERM_GRACE_S = 5.0  # after a SIGTERM, the writer ends once nothing has come for this long [s]
 
 
 class ProcessBagWriter:
@@ -59,6 +64,7 @@ class ProcessBagWriter:
         self._split = bool(options.get("split_size") or options.get("split_duration"))
         self._paths: list[Path] | None = None
         self._closed = False
+        atexit.register(self._close_at_exit)  # before multiprocessing's own exit hook stops the process
 
     @property
     def paths(self) -> list[Path]:
@@ -82,6 +88,7 @@ class ProcessBagWriter:
         if self._closed:
             return
         self._closed = True
+        atexit.unregister(self._close_at_exit)
         self._feeder.submit(lambda: self._outbox.send(None))
         self._feeder.close()  # (a send that failed: the writer's reply says why)
         self._outbox.close()
@@ -94,6 +101,10 @@ class ProcessBagWriter:
         if kind == "error":
             raise RuntimeError(f"writing {self.path} failed: {value}")
         self._paths = [Path(p) for p in value]
+
+    def _close_at_exit(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
 
     def _send(self, job: tuple) -> None:
         if self._closed:
@@ -134,11 +145,13 @@ def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pr
     writer = None
     try:
         writer = BagWriter(path, **options)
+        last = time.monotonic()
         while True:
             if not inbox.poll(0.2):
-                if ending or os.getppid() != parent:
+                if os.getppid() != parent or (ending and time.monotonic() - last > TERM_GRACE_S):
                     break  # nothing more is coming
                 continue
+            last = time.monotonic()
             try:
                 job = inbox.recv()
             except EOFError:  # the parent closed its end (it is gone): all it sent has been read
