@@ -62,25 +62,26 @@ while time.monotonic() - t0 < seconds:
 """
 
 
-def _cpu_seconds(pid: int) -> float:
+def _stat(pid: int | str) -> list[str]:
+    """The fields of /proc/PID/stat after the command name (state, ppid, ...)."""
     with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
+        return fh.read().rsplit(")", 1)[1].split()
+
+
+def _cpu_seconds(pid: int | str) -> float:
+    fields = _stat(pid)
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _children_cpu_seconds(pid: int) -> float:
     """CPU of the live child processes of ``pid`` (the node's bag writer and builder) [s]."""
     total = 0.0
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
+    for entry in filter(str.isdigit, os.listdir("/proc")):
         try:
-            with open(f"/proc/{entry}/stat") as fh:
-                fields = fh.read().rsplit(")", 1)[1].split()
-        except OSError:
+            if int(_stat(entry)[1]) == pid:
+                total += _cpu_seconds(entry)
+        except (OSError, IndexError):  # gone meanwhile
             continue
-        if int(fields[1]) == pid:
-            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     return total
 
 
