@@ -273,6 +273,29 @@ class DiscreteCycle:
         part = _magnus(self.model, s_a, s, (s - s_a) / lam * t_c)
         return np.einsum("sij,sj->si", part, z_node)[:, :-1]
 
+    def transition(self, s: float) -> np.ndarray:
+        """Transition (n+1, n+1) of the augmented state from the cycle start to roll distance s: the
+        cubic Hermite one between the exact node states, the interpolant every sample takes (against
+        the references it is as accurate as a Magnus step over the rest of the interval, at a tenth of
+        the cost); where the samples are exact (very low speed, no Hermite coefficients), the node
+        product and one Magnus step over the rest of the interval (the cycle's compiled kernel)."""
+        if self.C is None:
+            return self._partial(s)
+        return self.hermite_transition(s)
+
+    def _partial(self, s: float) -> np.ndarray:
+        j = min(max(int(np.searchsorted(self.s_nodes, s, side="right")) - 1, 0), self.intervals - 1)
+        s_j = self.s_nodes[j]
+        if s - s_j <= 1e-12 * self.s_nodes[-1]:
+            return self.P[j]
+        m = self.model
+        ds = s - s_j
+        A = m.augmented(np.array(_gauss_points(s_j, ds)))
+        step = np.empty((2, *A.shape[1:]))
+        build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
+                    self.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
+        return step[1] @ self.P[j]
+
     def hermite_transition(self, s: float) -> np.ndarray:
         """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
         Hermite coefficients give (``states`` applies it sample by sample)."""
@@ -974,11 +997,11 @@ class Stepper:
 
     def _change_contact(self, span: _Span, t_sw: float, c: int, regime: Regime) -> None:
         """Switch to contact state ``regime`` at t_sw, in cycle c of the span: the state there (the old
-        discretisation's ``_transition``), the anchor moved to that cycle with a virtual cycle start
+        discretisation's ``transition``), the anchor moved to that cycle with a virtual cycle start
         from which the new state's discretisation reaches it."""
         old = self._span_disc(span, c)
         s_sw = min(max((t_sw - self._t_cs - c * self._t_c) / self._t_c, 0.0), 1.0) * self._lam
-        z = self._transition(old, s_sw) @ span.Z0[c]
+        z = old.transition(s_sw) @ span.Z0[c]
         self._advance_anchor(c)
         self._set_regime(regime)
         self._restart(z, s_sw)
@@ -987,44 +1010,19 @@ class Stepper:
     def _restart(self, z: np.ndarray, s: float) -> None:
         """Continue from state z at roll distance s of the cycle in progress, under the discretisation
         now in force: the virtual cycle start from which it reaches z at s."""
-        self._z_cs = np.linalg.solve(self._transition(self._current_disc(), s), z)
+        self._z_cs = np.linalg.solve(self._current_disc().transition(s), z)
         self._z_cs[-1] = 1.0
-
-    @staticmethod
-    def _transition(disc: DiscreteCycle, s: float) -> np.ndarray:
-        """Transition of the augmented state from the cycle start to roll distance s: the cubic
-        Hermite one between the exact node states, the interpolant every sample takes (against the
-        references it is as accurate as a Magnus step over the rest of the interval, at a tenth of
-        the cost); the node product and that Magnus step where the samples are exact (very low speed)."""
-        if disc.C is None:
-            return Stepper._partial(disc, s)
-        return disc.hermite_transition(s)
-
-    @staticmethod
-    def _partial(disc: DiscreteCycle, s: float) -> np.ndarray:
-        """Transition of the augmented state from the cycle start to roll distance s: the node
-        product, then one Magnus step over the rest of the interval (the cycle's compiled kernel)."""
-        j = min(max(int(np.searchsorted(disc.s_nodes, s, side="right")) - 1, 0), disc.intervals - 1)
-        s_j = disc.s_nodes[j]
-        if s - s_j <= 1e-12 * disc.s_nodes[-1]:
-            return disc.P[j]
-        m = disc.model
-        ds = s - s_j
-        A = m.augmented(np.array(_gauss_points(s_j, ds)))
-        step = np.empty((2, *A.shape[1:]))
-        build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
-                    disc.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
-        return step[1] @ disc.P[j]
 
     def _apply_pending(self) -> None:
         """Switch to the pending operating point at the next sample, where the anchor's cycle is in
-        progress: the state there exactly, the new model continuing from it, the phase continuous."""
+        progress: the state there (``DiscreteCycle.transition``), the new model continuing from it,
+        the phase continuous."""
         op, self._pending = self._pending, None
         t_sw = self.time
         s_sw = min((t_sw - self._t_cs) / self._t_c, 1.0) * self._lam
         # The state at the switch, on the old discretisation.
         old = self._current_disc()
-        z = self._transition(old, s_sw) @ self._z_cs
+        z = old.transition(s_sw) @ self._z_cs
         self._rot0 += self._op.speed * (t_sw - self._t_cs)
         old_model = self._model
         self._use(op)
