@@ -187,3 +187,36 @@ def test_same_seed_same_bag(tmp_path, capsys):
         assert runs["a"][topic] == runs["c"][topic], topic
     probe = np.asarray(runs["a"]["/gearbox/sensors/probes"][0].samples)
     assert -10.1 < probe.mean() < -9.9
+
+
+def test_compiled_filters_are_scipys_recurrences():
+    """The transducers' compiled loops give scipy's filters: the probe drivers' sections bit for bit
+    (the same recurrence), an accelerometer's modes the sum of scipy's lfilter of each mode's force
+    (to rounding), with the states carried across calls as scipy carries them."""
+    from scipy import signal
+
+    from geardyn_ros.core._sensor_kernels import modal_response, sos_cascade
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(4, 1024))
+    sos = signal.butter(4, 3000.0, fs=FS, output="sos")
+    zi0 = rng.normal(size=(4, sos.shape[0], 2))
+    want, want_zi = signal.sosfilt(sos, x, axis=-1, zi=np.moveaxis(zi0, 0, 1))
+    got, zi = x.copy(), zi0.copy()
+    sos_cascade(sos, got[:, :512], zi)
+    sos_cascade(sos, got[:, 512:], zi)
+    assert np.array_equal(got, want) and np.array_equal(np.moveaxis(zi, 0, 1), want_zi)
+
+    forces = rng.normal(size=(4, 1024))
+    gains = rng.normal(size=(3, 4))
+    modes = []
+    for f_hz, zeta in ((2000.0, 0.05), (6500.0, 0.02), (11000.0, 0.08)):
+        w = 2 * np.pi * f_hz
+        b, a, _ = signal.cont2discrete(([1.0, 0.0, 0.0], [1.0, 2 * zeta * w, w * w]), 1 / FS, method="foh")
+        modes.append((np.ravel(b) / a[0], np.ravel(a) / a[0]))
+    want = sum(signal.lfilter(b, a, g @ forces) for (b, a), g in zip(modes, gains, strict=True))
+    sections = np.array([[*b, *a] for b, a in modes])
+    out, zi = np.empty(1024), np.zeros((3, 2))
+    modal_response(gains, forces[:, :300], sections, zi, out[:300])
+    modal_response(gains, np.ascontiguousarray(forces[:, 300:]), sections, zi, out[300:])
+    np.testing.assert_allclose(out, want, rtol=0, atol=1e-12 * np.abs(want).max())

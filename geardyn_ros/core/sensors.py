@@ -1,5 +1,5 @@
 """Virtual transducers between the model and the sinks: proximity probes, a housing
-accelerometer, tachometer edge jitter (numpy/scipy only).
+accelerometer, tachometer edge jitter (numpy and scipy; the per-sample loops compiled with numba).
 
 Each takes the clean channels of a block (which stay available unchanged) and gives what the
 instrument would read:
@@ -32,6 +32,7 @@ import math
 import numpy as np
 from scipy import signal
 
+from ._sensor_kernels import modal_response, sos_cascade, tach_edges
 from .block import Block
 from .config import SensorsSpec
 
@@ -63,6 +64,14 @@ class SensorSuite:
         for a in self._accels.values():
             a.reset()
 
+    def warm(self, block: Block) -> None:
+        """Load the compiled loops now (on ``block``, with a suite of the same spec: this one's state
+        is untouched), not in the first real-time block."""
+        suite = SensorSuite(self.spec, self.fs, tach_pulses_per_rev=self.tach_pulses_per_rev,
+                            tach_duty=self.tach_duty)  # fmt: skip
+        suite.process(block, 0)
+        suite.tach(block, 0)
+
     def _rng(self, k0: int, stream: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, int(k0), stream])
 
@@ -78,15 +87,15 @@ class SensorSuite:
         """The sensor channels of ``block``, whose first sample has index ``k0`` in the run."""
         p = self.spec.probes
         out: dict[str, np.ndarray] = {}
-        volts = np.empty((len(PROBES), block.n))
-        for i, name in enumerate(PROBES):
-            shaft = name.split("_")[0]
-            gap = p.gap_m - block[name] + self.runout(block[f"{shaft}_rotation_angle"])
-            volts[i] = -p.sensitivity_v_per_m * gap
-        if self._sos is not None:  # the four probes' drivers in one call
+        gap = p.gap_m - np.stack([block[name] for name in PROBES])  # (probes, n) [m]
+        if p.mechanical_runout or p.electrical_runout:
+            for i, name in enumerate(PROBES):
+                gap[i] += self.runout(block[f"{name.split('_')[0]}_rotation_angle"])
+        volts = -p.sensitivity_v_per_m * gap
+        if self._sos is not None:  # the four probes' drivers
             if self._probe_zi is None:
-                self._probe_zi = signal.sosfilt_zi(self._sos)[:, None, :] * volts[None, :, :1]
-            volts, self._probe_zi = signal.sosfilt(self._sos, volts, axis=-1, zi=self._probe_zi)
+                self._probe_zi = signal.sosfilt_zi(self._sos)[None, :, :] * volts[:, :1, None]
+            sos_cascade(self._sos, volts, self._probe_zi)
         for i, name in enumerate(PROBES):
             v = volts[i]
             if p.noise_rms_v > 0:
@@ -130,35 +139,37 @@ class _Accelerometer:
 
     def __init__(self, spec, fs: float) -> None:
         self.spec = spec
-        self._modes = []
-        for m in spec.modes:
+        sections, gains = [], []
+        for m in spec.modes:  # each mode one second-order section
             w = 2 * np.pi * m.frequency_hz
             tf = ([1.0, 0.0, 0.0], [1.0, 2 * m.damping_ratio * w, w * w])
             b, a, _ = signal.cont2discrete(tf, 1 / fs, method="foh")
-            gains = np.array([m.gain_pinion_fx, m.gain_pinion_fy, m.gain_gear_fx, m.gain_gear_fy])
-            self._modes.append((np.ravel(b), np.ravel(a), gains))
+            b, a = np.ravel(b) / a[0], np.ravel(a) / a[0]
+            sections.append([*b, *a])
+            gains.append([m.gain_pinion_fx, m.gain_pinion_fy, m.gain_gear_fx, m.gain_gear_fy])
+        self._modes = np.array(sections, dtype=float).reshape(-1, 6)  # (modes, 6)
+        self._gains = np.array(gains, dtype=float).reshape(-1, 4)  # (modes, forces)
+        # the state of each mode per unit constant force (scipy's, for a steady start)
+        self._unit_zi = np.array([signal.lfilter_zi(sec[:3], sec[3:]) for sec in self._modes]).reshape(-1, 2)
         self._sos = _lowpass(spec.bandwidth_hz, fs)
         self.reset()
 
     def reset(self) -> None:
-        self._mode_zi: list[np.ndarray | None] = [None] * len(self._modes)
-        self._lp_zi: np.ndarray | None = None
+        self._mode_zi: np.ndarray | None = None  # (modes, 2)
+        self._lp_zi: np.ndarray | None = None  # (1, sections, 2)
 
     def process(self, forces: np.ndarray, rng) -> np.ndarray:
         """Acceleration [m/s^2] from the bearing forces (4, n); ``rng()`` gives the noise's generator
         (made only when there is noise: a generator costs ~25 us)."""
-        acc = np.zeros(forces.shape[1])
-        for j, (b, a, gains) in enumerate(self._modes):
-            f = gains @ forces
-            zi = self._mode_zi[j]
-            if zi is None:  # the steady state of a constant force: no acceleration
-                zi = signal.lfilter_zi(b, a) * f[0]
-            y, self._mode_zi[j] = signal.lfilter(b, a, f, zi=zi)
-            acc += y
+        if self._mode_zi is None:  # the steady state of the first (constant) force: no acceleration
+            self._mode_zi = self._unit_zi * (self._gains @ forces[:, 0])[:, None]
+        acc = np.empty((1, forces.shape[1]))
+        modal_response(self._gains, np.ascontiguousarray(forces), self._modes, self._mode_zi, acc[0])
         if self._sos is not None:
             if self._lp_zi is None:
-                self._lp_zi = signal.sosfilt_zi(self._sos) * acc[0]
-            acc, self._lp_zi = signal.sosfilt(self._sos, acc, zi=self._lp_zi)
+                self._lp_zi = signal.sosfilt_zi(self._sos)[None] * acc[0, 0]
+            sos_cascade(self._sos, acc, self._lp_zi)
+        acc = acc[0]
         spec = self.spec
         if spec.noise_rms_m_per_s2 > 0:
             acc = acc + rng().normal(0.0, spec.noise_rms_m_per_s2, acc.size)
@@ -175,21 +186,11 @@ def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dic
     """
     waves: dict[str, np.ndarray] = {}
     edges: dict[str, np.ndarray] = {}
-    t = block.times
     for shaft in ("pinion", "gear"):
-        phase = block[f"{shaft}_rotation_angle"] * pulses_per_rev / (2 * math.pi)
-        count = np.floor(phase)
-        waves[f"{shaft}_tach"] = np.where(phase - count < duty, TTL_HIGH_V, 0.0)
-        prev = np.concatenate([[last_count.get(shaft, count[0])], count[:-1]])
-        rise = np.flatnonzero(count > prev)
-        times = []
-        for k in rise:  # interpolate the crossing between samples k-1 and k
-            if k == 0:
-                times.append(t[0])
-                continue
-            p0, p1 = phase[k - 1], phase[k]
-            frac = (count[k] - p0) / (p1 - p0) if p1 != p0 else 1.0
-            times.append(t[k - 1] + frac * (t[k] - t[k - 1]))
-        edges[shaft] = np.asarray(times)
-        last_count[shaft] = float(count[-1])
+        angle = np.ascontiguousarray(block[f"{shaft}_rotation_angle"], dtype=float)
+        waves[f"{shaft}_tach"] = wave = np.empty(angle.size)
+        edges[shaft], last = tach_edges(angle, float(block.t0), float(block.sample_rate),
+                                        float(pulses_per_rev), float(duty), TTL_HIGH_V,
+                                        last_count.get(shaft, math.nan), wave)  # fmt: skip
+        last_count[shaft] = float(last)
     return waves, edges

@@ -158,13 +158,15 @@ class GearboxNode(Node):
         # Load the compiled kernels now, not in the first real-time block (a switch of operating
         # point too: it has kernels of its own).
         warm = Stepper(self.system, start, sample_rate=self.settings.sample_rate)
-        BearingStage(self.system, self.settings.sample_rate).warm(warm.advance(n))
+        block = warm.advance(n)
+        BearingStage(self.system, self.settings.sample_rate).warm(block)
         warm.set_operating_point(dataclasses.replace(start, speed=1.01 * start.speed))
         warm.advance(n)
         warm.warm()  # and those of a contact change
         sim = p["time_mode"] == "sim"
         self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
         self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
+        self.engine.sensors.warm(block)
         if bearing_faults is not None:
             self.engine.set_bearing_faults(bearing_faults)
         self.add_on_set_parameters_callback(self._on_set_parameters)

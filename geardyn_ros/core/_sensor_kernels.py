@@ -1,0 +1,83 @@
+"""Compiled per-sample loops of the virtual transducers (numba, cached on disk).
+
+The filters' designs and initial states stay scipy's (``butter``, ``cont2discrete``,
+``sosfilt_zi``, ``lfilter_zi``); only the recurrences run here, because for a 10 ms block
+scipy's per-call checks cost four times the filtering itself, and an accelerometer runs one
+filter per structural mode. The recurrence is scipy's ``sosfilt`` (direct form II transposed),
+so the states are interchangeable with scipy's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["modal_response", "sos_cascade", "tach_edges"]
+
+
+@njit(cache=True, nogil=True)
+def sos_cascade(sos, x, zi):  # pragma: no cover - compiled
+    """In place: each row of ``x`` (rows, n) through the second-order sections ``sos`` (S, 6),
+    normalised, rows [b0 b1 b2 1 a1 a2]), with the states ``zi`` (rows, S, 2), updated."""
+    for r in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            v = x[r, k]
+            for s in range(sos.shape[0]):
+                y = sos[s, 0] * v + zi[r, s, 0]
+                zi[r, s, 0] = sos[s, 1] * v - sos[s, 4] * y + zi[r, s, 1]
+                zi[r, s, 1] = sos[s, 2] * v - sos[s, 5] * y
+                v = y
+            x[r, k] = v
+
+
+@njit(cache=True, nogil=True)
+def modal_response(gains, forces, sos, zi, out):  # pragma: no cover - compiled
+    """out[k] = sum over modes m of section m (``sos[m]``, state ``zi[m]``, updated) driven by
+    gains[m] . forces[:, k]: a structure's response (M modes, ``forces`` (F, n))."""
+    n = forces.shape[1]
+    for k in range(n):
+        out[k] = 0.0
+    for m in range(sos.shape[0]):
+        b0, b1, b2, a1, a2 = sos[m, 0], sos[m, 1], sos[m, 2], sos[m, 4], sos[m, 5]
+        z0, z1 = zi[m, 0], zi[m, 1]
+        for k in range(n):
+            f = 0.0
+            for i in range(forces.shape[0]):
+                f += gains[m, i] * forces[i, k]
+            y = b0 * f + z0
+            z0 = b1 * f - a1 * y + z1
+            z1 = b2 * f - a2 * y
+            out[k] += y
+        zi[m, 0], zi[m, 1] = z0, z1
+
+
+@njit(cache=True, nogil=True)
+def tach_edges(angle, t0, fs, ppr, duty, high, last, wave):  # pragma: no cover - compiled
+    """A tachometer on a shaft at rotation angles ``angle`` [rad] sampled at ``fs`` from ``t0``:
+    ``wave`` gets the TTL level (``high`` for ``duty`` of each of the ``ppr`` pulses a revolution,
+    else 0). Returns the rising-edge times [s] (pulse k starts when the angle passes 2 pi k /
+    ppr, interpolated between samples; at the first sample, when the count moved on from
+    ``last``, the count of the previous block's last sample, NaN for none) and this block's last
+    count."""
+    n = angle.size
+    edges = np.empty(n)
+    m = 0
+    p_prev = 0.0
+    c_prev = last
+    for k in range(n):
+        p = angle[k] * ppr / (2.0 * math.pi)
+        c = math.floor(p)
+        wave[k] = high if p - c < duty else 0.0
+        if k == 0:
+            if not math.isnan(last) and c > last:
+                edges[m] = t0
+                m += 1
+        elif c > c_prev:
+            frac = (c - p_prev) / (p - p_prev) if p != p_prev else 1.0
+            t_a = t0 + (k - 1) / fs
+            edges[m] = t_a + frac * ((t0 + k / fs) - t_a)
+            m += 1
+        p_prev, c_prev = p, c
+    return edges[:m].copy(), c_prev
