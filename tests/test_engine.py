@@ -23,13 +23,13 @@ def ii_b():
 
 @pytest.fixture
 def counted(monkeypatch):
-    """Counts SensorSuite.process calls (the sensor stage)."""
+    """Notes SensorSuite.process calls (the sensor stage): (first sample, samples)."""
     calls = []
     real = SensorSuite.process
 
-    def process(self, block, k0):
-        calls.append(k0)
-        return real(self, block, k0)
+    def process(self, block, k0, **kw):
+        calls.append((k0, block.n))
+        return real(self, block, k0, **kw)
 
     monkeypatch.setattr(SensorSuite, "process", process)
     return calls
@@ -42,8 +42,41 @@ def test_sensors_run_once_per_block_whatever_the_sinks(tmp_path, capsys, counted
     counted.clear()
     assert main([*args, "--out", str(tmp_path / "run.mcap"), "--rerun", str(tmp_path / "run.rrd")]) == 0
     capsys.readouterr()
-    assert len(alone) == 5  # 0.05 s in blocks of 10 ms
-    assert counted == alone  # one call per block, with the bag, Rerun and the summary attached
+    assert alone == [(0, 5 * 512)]  # 0.05 s in blocks of 10 ms, sensed in one pass (BATCH_SECONDS)
+    assert counted == alone  # the same, with the bag, Rerun and the summary attached
+
+
+def test_an_unpaced_run_gives_the_blocks_of_one_computed_block_by_block(ii_b):
+    """An unpaced run computes BATCH_SECONDS of blocks in one pass (physics, sensors, messages):
+    the same channels to rounding, the same noise and tachometer jitter, the same records, each
+    tachometer edge in the block whose samples saw it, and the same message bytes from blocks that
+    are the same."""
+    from geardyn_ros.core.config import GearboxConfig
+    from geardyn_ros.ros.outputs import OutputSettings, RosEncoder
+
+    data = ii_b.config.model_dump()
+    data["sensors"]["probes"].update(noise_rms_v=0.01, bandwidth_hz=10000.0)
+    data["sensors"]["tach"]["jitter_s"] = 1e-6
+    data["sensors"]["accelerometer"]["noise_rms_m_per_s2"] = 0.3
+    system = GearSystem.from_config(GearboxConfig.model_validate(data))
+    settings = RunSettings(seed=4, tach_pulses_per_rev=60)
+    stepped = Engine(system, settings)
+    singles = [stepped.step() for _ in range(13)]
+    keep = Collector()
+    assert Engine(system, settings).run([keep], samples=13 * settings.block_samples) == 13
+    edges = keep.edges
+    for i, (a, b) in enumerate(zip(singles, keep.blocks, strict=True)):
+        assert (a.block.t0, a.block.sequence) == (b.t0, b.sequence)
+        assert a.block.record == b.record
+        for name, v in a.block.channels.items():
+            np.testing.assert_allclose(b[name], v, rtol=0, atol=1e-9 * max(np.abs(v).max(), 1e-300), err_msg=name)
+        for shaft, t in a.tach_edges.items():
+            np.testing.assert_allclose(edges[shaft][i], t, rtol=0, atol=1e-12)
+    assert sum(t.size for t in edges["pinion"]) >= 13 * 0.01 * 60 * 80 * 0.9  # 60 a revolution, 81 rev/s
+    one_by_one, together = RosEncoder(ii_b, settings, OutputSettings(clock=True)), RosEncoder(
+        ii_b, settings, OutputSettings(clock=True))  # fmt: skip
+    together.encode(singles)
+    assert [together.messages(rb) for rb in singles] == [one_by_one.messages(rb) for rb in singles]
 
 
 def test_engine_blocks_carry_sensors_and_a_typed_record(ii_b):
@@ -100,8 +133,8 @@ def strain_gauge(monkeypatch):
                                        topic="sensors/strain", view="strain", dataset=True))  # fmt: skip
     real = SensorSuite.process
 
-    def process(self, block, k0):
-        out = real(self, block, k0)
+    def process(self, block, k0, **kw):
+        out = real(self, block, k0, **kw)
         out["shaft_strain"] = 1e-3 * block["pinion_bearing_fy"] / 1e4
         return out
 
@@ -223,8 +256,8 @@ def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_res
         def open(self, run):
             pass
 
-        def stage(self, rb):
-            events.append(("stage", rb.index))
+        def stage(self, blocks):
+            events.append(("stage", [rb.index for rb in blocks]))
 
         def write(self, rb):
             events.append(("publish", rb.index))
@@ -246,8 +279,20 @@ def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_res
     settings = RunSettings(block_duration=0.002)
     pacer = Watch(settings.block_seconds, 4.0, stop=threading.Event())  # 4x real time: quick
     Engine(ii_b, settings).run([Recorder(), Publisher()], samples=3 * settings.block_samples, pacer=pacer)
-    assert events == [e for k in range(3) for e in (("stage", k), ("due", k), ("publish", k), ("record", k))]
+    staged = [e for k in range(3) for e in (("stage", [k]), ("stage", [k]))]  # both sinks, one by one
+    assert [e for e in events if e[0] == "stage"] == staged
+    assert [e for e in events if e[0] != "stage"] == [
+        e for k in range(3) for e in (("due", k), ("publish", k), ("record", k))]  # fmt: skip
+    assert events.index(("due", 1)) > events.index(("stage", [1]))  # prepared before it is due
     assert 0.0 < pacer.lead <= 0.4 * settings.block_seconds / 4.0 + 1e-12
+    # unpaced: computed and staged BATCH_SECONDS at a time, every block staged before it is written
+    from geardyn_ros.engine import BATCH_SECONDS
+
+    events.clear()
+    batch = round(BATCH_SECONDS / settings.block_seconds)
+    Engine(ii_b, settings).run([Recorder()], samples=(batch + 2) * settings.block_samples)
+    assert events == [("stage", list(range(batch))), *[("record", k) for k in range(batch)],
+                      ("stage", [batch, batch + 1]), ("record", batch), ("record", batch + 1)]  # fmt: skip
     assert len(pacer.work_s) == 3
 
 

@@ -205,7 +205,8 @@ def test_compiled_filters_are_scipys_recurrences():
     got, zi = x.copy(), zi0.copy()
     sos_cascade(sos, got[:, :512], zi)
     sos_cascade(sos, got[:, 512:], zi)
-    assert np.array_equal(got, want) and np.array_equal(np.moveaxis(zi, 0, 1), want_zi)
+    assert np.array_equal(got, want)
+    assert np.array_equal(np.moveaxis(zi, 0, 1), want_zi)
 
     forces = rng.normal(size=(4, 1024))
     gains = rng.normal(size=(3, 4))

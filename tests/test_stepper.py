@@ -206,3 +206,35 @@ def test_warming_the_contact_kernels_leaves_the_run_as_it_is():
     plain, warmed = Stepper(system, op), Stepper(system, op)
     warmed.warm()
     np.testing.assert_array_equal(plain.advance(512)["dte"], warmed.advance(512)["dte"])
+
+
+@pytest.mark.parametrize("case", ["healthy", "root crack", "separating"])
+def test_blocks_computed_in_one_pass_are_the_blocks_one_by_one(systems, case):
+    """``advance_blocks`` (an unpaced run's way) gives the samples of ``advance`` called block by
+    block, to rounding (1e-9 of a channel's range: a sample at a tooth's entry, where the stiffness
+    jumps, moves by the rounding of its mesh phase), and each block its own record: the mesh cycle and teeth of its first sample,
+    its faults, its separations and impacts (Example II-A at 11.3 N m, 9 400 rpm separates and
+    strikes in every mesh cycle)."""
+    from geardyn_ros.core.config import ToothFault
+
+    system = systems["example_ii_a" if case == "separating" else "example_ii_b"]
+    kw = {"speed": 9400 * np.pi / 30, "torque": 11.3} if case == "separating" else {}
+    if case == "root crack":
+        kw["tooth_faults"] = (ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001),)
+    op = OperatingCondition.from_config(system.config, **kw)
+    one_by_one = Stepper(system, op)
+    together = Stepper(system, op)
+    singles = [one_by_one.advance(512) for _ in range(24)]
+    passes = [*together.advance_blocks(512, 10), *together.advance_blocks(512, 14)]
+    fields = ("mesh_cycle", "pinion_teeth", "gear_teeth", "pairs_in_contact", "faults", "impacts",
+              "separation_fraction", "back_contact_fraction", "op")  # fmt: skip
+    for a, b in zip(singles, passes, strict=True):
+        assert (a.t0, a.sequence, a.n) == (b.t0, b.sequence, b.n)
+        assert [getattr(a.record, f) for f in fields] == [getattr(b.record, f) for f in fields]
+        for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "gear_bearing_fy", "pinion_rotation_angle"):
+            np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-9 * np.abs(a[name]).max())
+        assert np.array_equal(a["contact_state"], b["contact_state"])
+    if case == "separating":
+        assert sum(b.record.impacts for b in passes) > 24 * 20
+    with pytest.raises(ValueError, match="count = 0"):
+        together.advance_blocks(512, 0)

@@ -54,30 +54,27 @@ def modal_response(gains, forces, sos, zi, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def tach_edges(angle, t0, fs, ppr, duty, high, last, wave):  # pragma: no cover - compiled
+def tach_edges(angle, t0, fs, ppr, duty, high, last_phase, last_t, wave):  # pragma: no cover - compiled
     """A tachometer on a shaft at rotation angles ``angle`` [rad] sampled at ``fs`` from ``t0``:
     ``wave`` gets the TTL level (``high`` for ``duty`` of each of the ``ppr`` pulses a revolution,
-    else 0). Returns the rising-edge times [s] (pulse k starts when the angle passes 2 pi k /
-    ppr, interpolated between samples; at the first sample, when the count moved on from
-    ``last``, the count of the previous block's last sample, NaN for none) and this block's last
-    count."""
+    else 0). Returns the rising-edge times [s] (pulse k starts when the angle passes 2 pi k / ppr,
+    interpolated between samples, and between the previous block's last sample, pulse phase
+    ``last_phase`` at ``last_t``, NaN for none, and this one's first) and the samples at which
+    they were seen, and the last sample's pulse phase and time (the next block's ``last_*``)."""
     n = angle.size
-    edges = np.empty(n)
+    times = np.empty(n)
+    seen = np.empty(n, dtype=np.int64)
     m = 0
-    p_prev = 0.0
-    c_prev = last
+    p_prev, t_prev = last_phase, last_t
     for k in range(n):
         p = angle[k] * ppr / (2.0 * math.pi)
         c = math.floor(p)
+        t = t0 + k / fs
         wave[k] = high if p - c < duty else 0.0
-        if k == 0:
-            if not math.isnan(last) and c > last:
-                edges[m] = t0
-                m += 1
-        elif c > c_prev:
+        if not math.isnan(p_prev) and c > math.floor(p_prev):
             frac = (c - p_prev) / (p - p_prev) if p != p_prev else 1.0
-            t_a = t0 + (k - 1) / fs
-            edges[m] = t_a + frac * ((t0 + k / fs) - t_a)
+            times[m] = t_prev + frac * (t - t_prev)
+            seen[m] = k
             m += 1
-        p_prev, c_prev = p, c
-    return edges[:m].copy(), c_prev
+        p_prev, t_prev = p, t
+    return times[:m].copy(), seen[:m].copy(), p_prev, t_prev

@@ -41,6 +41,7 @@ __all__ = ["PROBES", "TTL_HIGH_V", "SensorSuite", "tach_signals"]
 PROBES = ("pinion_x", "pinion_y", "gear_x", "gear_y")
 TTL_HIGH_V = 5.0
 _FORCES = ("pinion_bearing_fx", "pinion_bearing_fy", "gear_bearing_fx", "gear_bearing_fy")
+_INPUTS = (*PROBES, "pinion_rotation_angle", "gear_rotation_angle", *_FORCES)  # the channels read
 _STREAM_ACCEL, _STREAM_TACH = 100, 200
 
 
@@ -60,7 +61,7 @@ class SensorSuite:
 
     def reset(self) -> None:
         self._probe_zi: np.ndarray | None = None  # (sections, probes, 2)
-        self._tach_count: dict[str, float] = {}
+        self._tach_last: dict[str, tuple[float, float]] = {}  # shaft -> last pulse phase, its time [s]
         for a in self._accels.values():
             a.reset()
 
@@ -75,6 +76,37 @@ class SensorSuite:
     def _rng(self, k0: int, stream: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, int(k0), stream])
 
+    def _noise(self, k0: int, stream: int, sd: float, n: int, chunks: list[int] | None = None) -> np.ndarray:
+        """``n`` samples of white noise (rms ``sd``) from sample ``k0`` on: each of ``chunks`` (sizes
+        adding to n; default one) from the generator keyed by its own first sample, so the blocks
+        of a run get the same noise computed one by one or together."""
+        if not chunks or len(chunks) == 1:
+            return self._rng(k0, stream).normal(0.0, sd, n)
+        starts = k0 + np.concatenate([[0], np.cumsum(chunks[:-1])])
+        parts = [self._rng(k, stream).normal(0.0, sd, m) for k, m in zip(starts, chunks, strict=True)]
+        return np.concatenate(parts)
+
+    def sense(self, blocks: list[Block], k0: int) -> list[tuple[dict, dict]]:
+        """Consecutive ``blocks`` (the first's first sample ``k0``) in one pass: per block its
+        tachometer waveforms and sensor channels, and its tachometers' edges, as ``tach`` and
+        ``process`` give them block by block (to rounding; noise and jitter the same)."""
+        if len(blocks) == 1:
+            waves, edges = self.tach(blocks[0], k0)
+            return [({**waves, **self.process(blocks[0], k0)}, edges)]
+        sizes = [b.n for b in blocks]
+        inputs = {name: np.concatenate([b[name] for b in blocks]) for name in _INPUTS}
+        joined = Block(t0=blocks[0].t0, sample_rate=blocks[0].sample_rate, channels=inputs)
+        waves, found = self._tachometers(joined)
+        channels = {**waves, **self.process(joined, k0, chunks=sizes)}
+        out, a = [], 0
+        for m in sizes:
+            part = {name: v[a : a + m] for name, v in channels.items()}
+            edges = {shaft: self.jitter(t[(at >= a) & (at < a + m)], k0 + a, j)
+                     for j, (shaft, (t, at)) in enumerate(found.items())}  # fmt: skip
+            out.append((part, edges))
+            a += m
+        return out
+
     def runout(self, shaft_angle: np.ndarray) -> np.ndarray:
         """Apparent gap added by the collar's mechanical and electrical runout [m]."""
         p = self.spec.probes
@@ -83,8 +115,9 @@ class SensorSuite:
             r += h.amplitude_m * np.cos(h.order * shaft_angle + h.phase_rad)
         return r
 
-    def process(self, block: Block, k0: int) -> dict[str, np.ndarray]:
-        """The sensor channels of ``block``, whose first sample has index ``k0`` in the run."""
+    def process(self, block: Block, k0: int, *, chunks: list[int] | None = None) -> dict[str, np.ndarray]:
+        """The sensor channels of ``block``, whose first sample has index ``k0`` in the run
+        (``chunks``: the sizes of the blocks it joins, whose noise it draws as each's own)."""
         p = self.spec.probes
         out: dict[str, np.ndarray] = {}
         gap = p.gap_m - np.stack([block[name] for name in PROBES])  # (probes, n) [m]
@@ -99,11 +132,11 @@ class SensorSuite:
         for i, name in enumerate(PROBES):
             v = volts[i]
             if p.noise_rms_v > 0:
-                v = v + self._rng(k0, i).normal(0.0, p.noise_rms_v, v.size)
+                v = v + self._noise(k0, i, p.noise_rms_v, v.size, chunks)
             out[f"{name}_probe"] = _adc(v, p.adc_bits, p.adc_min_v, p.adc_max_v)
         forces = np.stack([block[f] for f in _FORCES])
         for i, (name, acc) in enumerate(self._accels.items()):
-            noise = functools.partial(self._rng, k0, _STREAM_ACCEL + i)
+            noise = functools.partial(self._noise, k0, _STREAM_ACCEL + i, chunks=chunks)
             out[f"{name}_acceleration"] = acc.process(forces, noise)
         return out
 
@@ -117,8 +150,13 @@ class SensorSuite:
     def tach(self, block: Block, k0: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """The tachometers of ``block`` (first sample ``k0``): TTL waveform channels and each
         shaft's rising-edge times [s of run time], jitter applied."""
-        waves, edges = tach_signals(block, self.tach_pulses_per_rev, self.tach_duty, self._tach_count)
-        return waves, {shaft: self.jitter(t, k0, i) for i, (shaft, t) in enumerate(edges.items())}
+        waves, found = self._tachometers(block)
+        return waves, {shaft: self.jitter(t, k0, i) for i, (shaft, (t, _)) in enumerate(found.items())}
+
+    def _tachometers(self, block: Block) -> tuple[dict[str, np.ndarray], dict[str, tuple]]:
+        """The tachometer waveforms of ``block`` and each shaft's (rising-edge times [s], the samples
+        at which they were seen), no jitter."""
+        return _tach(block, self.tach_pulses_per_rev, self.tach_duty, self._tach_last)
 
 
 def _lowpass(bandwidth_hz: float, fs: float) -> np.ndarray | None:
@@ -158,9 +196,9 @@ class _Accelerometer:
         self._mode_zi: np.ndarray | None = None  # (modes, 2)
         self._lp_zi: np.ndarray | None = None  # (1, sections, 2)
 
-    def process(self, forces: np.ndarray, rng) -> np.ndarray:
-        """Acceleration [m/s^2] from the bearing forces (4, n); ``rng()`` gives the noise's generator
-        (made only when there is noise: a generator costs ~25 us)."""
+    def process(self, forces: np.ndarray, noise) -> np.ndarray:
+        """Acceleration [m/s^2] from the bearing forces (4, n); ``noise(sd, n)`` gives the noise (drawn
+        only when there is noise: a generator costs ~25 us)."""
         if self._mode_zi is None:  # the steady state of the first (constant) force: no acceleration
             self._mode_zi = self._unit_zi * (self._gains @ forces[:, 0])[:, None]
         acc = np.empty((1, forces.shape[1]))
@@ -172,25 +210,34 @@ class _Accelerometer:
         acc = acc[0]
         spec = self.spec
         if spec.noise_rms_m_per_s2 > 0:
-            acc = acc + rng().normal(0.0, spec.noise_rms_m_per_s2, acc.size)
+            acc = acc + noise(spec.noise_rms_m_per_s2, acc.size)
         r = spec.range_m_per_s2
         return _adc(acc, spec.adc_bits, -r, r)
 
 
-def tach_signals(block: Block, pulses_per_rev: int, duty: float, last_count: dict[str, float]):
+def tach_signals(block: Block, pulses_per_rev: int, duty: float, last: dict[str, tuple[float, float]]):
     """TTL waveform channels and rising-edge times [s] of both shafts' tachometers (no jitter).
 
-    A shaft's pulse k starts when its rotation angle passes 2 pi k / pulses_per_rev; the
-    signal is high (5 V) for ``duty`` of each pulse period. ``last_count`` carries the
-    pulse count across blocks (updated in place).
+    A shaft's pulse k starts when its rotation angle passes 2 pi k / pulses_per_rev, the crossing
+    interpolated between samples (between blocks too); the signal is high (5 V) for ``duty`` of
+    each pulse period. ``last`` carries each shaft's pulse phase and time at the last sample
+    across blocks (updated in place).
     """
+    waves, edges = _tach(block, pulses_per_rev, duty, last)
+    return waves, {shaft: t for shaft, (t, _) in edges.items()}
+
+
+def _tach(block: Block, pulses_per_rev: int, duty: float, last: dict) -> tuple[dict, dict]:
+    """``tach_signals``, each shaft's edges as (times, the samples at which they were seen)."""
     waves: dict[str, np.ndarray] = {}
-    edges: dict[str, np.ndarray] = {}
+    edges: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for shaft in ("pinion", "gear"):
         angle = np.ascontiguousarray(block[f"{shaft}_rotation_angle"], dtype=float)
         waves[f"{shaft}_tach"] = wave = np.empty(angle.size)
-        edges[shaft], last = tach_edges(angle, float(block.t0), float(block.sample_rate),
-                                        float(pulses_per_rev), float(duty), TTL_HIGH_V,
-                                        last_count.get(shaft, math.nan), wave)  # fmt: skip
-        last_count[shaft] = float(last)
+        phase, t_last = last.get(shaft, (math.nan, math.nan))
+        times, seen, phase, t_last = tach_edges(angle, float(block.t0), float(block.sample_rate),
+                                                float(pulses_per_rev), float(duty), TTL_HIGH_V, phase, t_last,
+                                                wave)  # fmt: skip
+        edges[shaft] = (times, seen)
+        last[shaft] = (phase, t_last)
     return waves, edges

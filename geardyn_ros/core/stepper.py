@@ -66,6 +66,7 @@ NEARBY = 0.05  # those of RECENT_BLOCKS go with a new point only this close (fra
 # of real time per change; tests/test_contact.py)
 CONTACT_TOLERANCE = 1e-3
 _MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
+_TIE = 1e-9  # [mesh cycles] a sample this close to a cycle start is counted in the new cycle
 
 
 def _shift(regime: Regime, cycles: int) -> Regime:
@@ -89,8 +90,6 @@ class _Span:
     k_b: int
     hit: tuple[int, int]  # (sample, pair) of the first contact-state contradiction, or (-1, -1)
     discs: list | None  # per cycle, or None: one discretisation for all
-    free: int = 0  # samples in free flight
-    coast: int = 0  # samples on the coast flanks
 
 
 class DivergenceError(RuntimeError):
@@ -461,8 +460,8 @@ class Stepper:
         self._all_drive: Regime = ((True,) * system.stiffness.slot_offsets.size, (False,) * n_coast)
         self._regime = self._all_drive  # the contact state of the cycle in progress
         self.contact_events = 0  # contact-state changes so far (separations, impacts)
-        self._impacts = 0  # flanks closing in the block being computed
-        self._counts = (0, 0)  # ... and its samples in free flight and on the coast flanks
+        self._impacts: list[int] = []  # the samples at which flanks struck, in the pass being computed
+        self._models: list[tuple[int, LTVModel]] = []  # (first sample, model) in force, in the pass
         self._chunk = _MAX_CHUNK
         self._last_change = -math.inf  # time of the last contact change [s]
         self.check_faults(op)
@@ -546,12 +545,19 @@ class Stepper:
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
         """The next ``n_samples`` samples. With a builder, the block may wait up to ``wait`` seconds
         for a pending operating point's discretisations (``waited`` says how long it did)."""
+        return self.advance_blocks(n_samples, 1, wait=wait)[0]
+
+    def advance_blocks(self, n_samples: int, count: int, *, wait: float = 0.0) -> list[Block]:
+        """The next ``count`` blocks of ``n_samples`` each, computed in one pass at one operating
+        point (a change set now enters at the first; one set later, at the next call): the samples
+        of ``count`` calls of ``advance`` (to rounding), each block with its own record, for a
+        fraction of the per-call work. A run that is not paced takes its blocks this way."""
         if n_samples <= 0:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
-        t_first = self.time
-        self._info_cycle = self._cycles_done  # the cycle of the block's first sample
-        self._impacts = 0
-        k_stop = self._k + n_samples
+        if count <= 0:
+            raise ValueError(f"count = {count!r} must be positive")
+        k_first = self._k
+        k_stop = self._k + n_samples * count
         target = self._pending
         self.waited = 0.0
         if self.builder is not None:
@@ -564,13 +570,20 @@ class Stepper:
             self._apply_pending()
             if wanted != target:
                 self._pending = wanted  # still to come, once built
+        self._impacts = []
+        self._models = [(k_first, self._model)]
         channels = self._emit(k_stop)
-        block = Block(t0=t_first, sample_rate=self.sample_rate, channels=channels, sequence=self._sequence,
-                      record=self._record(channels))  # fmt: skip
-        self._sequence += 1
+        blocks = []
+        for i in range(count):
+            a, b = i * n_samples, (i + 1) * n_samples
+            part = channels if count == 1 else {name: v[a:b] for name, v in channels.items()}
+            blocks.append(Block(t0=self._t0 + (k_first + a) / self.sample_rate, sample_rate=self.sample_rate,
+                                channels=part, sequence=self._sequence,
+                                record=self._record(part, k_first + a, k_first + b)))  # fmt: skip
+            self._sequence += 1
         if self._used:
             self._note_recent()
-        return block
+        return blocks
 
     # ---- internals ---------------------------------------------------------------------------
     def _discretise(self, op: OperatingCondition, key: tuple = (),
@@ -729,34 +742,37 @@ class Stepper:
         self._t_anchor = self._t_cs = t_cycle_start
         self._cycles = 0
 
-    def _record(self, channels: dict[str, np.ndarray]) -> BlockRecord:
-        m = self._model
+    def _record(self, channels: dict[str, np.ndarray], k_a: int, k_b: int) -> BlockRecord:
+        """The record of samples k_a ... k_b-1 (``channels``): the model in force at the first."""
+        m = next(model for k, model in reversed(self._models) if k <= k_a)
+        cycle = int(channels["mesh_cycle"][0])
         faults = (
             m.faults
             if not self._faults
-            else gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(self._info_cycle))
+            else gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(cycle))
         )
-        pinion, gear = self.system.slot_teeth(int(channels["mesh_cycle"][0]))
+        pinion, gear = self.system.slot_teeth(cycle)
         slots = len(pinion)
         on = tuple(bool(channels[f"pair{i}_normal_load"][0] > 0) for i in range(slots))
         return BlockRecord(
             op=self._op, friction_law=m.friction.law, mu_mean=m.friction.mu_mean,
             mesh_frequency=1.0 / self._t_c, pinion_eccentricity_m=m.eccentricity[0],
-            gear_eccentricity_m=m.eccentricity[1], faults=tuple(faults),
-            mesh_cycle=int(channels["mesh_cycle"][0]),
+            gear_eccentricity_m=m.eccentricity[1], faults=tuple(faults), mesh_cycle=cycle,
             pinion_teeth=tuple(int(t) for t in pinion), gear_teeth=tuple(int(t) for t in gear),
             pairs_in_contact=on, ltv_model=m, static_mesh_load=float(m.table.total_load),
             mesh_torque=m.torque, drive_torque=m.torque + self.system.bodies.J_p * self._op.acceleration,
-            contact=m.contact, impacts=self._impacts,
-            **self._contact_fractions(len(channels["contact_state"])),
+            contact=m.contact, impacts=sum(k_a <= k < k_b for k in self._impacts),
+            **self._contact_fractions(channels["contact_state"]),
         )  # fmt: skip
 
-    def _contact_fractions(self, n: int) -> dict[str, float]:
-        """The block's fractions of samples in free flight and on the coast flanks."""
+    def _contact_fractions(self, state: np.ndarray) -> dict[str, float]:
+        """The fractions of samples (``state``: their contact state) in free flight and on the coast
+        flanks."""
         if not self._nonlinear:
             return {}
-        free, coast = self._counts
-        return {"separation_fraction": free / max(n, 1), "back_contact_fraction": coast / max(n, 1)}
+        n = max(state.size, 1)
+        return {"separation_fraction": np.count_nonzero(state == 0.0) / n,
+                "back_contact_fraction": np.count_nonzero(state < 0.0) / n}  # fmt: skip
 
     def _emit(self, k_stop: int) -> dict[str, np.ndarray]:
         """Samples self._k ... k_stop-1; advances the state (the anchor to the cycle containing the
@@ -774,10 +790,12 @@ class Stepper:
         k = np.arange(k_a, k_b)
         t = self._t0 + k / self.sample_rate
         rel = (t - self._t_cs) / self._t_c
-        cyc = np.maximum(np.floor(rel).astype(np.int64), 0)
+        # a sample within _TIE cycles of a cycle's start begins it, whichever anchor it is counted
+        # from (rounding would otherwise put it at the end of the cycle before, or at its start)
+        cyc = np.maximum(np.floor(rel + _TIE).astype(np.int64), 0)
         frac = np.clip(rel - cyc, 0.0, 1.0)
         t_next = self._t0 + k_b / self.sample_rate
-        adv = max(math.floor((t_next - self._t_cs) / self._t_c), 0)
+        adv = max(math.floor((t_next - self._t_cs) / self._t_c + _TIE), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
         s = frac * self._lam
         hit = (-1, -1)
@@ -787,7 +805,7 @@ class Stepper:
             cycle_starts(d.monodromy, self._z_cs, Z0)
             j, theta = d.locate(s)
             z = d.states(j, theta, cyc, Z0)
-            table, hit, free, coast = d.contact_channels(j, theta, z, self._tol if check else math.inf)
+            table, hit, _, _ = d.contact_channels(j, theta, z, self._tol if check else math.inf)
             ste = self._model.table.static_te(s)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
@@ -798,15 +816,13 @@ class Stepper:
             z = np.empty((k.size, self._z_cs.size - 1))
             table = np.empty((k.size, len(self._names)))
             ste = np.empty(k.size)
-            free = coast = 0
             for d in {id(d): d for d in discs}.values():
                 sel = np.flatnonzero(group == id(d))
                 if sel.size:
                     j, theta = d.locate(s[sel])
                     z[sel] = d.states(j, theta, cyc[sel], Z0)
-                    table[sel], (first, pair), n_free, n_coast = d.contact_channels(
+                    table[sel], (first, pair), _, _ = d.contact_channels(
                         j, theta, z[sel], self._tol if check else math.inf)
-                    free, coast = free + n_free, coast + n_coast
                     ste[sel] = d.model.table.static_te(s[sel])
                     if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
                         hit = (int(sel[first]), pair)
@@ -824,8 +840,7 @@ class Stepper:
         out["mesh_phase"] = frac
         out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
         out["ste"] = ste
-        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs,
-                          free=free, coast=coast)  # fmt: skip
+        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
 
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
@@ -858,7 +873,7 @@ class Stepper:
         located between samples, the state there taken exactly, and the new contact state's
         discretisation continues from it (the mesh phase unchanged)."""
         parts = []
-        free = coast = events = 0
+        events = 0
         n = k_stop - self._k
         # a change may lie after the last sample emitted (and the last change), also before this block
         t_seg = max(self._last_change, self.time - 1.0 / self.sample_rate)
@@ -867,8 +882,9 @@ class Stepper:
             first, pair = span.hit
             if first < 0:  # the contact state held through the span
                 parts.append(out)
-                free, coast = free + span.free, coast + span.coast
                 self._commit(span)
+                if self._model is not self._models[-1][1]:  # the contact state renumbered to the new anchor
+                    self._models.append((self._k, self._model))
                 self._chunk = min(2 * self._chunk, _MAX_CHUNK)
                 if self._k >= k_stop:
                     break
@@ -878,15 +894,14 @@ class Stepper:
                 (self._locate_change(span, first, p, t_seg) for p in self._contradicted(span, first, pair)),
                 key=lambda change: change[0],
             )
-            self._impacts += impact
             keep = int(np.count_nonzero(span.t < t_sw))
             if keep:
                 parts.append({name: v[:keep] for name, v in out.items()})
-                state = parts[-1]["contact_state"]
-                free += int(np.count_nonzero(state == 0.0))
-                coast += int(np.count_nonzero(state < 0.0))
             self._change_contact(span, t_sw, c_sw, regime)
             self._k += keep
+            self._models.append((self._k, self._model))
+            if impact:
+                self._impacts.append(self._k)
             t_seg = self._last_change = t_sw
             events += 1
             per_cycle = self._t_c * self.sample_rate
@@ -897,7 +912,6 @@ class Stepper:
                     f"the contact state changed more than {limit} times in {n} samples near t = {t_sw:.6f} s "
                     "(chattering)"
                 )
-        self._counts = (free, coast)
         if len(parts) == 1:
             return parts[0]
         return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}

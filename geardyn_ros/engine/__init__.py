@@ -15,6 +15,7 @@ force) to sinks behind one small protocol (``open``, ``write``, ``close``)::
 """
 
 from .engine import (
+    BATCH_SECONDS,
     ContactTally,
     Engine,
     Pacer,
@@ -32,6 +33,7 @@ from .sinks import ArraysSink, Collector
 from .sources import Constant, OperatingPointSource, Ramp, Schedule, SetPoints
 
 __all__ = [
+    "BATCH_SECONDS",
     "DECIMATED_RATE_HZ",
     "ArraysSink",
     "Collector",

@@ -26,7 +26,12 @@ from ..core.stepper import DiscretisationBuilder
 from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
 
-__all__ = ["Engine", "Pacer", "RunBlock", "RunContext", "RunStatus", "Sink", "StatusSink", "block_count"]
+__all__ = ["BATCH_SECONDS", "Engine", "Pacer", "RunBlock", "RunContext", "RunStatus", "Sink", "StatusSink",
+           "block_count"]  # fmt: skip
+
+
+BATCH_SECONDS = 0.05  # [s of run time] an unpaced run's blocks computed in one pass (the physics' gain
+# flattens beyond a few thousand samples; a set-point sent to a run in simulated time waits as long)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,9 +85,10 @@ class RunStatus:
 @runtime_checkable
 class Sink(Protocol):
     """Takes the blocks of one run: ``open`` once, ``write`` every block, ``close`` once (also
-    after an error). A sink whose ``write`` publishes sets ``paced = True``: in a paced run it is
-    written at the block's due instant, after ``stage(block)`` prepared it (for example encoded
-    its messages) right after the block was computed."""
+    after an error). A sink with a ``stage(blocks)`` method is handed the blocks as soon as they
+    are computed, before any is written, to prepare them (for example encode their messages):
+    one by one in a paced run, a batch at a time in an unpaced one. A sink whose ``write``
+    publishes sets ``paced = True``: in a paced run it is written at the block's due instant."""
 
     def open(self, run: RunContext) -> None: ...
 
@@ -222,27 +228,52 @@ class Engine:
     def step(self, n: int | None = None, *, wait: float = 0.0) -> RunBlock:
         """The next block (``n`` samples; default the settings' block). ``wait``: how long it may
         wait for the builder to finish a new operating point's discretisations [s]."""
+        return self.steps(1, n, wait=wait)[0]
+
+    def steps(self, count: int, n: int | None = None, *, wait: float = 0.0) -> list[RunBlock]:
+        """The next ``count`` blocks of ``n`` samples (default the settings' block), the operating
+        points asked of the source block by block first; consecutive blocks at one point are
+        computed in one pass (physics, sensors), which costs less than block by block and gives
+        the same data to rounding. ``wait`` as in ``step``, for the first block."""
         n = self.settings.block_samples if n is None else n
         if self._reset is not None:
             initial, self._reset = self._reset, None
             self.stepper.reset(initial)
             self.bearings.reset()
+        ops, op = [], self.op
+        for i in range(count):
+            op = self.source.at(self.index + i, (self._samples + i * n) / self.settings.sample_rate, op)
+            ops.append(op)
+        out: list[RunBlock] = []
+        i = 0
+        while i < count:
+            run = 1
+            while i + run < count and ops[i + run] == ops[i]:
+                run += 1
+            if ops[i] != self.op:
+                self.stepper.set_operating_point(ops[i])
+                self.op = ops[i]
+            out += self._compute(run, n, wait if i == 0 else 0.0)
+            i += run
+        return out
+
+    def _compute(self, count: int, n: int, wait: float) -> list[RunBlock]:
+        """``count`` blocks of ``n`` samples at the operating point in force, in one pass."""
         k, k0 = self.index, self._samples
-        op = self.source.at(k, self.time, self.op)
-        if op != self.op:
-            self.stepper.set_operating_point(op)
-            self.op = op
         c0 = time.perf_counter()
-        physics = self.bearings.process(self.stepper.advance(n, wait=wait))
-        sensed = self.sensors.process(physics, k0)
-        waves, edges = self.sensors.tach(physics, k0)
-        block = dataclasses.replace(physics, channels={**physics.channels, **waves, **sensed}, sequence=k)
+        physics = [self.bearings.process(b) for b in self.stepper.advance_blocks(n, count, wait=wait)]
+        sensed = self.sensors.sense(physics, k0)
         busy = time.perf_counter() - c0 - self.stepper.waited
-        self.compute_rtf = n / self.settings.sample_rate / max(busy, 1e-9)
-        self.index += 1
-        self._samples += n
-        return RunBlock(index=k, block=block, tach_edges=edges, stamp_ns=self.stamp_ns(k0),
-                        end_ns=self.stamp_ns(k0 + n), rtf=self.rtf, op=physics.record.op)  # fmt: skip
+        self.compute_rtf = count * n / self.settings.sample_rate / max(busy, 1e-9)
+        self.index += count
+        self._samples += count * n
+        out = []
+        for j, (b, (channels, edges)) in enumerate(zip(physics, sensed, strict=True)):
+            block = dataclasses.replace(b, channels={**b.channels, **channels}, sequence=k + j)
+            a = k0 + j * n
+            out.append(RunBlock(index=k + j, block=block, tach_edges=edges, op=b.record.op, rtf=self.rtf,
+                                stamp_ns=self.stamp_ns(a), end_ns=self.stamp_ns(a + n)))  # fmt: skip
+        return out
 
     def run(self, sinks: Sequence[Sink], *, samples: int | None = None, pacer: Pacer | None = None,
             stop: threading.Event | None = None, status_period: float | None = None,
@@ -279,44 +310,59 @@ class Engine:
         # their threads then work while the loop sleeps, not around the instant
         paced = [s for s in sinks if getattr(s, "paced", False)] if pacer is not None else []
         rest = [s for s in sinks if s not in paced]
+        staging = [s for s in sinks if hasattr(s, "stage")]
+        # an unpaced run computes its blocks BATCH_SECONDS at a time (the physics and sensors of
+        # a block cost less in one pass with the next ones); a paced run, one by one, just in time
+        batch = max(1, math.floor(BATCH_SECONDS / self.settings.block_seconds + 1e-9))
+        if pacer is not None:
+            batch = 1
+        n_block = self.settings.block_samples
         while not stop.is_set() and (samples is None or self._samples < samples):
-            n = None if samples is None else min(self.settings.block_samples, samples - self._samples)
+            count, n = batch, None
+            if samples is not None:
+                whole = (samples - self._samples) // n_block
+                count, n = (min(batch, whole), None) if whole else (1, samples - self._samples)
             wait = pacer.wait_compute(self.index - start) if pacer is not None else 0.0
             t_work = time.monotonic()
             try:
-                rb = self.step(n, wait=wait)
+                blocks = self.steps(count, n, wait=wait)
             except DivergenceError as err:
                 self._status(statuses, pacer, healthy=False, message=str(err), realtime=realtime)
                 raise
-            self._contact.add(rb.block)
-            for s in paced:
-                s.stage(rb)
-            if pacer is not None:
-                pacer.worked(time.monotonic() - t_work - self.stepper.waited)
-                pacer.wait(rb.index - start)
-            for s in paced:
-                s.write(rb)
-            if pacer is not None:
-                pacer.sent()
-            for s in rest:
-                s.write(rb)
-            if report_rtf:
-                self.rtf = (self._samples / fs - start * self.settings.block_seconds) / max(
-                    time.monotonic() - wall0, 1e-9
-                )
-            if progress is not None and samples is not None:
-                progress(self._samples, samples)
-            if status_period is not None and rb.block.t0 >= next_status - 1e-12:
-                self._status(statuses, pacer, healthy=True, message="running", realtime=realtime)
-                next_status = rb.block.t0 + status_period
+            for s in staging:
+                s.stage(blocks)
+            done = self._samples - sum(rb.block.n for rb in blocks)  # samples done before these blocks
+            for rb in blocks:
+                done += rb.block.n
+                self._contact.add(rb.block)
+                if pacer is not None:
+                    pacer.worked(time.monotonic() - t_work - self.stepper.waited)
+                    pacer.wait(rb.index - start)
+                for s in paced:
+                    s.write(rb)
+                if pacer is not None:
+                    pacer.sent()
+                for s in rest:
+                    s.write(rb)
+                if report_rtf:
+                    run_time = done / fs - start * self.settings.block_seconds
+                    self.rtf = run_time / max(time.monotonic() - wall0, 1e-9)
+                if progress is not None and samples is not None:
+                    progress(done, samples)
+                if status_period is not None and rb.block.t0 >= next_status - 1e-12:
+                    self._status(statuses, pacer, healthy=True, message="running", realtime=realtime,
+                                 stamp_ns=rb.end_ns)  # fmt: skip
+                    next_status = rb.block.t0 + status_period
 
-    def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool) -> None:
+    def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool,
+                stamp_ns: int | None = None) -> None:  # fmt: skip
         lat = np.array(pacer.latency_ms) if pacer is not None and pacer.latency_ms else np.zeros(0)
         wall, cpu = time.monotonic(), time.process_time()
         last_wall, last_cpu = self._cpu_mark
         self._cpu_mark = (wall, cpu)
         cpu_percent = 100.0 * (cpu - last_cpu) / max(wall - last_wall, 1e-9)
-        st = RunStatus(stamp_ns=self.stamp_ns(self._samples), rtf=self.rtf, compute_rtf=self.compute_rtf,
+        stamp_ns = self.stamp_ns(self._samples) if stamp_ns is None else stamp_ns
+        st = RunStatus(stamp_ns=stamp_ns, rtf=self.rtf, compute_rtf=self.compute_rtf,
                        misses=pacer.misses if pacer else 0, latency_ms=lat, healthy=healthy, message=message,
                        realtime=realtime, cpu_percent=cpu_percent, **self._contact.take())  # fmt: skip
         for s in sinks:

@@ -67,6 +67,39 @@ def signal_block(
     return tpl.one(fields)
 
 
+def signal_blocks(channel_sets: list[dict[str, np.ndarray]], names, *, stamps_ns: list[int], frame_id: str,
+                  sequences: list[int], sample_rate: float) -> list[bytes]:  # fmt: skip
+    """``signal_block``'s bytes for several blocks of equal length at once (one template fill)."""
+    names = tuple(names)
+    n = len(channel_sets[0][names[0]])
+    tpl = _signal_layout(frame_id, names, _units(names), n)
+    raw, rows = tpl.rows(len(channel_sets))
+    rows["stamp_sec"], rows["stamp_nanosec"] = _stamps(np.asarray(stamps_ns, dtype=np.int64))
+    rows["sequence"] = sequences
+    rows["sample_rate"] = sample_rate
+    rows["n_samples"] = n
+    samples = rows["samples"].reshape(len(channel_sets), len(names), n)  # (a view: messages, channels, n)
+    for i, channels in enumerate(channel_sets):
+        for c, name in enumerate(names):
+            samples[i, c] = channels[name]
+    return tpl.split(raw)
+
+
+def clocks(stamps_ns: list[int]) -> list[bytes]:
+    """Serialised rosgraph_msgs/Clock messages of ROS times [ns]."""
+    tpl = _clock_layout()
+    raw, rows = tpl.rows(len(stamps_ns))
+    rows["clock_sec"], rows["clock_nanosec"] = _stamps(np.asarray(stamps_ns, dtype=np.int64))
+    return tpl.split(raw)
+
+
+@functools.cache
+def _clock_layout() -> _CdrTemplate:
+    tpl = _CdrTemplate()
+    tpl.stamp("clock")
+    return tpl
+
+
 @functools.lru_cache(maxsize=256)
 def _units(names: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(unit_of(c) for c in names)
@@ -168,12 +201,20 @@ class _CdrTemplate:
 
     def fill(self, n: int, values: dict[str, np.ndarray]) -> list[bytes]:
         """n messages: each field gets values[name], broadcast to shape (n,) or (n, count)."""
-        raw = np.tile(np.frombuffer(bytes(self.buf), dtype=np.uint8), n)  # bytes: the strings stay
-        rows = raw.view(self._records)
+        raw, rows = self.rows(n)
         for name, value in values.items():
             rows[name] = value
+        return self.split(raw)
+
+    def rows(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n copies of the message's bytes (the strings in place) and their fields as a numpy
+        record array over them, to fill; ``split`` then gives each message's bytes."""
+        raw = np.tile(np.frombuffer(bytes(self.buf), dtype=np.uint8), n)
+        return raw, raw.view(self._records)
+
+    def split(self, raw: np.ndarray) -> list[bytes]:
         data, size = raw.tobytes(), len(self.buf)
-        return [data[i * size : (i + 1) * size] for i in range(n)]
+        return [data[i * size : (i + 1) * size] for i in range(len(data) // size)]
 
     @functools.cached_property
     def _records(self) -> np.dtype:

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+from collections.abc import Sequence
 
 from rclpy.serialization import serialize_message
-from rosgraph_msgs.msg import Clock
 
 from ..core import GearSystem
 from ..core.channels import topic_groups
@@ -83,7 +83,7 @@ class RosEncoder:
         self.settings = settings or OutputSettings()
         g = system.geometry
         self.hunting_period = hunting_period(g.z_p, g.z_g)
-        self._last: tuple[RunBlock, list] | None = None
+        self._cache: dict[int, tuple[RunBlock, list]] = {}  # block index -> (block, its messages)
         self._group_keys: tuple[str, ...] = ()
         self._groups: dict[str, tuple[str, ...]] = {}
         self._last_status: tuple[RunStatus, bytes] | None = None
@@ -91,24 +91,66 @@ class RosEncoder:
     def messages(self, rb: RunBlock) -> list[tuple[str, bytes]]:
         """``(relative topic, CDR bytes)`` of one block, in publication order (``/clock`` first
         in simulated time, absolute)."""
-        if self._last is not None and self._last[0] is rb:
-            return self._last[1]
-        block, stamp_ns, k = rb.block, rb.stamp_ns, rb.index
-        fs, fid = block.sample_rate, self.settings.frame_id
-        out: list[tuple[str, bytes]] = []
-        if self.settings.clock:
-            out.append((CLOCK_TOPIC[0], serialize_message(Clock(clock=conv.time_msg(stamp_ns)))))
-        keys = tuple(block.channels)
+        hit = self._cache.get(rb.index)
+        if hit is None or hit[0] is not rb:
+            self.encode([rb])
+        return self._cache[rb.index][1]
+
+    def encode(self, blocks: Sequence[RunBlock]) -> None:
+        """Serialise the messages of consecutive ``blocks`` now, for ``messages`` to return: those of
+        blocks of one length together where that costs less (each SignalBlock topic's in one
+        template fill), the same bytes as one by one."""
+        if all((hit := self._cache.get(rb.index)) is not None and hit[0] is rb for rb in blocks):
+            return
+        blocks = list(blocks)
+        self._cache = {rb.index: (rb, msgs) for rb, msgs in zip(blocks, self._encode(blocks), strict=True)}
+
+    def _encode(self, blocks: list[RunBlock]) -> list[list[tuple[str, bytes]]]:
+        first = blocks[0].block
+        keys = tuple(first.channels)
         if keys != self._group_keys:  # the channel set of a run is fixed: its grouping too
             self._group_keys, self._groups = keys, topic_groups(keys)
         groups = self._groups
+        fid = self.settings.frame_id
+        together = len(blocks) > 1 and all(rb.block.n == first.n for rb in blocks)
+        out: list[list[tuple[str, bytes]]] = [[] for _ in blocks]
 
-        def signal(group: str) -> tuple[str, bytes]:
-            return group, conv.signal_block(
-                block.channels, groups[group], stamp_ns=stamp_ns, frame_id=fid, sequence=k, sample_rate=fs
-            )
+        def signals(sensors: bool) -> None:
+            for g, names in groups.items():
+                if g.startswith("sensors/") != sensors:
+                    continue
+                if together:
+                    msgs = conv.signal_blocks([rb.block.channels for rb in blocks], names, frame_id=fid,
+                                              stamps_ns=[rb.stamp_ns for rb in blocks],
+                                              sequences=[rb.index for rb in blocks],
+                                              sample_rate=first.sample_rate)  # fmt: skip
+                else:
+                    msgs = [conv.signal_block(rb.block.channels, names, stamp_ns=rb.stamp_ns, frame_id=fid,
+                                              sequence=rb.index, sample_rate=rb.block.sample_rate)
+                            for rb in blocks]  # fmt: skip
+                for o, m in zip(out, msgs, strict=True):
+                    o.append((g, m))
 
-        out += [signal(g) for g in groups if not g.startswith("sensors/")]
+        if self.settings.clock:
+            for o, m in zip(out, conv.clocks([rb.stamp_ns for rb in blocks]), strict=True):
+                o.append((CLOCK_TOPIC[0], m))
+        signals(sensors=False)
+        for o, rb in zip(out, blocks, strict=True):
+            o += self._samples_and_pulses(rb)
+        signals(sensors=True)
+        ratio = self.system.geometry.gear_ratio
+        for o, rb in zip(out, blocks, strict=True):
+            state = conv.gearbox_state(rb.block, stamp_ns=rb.stamp_ns, frame_id=fid, sequence=rb.index,
+                                       ratio=ratio, rtf=rb.rtf)  # fmt: skip
+            truth = conv.ground_truth(rb.block, stamp_ns=rb.stamp_ns, sequence=rb.index,
+                                      hunting_period=self.hunting_period)  # fmt: skip
+            o += [("state", state), ("truth", truth)]
+        return out
+
+    def _samples_and_pulses(self, rb: RunBlock) -> list[tuple[str, bytes]]:
+        """A block's tachometer pulses, and its JointState and bearing wrenches at the decimated rate."""
+        block, stamp_ns, fid = rb.block, rb.stamp_ns, self.settings.frame_id
+        out = []
         for shaft, times in rb.tach_edges.items():
             times_ns = conv.sample_times_ns(stamp_ns, times - block.t0)
             pulses = conv.tach_pulses(
@@ -128,14 +170,6 @@ class RosEncoder:
         out += [("joint_states", m) for m in joints]
         for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():
             out += [(f"{body}_bearing/wrench", m) for m in msgs]
-        out += [signal(g) for g in groups if g.startswith("sensors/")]
-        state = conv.gearbox_state(
-            block, stamp_ns=stamp_ns, frame_id=fid, sequence=k, ratio=ratio, rtf=rb.rtf
-        )
-        out.append(("state", state))
-        truth = conv.ground_truth(block, stamp_ns=stamp_ns, sequence=k, hunting_period=self.hunting_period)
-        out.append(("truth", truth))
-        self._last = (rb, out)
         return out
 
     def status(self, st: RunStatus) -> bytes:

@@ -37,8 +37,8 @@ class RosPublisherSink:
     def open(self, run: RunContext) -> None:
         pass
 
-    def stage(self, rb: RunBlock) -> None:
-        self.encoder.messages(rb)
+    def stage(self, blocks: list[RunBlock]) -> None:
+        self.encoder.encode(blocks)
 
     def write(self, rb: RunBlock) -> None:
         for rel, data in self.encoder.messages(rb):

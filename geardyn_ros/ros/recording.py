@@ -80,22 +80,37 @@ class BagSink:
         self._truncated = False
         self._contact = ContactTally()
         self._last_op: OperatingCondition | None = None
+        self._pending: list[tuple[str, int, bytes]] = []  # the messages of the batch being written
+        self._batch_end: RunBlock | None = None  # the last block staged
 
     def open(self, run: RunContext) -> None:
         pass
 
+    def stage(self, blocks: list[RunBlock]) -> None:
+        """Encode the blocks about to be written; their messages go to the writer together, after
+        the last of them."""
+        self.encoder.encode(blocks)
+        self._flush()
+        self._batch_end = blocks[-1]
+
     def write(self, rb: RunBlock) -> None:
         self._operating_point(rb.index, rb.block.t0, rb.op)
         self._contact.add(rb.block)
-        items = []
         for rel, data in self.encoder.messages(rb):
             log_ns = rb.stamp_ns if rel == CLOCK_TOPIC[0] else rb.end_ns
-            items.append((self.names[rel], log_ns, data))
-        self.writer.write_many(items)
+            self._pending.append((self.names[rel], log_ns, data))
+        if self._batch_end is None or rb is self._batch_end:  # (a block not staged: at once)
+            self._flush()
 
     def status(self, st: RunStatus) -> None:
         if self.diagnostics:
+            self._flush()
             self.writer.write_many([(DIAGNOSTICS_TOPIC[0], st.stamp_ns, self.encoder.status(st))])
+
+    def _flush(self) -> None:
+        if self._pending:
+            self.writer.write_many(self._pending)
+            self._pending = []
 
     def _operating_point(self, block: int, t_s: float, op: OperatingCondition) -> None:
         """Note the operating point in force from ``block`` on (kept only when it changed)."""
@@ -108,6 +123,7 @@ class BagSink:
         self.history.append({"block": block, "t_s": t_s, **op.as_dict()})
 
     def close(self) -> None:
+        self._flush()
         meta = {"history": json.dumps(self.history), "truncated": str(self._truncated).lower()}
         contact = {k: str(v) for k, v in self._contact.take().items()}  # over the whole run
         self.writer.add_metadata("geardyn.operating_points", meta)
