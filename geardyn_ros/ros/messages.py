@@ -264,15 +264,22 @@ def joint_states(block: Block, idx: np.ndarray, *, stamp0_ns: int, speeds: tuple
                  torques: tuple[float, float]) -> list[bytes]:  # fmt: skip
     """Serialised sensor_msgs/JointState of the two shafts at the decimated samples (angle
     rad, speed rad/s = nominal + vibratory, effort = applied torque N m)."""
-    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
-    n = idx.size
-    return _joint_state_layout().fill(n, {
-        "stamp_sec": sec, "stamp_nanosec": nsec,
-        "position": np.column_stack([block["pinion_rotation_angle"][idx], block["gear_rotation_angle"][idx]]),
-        "velocity": np.column_stack([speeds[0] + block["pinion_speed"][idx],
-                                     speeds[1] + block["gear_speed"][idx]]),
-        "effort": np.array([float(torques[0]), float(torques[1])]),
-    })  # fmt: skip
+    return joint_state_rows(
+        sample_times_ns(stamp0_ns, idx / block.sample_rate),
+        np.column_stack([block["pinion_rotation_angle"][idx], block["gear_rotation_angle"][idx]]),
+        np.column_stack([speeds[0] + block["pinion_speed"][idx], speeds[1] + block["gear_speed"][idx]]),
+        np.array([float(torques[0]), float(torques[1])]),
+    )
+
+
+def joint_state_rows(stamps_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                     effort: np.ndarray) -> list[bytes]:  # fmt: skip
+    """``joint_states``' messages from their rows: ROS times [ns], and (pinion, gear) angle [rad],
+    speed [rad/s] and effort [N m] as (messages, 2) arrays (or one row for all)."""
+    sec, nsec = _stamps(stamps_ns)
+    return _joint_state_layout().fill(len(stamps_ns), {"stamp_sec": sec, "stamp_nanosec": nsec,
+                                                       "position": position, "velocity": velocity,
+                                                       "effort": effort})  # fmt: skip
 
 
 @functools.cache
@@ -288,14 +295,18 @@ def _joint_state_layout() -> _CdrTemplate:
 
 def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) -> dict[str, list[bytes]]:
     """Serialised geometry_msgs/WrenchStamped of each bearing's force on its shaft (Eq. 18) [N]."""
-    tpl = _wrench_layout(frame_id)
-    sec, nsec = _stamps(sample_times_ns(stamp0_ns, idx / block.sample_rate))
-    out = {}
-    for body in ("pinion", "gear"):
-        w = np.zeros((idx.size, 6))
-        w[:, 0], w[:, 1] = block[f"{body}_bearing_fx"][idx], block[f"{body}_bearing_fy"][idx]
-        out[body] = tpl.fill(idx.size, {"stamp_sec": sec, "stamp_nanosec": nsec, "wrench": w})
-    return out
+    stamps = sample_times_ns(stamp0_ns, idx / block.sample_rate)
+    return {body: wrench_rows(stamps, block[f"{body}_bearing_fx"][idx], block[f"{body}_bearing_fy"][idx],
+                              frame_id=frame_id) for body in ("pinion", "gear")}  # fmt: skip
+
+
+def wrench_rows(stamps_ns: np.ndarray, fx: np.ndarray, fy: np.ndarray, *, frame_id: str) -> list[bytes]:
+    """``wrenches``' messages of one bearing from their rows: ROS times [ns], force x, y [N]."""
+    sec, nsec = _stamps(stamps_ns)
+    w = np.zeros((len(stamps_ns), 6))
+    w[:, 0], w[:, 1] = fx, fy
+    values = {"stamp_sec": sec, "stamp_nanosec": nsec, "wrench": w}
+    return _wrench_layout(frame_id).fill(len(stamps_ns), values)
 
 
 @functools.lru_cache(maxsize=16)

@@ -12,6 +12,7 @@ import dataclasses
 import importlib
 from collections.abc import Sequence
 
+import numpy as np
 from rclpy.serialization import serialize_message
 
 from ..core import GearSystem
@@ -135,8 +136,8 @@ class RosEncoder:
             for o, m in zip(out, conv.clocks([rb.stamp_ns for rb in blocks]), strict=True):
                 o.append((CLOCK_TOPIC[0], m))
         signals(sensors=False)
-        for o, rb in zip(out, blocks, strict=True):
-            o += self._samples_and_pulses(rb)
+        for o, rb, decimated in zip(out, blocks, self._decimated(blocks), strict=True):
+            o += self._pulses(rb) + decimated
         signals(sensors=True)
         ratio = self.system.geometry.gear_ratio
         for o, rb in zip(out, blocks, strict=True):
@@ -147,29 +148,58 @@ class RosEncoder:
             o += [("state", state), ("truth", truth)]
         return out
 
-    def _samples_and_pulses(self, rb: RunBlock) -> list[tuple[str, bytes]]:
-        """A block's tachometer pulses, and its JointState and bearing wrenches at the decimated rate."""
-        block, stamp_ns, fid = rb.block, rb.stamp_ns, self.settings.frame_id
+    def _pulses(self, rb: RunBlock) -> list[tuple[str, bytes]]:
+        """A block's tachometer pulses, one message a shaft."""
+        block, fid = rb.block, self.settings.frame_id
         out = []
         for shaft, times in rb.tach_edges.items():
-            times_ns = conv.sample_times_ns(stamp_ns, times - block.t0)
+            times_ns = conv.sample_times_ns(rb.stamp_ns, times - block.t0)
             pulses = conv.tach_pulses(
-                shaft, times_ns, stamp_ns=stamp_ns, frame_id=fid, ppr=self.run.tach_pulses_per_rev
+                shaft, times_ns, stamp_ns=rb.stamp_ns, frame_id=fid, ppr=self.run.tach_pulses_per_rev
             )
             out.append((f"tach/{shaft}_pulses", pulses))
-        rec = block.record
-        idx = conv.decimation_indices(block, self.run.decimated_rate)
+        return out
+
+    def _decimated(self, blocks: list[RunBlock]) -> list[list[tuple[str, bytes]]]:
+        """Each block's JointState and bearing wrenches at the decimated rate (the rows of all the
+        blocks filled at once: ``conv.joint_states``' and ``conv.wrenches``' bytes)."""
+        idxs = [conv.decimation_indices(rb.block, self.run.decimated_rate) for rb in blocks]
         ratio = self.system.geometry.gear_ratio
-        joints = conv.joint_states(
-            block,
-            idx,
-            stamp0_ns=stamp_ns,
-            speeds=(rec.speed, rec.speed / ratio),
-            torques=(rec.drive_torque, rec.torque * ratio),
-        )
-        out += [("joint_states", m) for m in joints]
-        for body, msgs in conv.wrenches(block, idx, stamp0_ns=stamp_ns, frame_id=fid).items():
-            out += [(f"{body}_bearing/wrench", m) for m in msgs]
+        if len(blocks) == 1:  # (the same bytes, for less work than gathering rows)
+            rb, idx, rec = blocks[0], idxs[0], blocks[0].block.record
+            joints = conv.joint_states(rb.block, idx, stamp0_ns=rb.stamp_ns,
+                                       speeds=(rec.speed, rec.speed / ratio),
+                                       torques=(rec.drive_torque, rec.torque * ratio))  # fmt: skip
+            wrenches = conv.wrenches(rb.block, idx, stamp0_ns=rb.stamp_ns, frame_id=self.settings.frame_id)
+            one = [("joint_states", m) for m in joints]
+            return [one + [(f"{body}_bearing/wrench", m) for body, msgs in wrenches.items() for m in msgs]]
+        counts = [i.size for i in idxs]
+        stamps = np.concatenate([conv.sample_times_ns(rb.stamp_ns, i / rb.block.sample_rate)
+                                 for rb, i in zip(blocks, idxs, strict=True)])  # fmt: skip
+
+        def column(name: str) -> np.ndarray:
+            return np.concatenate([rb.block[name][i] for rb, i in zip(blocks, idxs, strict=True)])
+
+        def per_row(values: list) -> np.ndarray:
+            return np.repeat(np.array(values, dtype=float), counts, axis=0)
+
+        recs = [rb.block.record for rb in blocks]
+        joints = conv.joint_state_rows(
+            stamps,
+            np.column_stack([column("pinion_rotation_angle"), column("gear_rotation_angle")]),
+            np.column_stack([per_row([r.speed for r in recs]) + column("pinion_speed"),
+                             per_row([r.speed / ratio for r in recs]) + column("gear_speed")]),
+            per_row([(r.drive_torque, r.torque * ratio) for r in recs]),
+        )  # fmt: skip
+        topics = [("joint_states", joints)]
+        for body in ("pinion", "gear"):
+            msgs = conv.wrench_rows(stamps, column(f"{body}_bearing_fx"), column(f"{body}_bearing_fy"),
+                                    frame_id=self.settings.frame_id)  # fmt: skip
+            topics.append((f"{body}_bearing/wrench", msgs))
+        out, a = [], 0
+        for m in counts:
+            out.append([(topic, msg) for topic, msgs in topics for msg in msgs[a : a + m]])
+            a += m
         return out
 
     def status(self, st: RunStatus) -> bytes:
