@@ -15,9 +15,10 @@ speed (hosts of one kind differ 2-3x):
   <= 1.5 x (physics + bare publisher);
 * the node with recording and Rerun to a file both on: deadline misses and lateness p99
   (target 0, < 2 ms);
-* the node in simulated time, as fast as it goes: its real-time factor against the physics'
-  (target >= 1/2), and ``geardyn simulate --out run.mcap`` the same (target >= 1/3), with its
-  start-up and at the margin (runs of 1 s and 1 s + ``--seconds``).
+* the node in simulated time, as fast as it goes (3 x ``--seconds`` of it, at least 60 s): its
+  real-time factor against the physics' (target >= 1/2), and ``geardyn simulate --out run.mcap``
+  the same (target >= 1/3), with its start-up and at the margin (runs of 1 s and 1 s +
+  ``--seconds``).
 
     python scripts/bench_headroom.py [--seconds 10] [--param cpu_affinity:=1] [--json]
 """
@@ -220,7 +221,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         res["node_record_rerun"] = node_run(s, *params, options=("--record", str(Path(tmp) / "r.mcap"),
                                                         "--rerun", str(Path(tmp) / "r.rrd")))  # fmt: skip
-    res["node_sim_time"] = node_run(s, *params, sim=True)
+    # (longer: it runs some 20x real time, and a run of a second or two can end before this
+    # process has discovered it)
+    res["node_sim_time"] = node_run(max(3 * s, 60.0), *params, sim=True)
     res["simulate_out"] = simulate_rtf(s)
     rclpy.shutdown()
     phys = res["physics"]["cpu_fraction"]

@@ -30,7 +30,7 @@ __all__ = ["BATCH_SECONDS", "Engine", "Pacer", "RunBlock", "RunContext", "RunSta
            "block_count"]  # fmt: skip
 
 
-BATCH_SECONDS = 0.05  # [s of run time] an unpaced run's blocks computed in one pass (the physics' gain
+BATCH_SECONDS = 0.1  # [s of run time] an unpaced run's blocks computed in one pass (the physics' gain
 # flattens beyond a few thousand samples; a set-point sent to a run in simulated time waits as long)
 
 
