@@ -208,16 +208,14 @@ def _compression(z, s, g, exc, excR, offset):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_damp, excc, excRc,
-                   out, hit, counts):  # pragma: no cover  # fmt: skip
+                   out, hit):  # pragma: no cover  # fmt: skip
     """The contact columns of ``out`` (laid out as ``channel_names``): the coast flanks' total normal
     force (>= 0) and the contact state, +1 while a drive pair carries load, -1 while a coast pair
     does, 0 in free flight (``on``/``onc``: the pairs in contact; k linear in theta as in
-    ``mesh_channels``). ``counts`` gets the samples in free flight and on the coast flanks; ``hit``
-    the first contradiction of a coast pair's state, as ``mesh_channels`` has it for the drive
-    pairs, if it comes earlier (coast pairs are numbered after the drive slots)."""
+    ``mesh_channels``). ``hit`` gets the first contradiction of a coast pair's state, as
+    ``mesh_channels`` has it for the drive pairs, if it comes earlier (coast pairs are numbered
+    after the drive slots)."""
     nd = kS.shape[1]
-    counts[0] = 0
-    counts[1] = 0
     col = _PAIR0 - 2
     for s in range(j.size):
         jj = j[s]
@@ -250,10 +248,8 @@ def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_
             out[s, col + 1] = 1.0
         elif coast:
             out[s, col + 1] = -1.0
-            counts[1] += 1
         else:
             out[s, col + 1] = 0.0
-            counts[0] += 1
 
 
 @njit(cache=True, nogil=True)

@@ -311,21 +311,20 @@ class DiscreteCycle:
         return self.contact_channels(j, theta, z)[0]
 
     def contact_channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray,
-                         tol: float = math.inf) -> tuple[np.ndarray, tuple[int, int], int, int]:  # fmt: skip
+                         tol: float = math.inf) -> tuple[np.ndarray, tuple[int, int]]:  # fmt: skip
         """(channels, (sample, pair) of the first contradiction of the contact state by more than
-        ``tol`` [N] or (-1, -1), samples in free flight, samples on the coast flanks)."""
+        ``tol`` [N] or (-1, -1))."""
         m = self.model
         a, b = m.system.split
         g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
         out = np.empty((j.size, self._columns))
         hit = np.full(2, -1, dtype=np.int64)
-        counts = np.zeros(2, dtype=np.int64)
         nonlinear = m.contact == "nonlinear"
         mesh_channels(z, j, theta, g, self.kS, self.kE, self.musS, self.musE, m.drive_on, nonlinear, tol,
                       c_damp, m.K_bear, m.C_bear, a, b, exc, excR, out, hit)  # fmt: skip
         coast_channels(z, j, theta, gc, backlash, self.kS, self.kE, m.drive_on, self.kcS, self.kcE,
-                       m.coast_on, tol, c_damp, excc, excRc, out, hit, counts)  # fmt: skip
-        return out, (int(hit[0]), int(hit[1])), int(counts[0]), int(counts[1])
+                       m.coast_on, tol, c_damp, excc, excRc, out, hit)  # fmt: skip
+        return out, (int(hit[0]), int(hit[1]))
 
     @cached_property
     def _columns(self) -> int:
@@ -805,7 +804,7 @@ class Stepper:
             cycle_starts(d.monodromy, self._z_cs, Z0)
             j, theta = d.locate(s)
             z = d.states(j, theta, cyc, Z0)
-            table, hit, _, _ = d.contact_channels(j, theta, z, self._tol if check else math.inf)
+            table, hit = d.contact_channels(j, theta, z, self._tol if check else math.inf)
             ste = self._model.table.static_te(s)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
@@ -821,7 +820,7 @@ class Stepper:
                 if sel.size:
                     j, theta = d.locate(s[sel])
                     z[sel] = d.states(j, theta, cyc[sel], Z0)
-                    table[sel], (first, pair), _, _ = d.contact_channels(
+                    table[sel], (first, pair) = d.contact_channels(
                         j, theta, z[sel], self._tol if check else math.inf)
                     ste[sel] = d.model.table.static_te(s[sel])
                     if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
