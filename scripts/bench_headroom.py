@@ -12,7 +12,7 @@ speed (hosts of one kind differ 2-3x):
 * a bare publisher: another process that publishes the node's own messages (one block's, already
   serialised) at the node's rates, paced per block: the floor of the transport itself;
 * the same two with one subscriber process on every topic (raw, nothing deserialised); target: node
-  <= 1.5 x (physics + bare publisher);
+  <= 1.5 x (physics + bare publisher), also given against the physics paced as the node runs it;
 * the node with recording and Rerun to a file both on: deadline misses and lateness p99
   (target 0, < 2 ms);
 * the node in simulated time, as fast as it goes (3 x ``--seconds`` of it, at least 60 s): its
@@ -232,6 +232,8 @@ def main() -> None:
         "node_over_paced_physics": res["node"]["cpu_fraction"] / res["physics_paced"]["cpu_fraction"],
         "node_subscribed_over_physics_plus_bare": res["node_subscribed"]["cpu_fraction"]
         / (phys + res["bare_publisher_subscribed"]["cpu_fraction"]),
+        "node_subscribed_over_paced_physics_plus_bare": res["node_subscribed"]["cpu_fraction"]
+        / (res["physics_paced"]["cpu_fraction"] + res["bare_publisher_subscribed"]["cpu_fraction"]),
         "sim_rtf_over_physics_rtf": res["node_sim_time"]["rtf"] / res["physics"]["rtf"],
         "simulate_out_rtf_over_physics_rtf": res["simulate_out"]["rtf"] / res["physics"]["rtf"],
         "simulate_out_marginal_over_physics_rtf": res["simulate_out"]["marginal_rtf"] / res["physics"]["rtf"],
@@ -250,7 +252,8 @@ def main() -> None:
     print(f"  bare publisher of the node's messages: {pct(res['bare_publisher']['cpu_fraction'])}; "
           f"with a subscriber {pct(res['bare_publisher_subscribed']['cpu_fraction'])}")
     print(f"  node, one subscriber on every topic: {pct(res['node_subscribed']['cpu_fraction'])}; "
-          f"{r['node_subscribed_over_physics_plus_bare']:.2f} x (physics + bare publisher) (target <= 1.5)")
+          f"{r['node_subscribed_over_physics_plus_bare']:.2f} x (physics + bare publisher) (target <= 1.5), "
+          f"{r['node_subscribed_over_paced_physics_plus_bare']:.2f} x (paced physics + bare publisher)")
     rr = res["node_record_rerun"]
     print(f"  node, recording + Rerun to a file: {rr['deadline_misses']} deadline misses, lateness p99 "
           f"{rr['lateness_p99_ms']:.2f} ms, max {rr['lateness_max_ms']:.2f} ms (targets 0, < 2 ms); CPU "

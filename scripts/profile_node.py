@@ -90,7 +90,7 @@ def main() -> None:
     node = GearboxNode(namespace="/gearbox", parameter_overrides=overrides)
     st = Stages()
     engine = node.engine
-    st.wrap(engine.stepper, "advance", "physics")
+    st.wrap(engine.stepper, "advance_blocks", "physics")
     st.wrap(engine.sensors, "process", "sensors")
     st.wrap(engine.sensors, "tach", "sensors: tachometer")
     for fn in ("signal_block", "tach_pulses", "joint_states", "wrenches", "gearbox_state", "ground_truth"):
@@ -101,8 +101,7 @@ def main() -> None:
         st.wrap(pub, "publish", f"publish: {rel}")
     sinks = {"ROS publisher": node.publisher}
     if node.recorder is not None:
-        node.recorder._thread = None  # write in this thread: its cost counted here
-        st.wrap(node.recorder.writer, "write", "bag: write (mcap, zstd)")
+        st.wrap(node.recorder.writer, "write_many", "bag: hand-over to its writer process")
         sinks["bag sink"] = node.recorder
     if node.viz is not None:
         rerun = node.viz.sink  # the sink behind its thread
@@ -131,9 +130,7 @@ def main() -> None:
         if args.paced:
             time.sleep(max(wall0 + len(per_block) * node.settings.block_seconds - time.monotonic(), 0.0))
     cpu, wall = time.thread_time() - cpu0, time.monotonic() - wall0
-    for s in sinks.values():
-        s.close()
-    node.stop()
+    node.stop()  # (its worker never ran: it closes the sinks)
     node.destroy_node()
     rclpy.try_shutdown()
     if sub is not None:
