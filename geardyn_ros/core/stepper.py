@@ -306,10 +306,6 @@ class DiscreteCycle:
         out[-1, -1] = 1.0
         return out
 
-    def channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Output channels (S, len(channel_names)) from states z (S, n)."""
-        return self.contact_channels(j, theta, z)[0]
-
     def contact_channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray,
                          tol: float = math.inf) -> tuple[np.ndarray, tuple[int, int]]:  # fmt: skip
         """(channels, (sample, pair) of the first contradiction of the contact state by more than
