@@ -116,3 +116,11 @@ def test_state_truth_and_pulses_cdr_decode_with_rclpy(systems, faulty):
                                  TachPulses)  # fmt: skip
         assert (tp.shaft, tp.pulses_per_revolution, tp.header.stamp.sec, tp.header.frame_id) == ("gear", 2, 3, "f")
         assert [t.sec * 1_000_000_000 + t.nanosec for t in tp.pulse_times] == times[:n].tolist()
+
+
+def test_clock_messages_are_rclpys_bytes():
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    stamps = [0, 7, 5_000_000_123, 1_797_476_968_244_636_530]
+    assert conv.clocks(stamps) == [serialize_message(Clock(clock=conv.time_msg(t))) for t in stamps]

@@ -87,10 +87,8 @@ def signal_blocks(channel_sets: list[dict[str, np.ndarray]], names, *, stamps_ns
 
 def clocks(stamps_ns: list[int]) -> list[bytes]:
     """Serialised rosgraph_msgs/Clock messages of ROS times [ns]."""
-    tpl = _clock_layout()
-    raw, rows = tpl.rows(len(stamps_ns))
-    rows["clock_sec"], rows["clock_nanosec"] = _stamps(np.asarray(stamps_ns, dtype=np.int64))
-    return tpl.split(raw)
+    sec, nsec = _stamps(np.asarray(stamps_ns, dtype=np.int64))
+    return _clock_layout().fill(len(stamps_ns), {"clock_sec": sec, "clock_nanosec": nsec})
 
 
 @functools.cache
