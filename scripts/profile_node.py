@@ -93,8 +93,9 @@ def main() -> None:
     st.wrap(engine.stepper, "advance_blocks", "physics")
     st.wrap(engine.sensors, "process", "sensors")
     st.wrap(engine.sensors, "tach", "sensors: tachometer")
-    for fn in ("signal_block", "tach_pulses", "joint_states", "wrenches", "gearbox_state", "ground_truth"):
+    for fn in ("tach_pulses", "gearbox_state", "ground_truth"):
         st.wrap(conv, fn, f"encode: {fn}")
+    st.wrap(conv.BlockLayout, "messages", "encode: SignalBlocks, joint_states, wrenches")
     st.wrap(outputs, "serialize_message", "encode: serialize_message")
     pubs = node.publisher.pubs
     for rel, pub in pubs.items():

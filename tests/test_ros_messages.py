@@ -22,52 +22,69 @@ def block(systems):
     return Stepper(sysm, OperatingCondition(speed=510.5, torque=56.5)).advance(5120)
 
 
-@pytest.mark.parametrize("frame_id", ["", "f", "gearbox_loa"])
-def test_signal_block_is_channel_major_cdr_that_rclpy_reads(block, frame_id):
+def _layout_messages(block, groups, frame_id, rate, blocks=1):
+    """A BlockLayout's messages of ``blocks`` copies of ``block`` (stamps 3.25 s + 1 s each, sequences
+    9, 10, ...) with its decimated rows at ``rate``, and the row indices."""
+    idx = conv.decimation_indices(block, rate)
+    layout = conv.BlockLayout(groups, frame_id=frame_id, n=block.n, rows=idx.size, sample_rate=block.sample_rate)
+    msgs = layout.messages([block.channels] * blocks, stamps_ns=3_250_000_000 + 10**9 * np.arange(blocks),
+                           sequences=9 + np.arange(blocks), rows=np.tile(idx, (blocks, 1)),
+                           speeds=np.tile([510.5, 255.25], (blocks, 1)),
+                           efforts=np.tile([56.5, 113.0], (blocks, 1)))  # fmt: skip
+    return layout, msgs, idx
+
+
+@pytest.mark.parametrize("frame_id", ["", "f", "gearbox_loa", "frame_of_seven_x"])
+def test_block_layout_is_the_cdr_rclpy_reads(block, frame_id):
     from geardyn_msgs.msg import SignalBlock
     from rclpy.serialization import serialize_message
 
-    names = ("dte", "pinion_y", "pair0_normal_load")
-    data = conv.signal_block(
-        block.channels, names, stamp_ns=3_250_000_000, frame_id=frame_id, sequence=9, sample_rate=51200.0
-    )
-    msg = deserialize_message(data, SignalBlock)
-    s = np.asarray(msg.samples)
-    assert (msg.n_samples, msg.sequence, msg.sample_rate) == (5120, 9, 51200.0)
-    assert np.array_equal(s[:5120], block["dte"])
-    assert np.array_equal(s[5120:10240], block["pinion_y"])
-    assert np.array_equal(s[10240:], block["pair0_normal_load"])
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 250_000_000)
-    assert msg.header.frame_id == frame_id
-    assert list(msg.channel_names) == list(names)
-    assert list(msg.channel_units) == ["m", "m", "N"]
-    assert len(data) == len(serialize_message(msg))  # the same layout (rclpy leaves its padding undefined)
-    short = conv.signal_block({c: block[c][:7] for c in names}, names, stamp_ns=5, frame_id=frame_id,
-                              sequence=10, sample_rate=51200.0)  # fmt: skip
-    assert deserialize_message(short, SignalBlock).n_samples == 7
-
-
-@pytest.mark.parametrize("frame_id", ["", "a", "gearbox_loa", "frame_of_seven_x"])
-def test_fixed_layout_cdr_decodes_with_rclpy(block, frame_id):
-    idx = conv.decimation_indices(block, 1000.0)
+    groups = {"mesh": ("dte", "pinion_y", "pair0_normal_load"), "sensors/x": ("gear_x",), "probes": ("pinion_x",)}
+    layout, (msgs,), idx = _layout_messages(block, groups, frame_id, 1000.0)
     assert idx.size == 100
-    stamps = 7.5 + idx / block.sample_rate
-    joints = conv.joint_states(
-        block, idx, stamp0_ns=7_500_000_000, speeds=(510.5, 510.5), torques=(56.5, 56.5)
-    )
-    wr = conv.wrenches(block, idx, stamp0_ns=7_500_000_000, frame_id=frame_id)
+    rows = ["joint_states"] * 100 + ["pinion_bearing/wrench"] * 100 + ["gear_bearing/wrench"] * 100
+    assert layout.topics == ["mesh", "probes", *rows, "sensors/x"] and layout.head == 2
+    by_topic = {}
+    for topic, data in zip(layout.topics, msgs, strict=True):
+        by_topic.setdefault(topic, []).append(data)
+    for topic, names in groups.items():
+        data = by_topic[topic][0]
+        msg = deserialize_message(data, SignalBlock)
+        s = np.asarray(msg.samples).reshape(len(names), 5120)
+        assert (msg.n_samples, msg.sequence, msg.sample_rate) == (5120, 9, 51200.0)
+        for row, name in zip(s, names, strict=True):
+            assert np.array_equal(row, block[name])
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (3, 250_000_000, frame_id)
+        assert list(msg.channel_names) == list(names)
+        assert len(data) == len(serialize_message(msg))  # the same layout (rclpy leaves its padding undefined)
+    assert [str(u) for u in deserialize_message(by_topic["mesh"][0], SignalBlock).channel_units] == ["m", "m", "N"]
+    stamps = 3.25 + idx / block.sample_rate
     for k in (0, 17, 99):
-        j = deserialize_message(joints[k], JointState)
+        j = deserialize_message(by_topic["joint_states"][k], JointState)
         assert list(j.name) == ["pinion", "gear"]
-        assert j.position[0] == block["pinion_rotation_angle"][idx[k]]
-        assert j.velocity[1] == 510.5 + block["gear_speed"][idx[k]]
-        assert list(j.effort) == [56.5, 56.5]
+        assert list(j.position) == [block["pinion_rotation_angle"][idx[k]], block["gear_rotation_angle"][idx[k]]]
+        assert list(j.velocity) == [510.5 + block["pinion_speed"][idx[k]], 255.25 + block["gear_speed"][idx[k]]]
+        assert list(j.effort) == [56.5, 113.0]
         assert j.header.stamp.sec + j.header.stamp.nanosec * 1e-9 == pytest.approx(stamps[k], abs=1e-9)
-        w = deserialize_message(wr["pinion"][k], WrenchStamped)
-        assert w.header.frame_id == frame_id
-        assert w.wrench.force.x == block["pinion_bearing_fx"][idx[k]]
-        assert w.wrench.force.y == block["pinion_bearing_fy"][idx[k]]
-        assert w.wrench.torque.z == 0.0
+        for body in ("pinion", "gear"):
+            w = deserialize_message(by_topic[f"{body}_bearing/wrench"][k], WrenchStamped)
+            assert w.header.frame_id == frame_id
+            assert w.header.stamp == j.header.stamp
+            assert (w.wrench.force.x, w.wrench.force.y) == (block[f"{body}_bearing_fx"][idx[k]],
+                                                            block[f"{body}_bearing_fy"][idx[k]])  # fmt: skip
+            assert (w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z) == (0, 0, 0, 0)
+
+
+def test_block_layout_fills_blocks_together_as_one_by_one(block):
+    groups = {"mesh": ("dte", "pinion_y"), "sensors/x": ("gear_x",)}
+    _, together, _ = _layout_messages(block, groups, "loa", 100.0, blocks=3)
+    _, (first,), _ = _layout_messages(block, groups, "loa", 100.0)
+    assert together[0] == first
+    from geardyn_msgs.msg import SignalBlock
+
+    third = deserialize_message(together[2][0], SignalBlock)
+    assert (third.sequence, third.header.stamp.sec, third.header.stamp.nanosec) == (11, 5, 250_000_000)
+    assert together[2][1:] != first[1:] and len(together[2]) == len(first) == 2 + 3 * 10
 
 
 def test_tach_pulses_once_per_revolution(block):

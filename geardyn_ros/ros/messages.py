@@ -21,14 +21,12 @@ from ..core.block import Block, BlockRecord, unit_of
 from ..engine import RunStatus
 
 __all__ = [
+    "BlockLayout",
     "diagnostics",
     "gearbox_state",
     "ground_truth",
-    "joint_states",
     "sample_times_ns",
-    "signal_block",
     "time_msg",
-    "wrenches",
 ]
 
 
@@ -42,47 +40,6 @@ def time_msg(ns: int) -> TimeMsg:
 def sample_times_ns(stamp_ns: int, offsets_s: np.ndarray) -> np.ndarray:
     """``stamp_ns`` plus offsets in seconds, as integer nanoseconds."""
     return int(stamp_ns) + np.round(np.asarray(offsets_s, dtype=float) * 1e9).astype(np.int64)
-
-
-def signal_block(
-    channels: dict[str, np.ndarray],
-    names,
-    *,
-    stamp_ns: int,
-    frame_id: str,
-    sequence: int,
-    sample_rate: float,
-    units: dict[str, str] | None = None,
-) -> bytes:
-    """A serialised SignalBlock (channel-major samples) of ``names`` from a dict of equal-length
-    arrays, written straight from the arrays into its CDR layout (the layout of a topic is built
-    once: its frame, channels and units do not change from block to block)."""
-    names = tuple(names)
-    unit_list = _units(names) if not units else tuple(units.get(c) or unit_of(c) for c in names)
-    n = len(channels[names[0]])
-    tpl = _signal_layout(frame_id, names, unit_list, n)
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    fields = {"stamp_sec": sec, "stamp_nanosec": nsec, "sequence": sequence, "sample_rate": sample_rate,
-              "n_samples": n, "samples": [channels[c] for c in names]}  # fmt: skip
-    return tpl.one(fields)
-
-
-def signal_blocks(channel_sets: list[dict[str, np.ndarray]], names, *, stamps_ns: list[int], frame_id: str,
-                  sequences: list[int], sample_rate: float) -> list[bytes]:  # fmt: skip
-    """``signal_block``'s bytes for several blocks of equal length at once (one template fill)."""
-    names = tuple(names)
-    n = len(channel_sets[0][names[0]])
-    tpl = _signal_layout(frame_id, names, _units(names), n)
-    raw, rows = tpl.rows(len(channel_sets))
-    rows["stamp_sec"], rows["stamp_nanosec"] = _stamps(np.asarray(stamps_ns, dtype=np.int64))
-    rows["sequence"] = sequences
-    rows["sample_rate"] = sample_rate
-    rows["n_samples"] = n
-    samples = rows["samples"].reshape(len(channel_sets), len(names), n)  # (a view: messages, channels, n)
-    for i, channels in enumerate(channel_sets):
-        for c, name in enumerate(names):
-            samples[i, c] = channels[name]
-    return tpl.split(raw)
 
 
 def clocks(stamps_ns: list[int]) -> list[bytes]:
@@ -254,30 +211,97 @@ class _CdrTemplate:
         return out
 
 
+class BlockLayout:
+    """The fixed-layout messages of a run's blocks — each SignalBlock topic, then the JointState
+    rows and each bearing's WrenchStamped rows at the block's decimated samples — laid end to end
+    in one buffer. A pass of blocks is then written with a few numpy assignments, however many
+    messages it holds; the fixed fields (frames, names, units, sample rate, sample count, the
+    wrenches' zero components) are written once, here. One layout serves the blocks of ``n``
+    samples with ``rows`` decimated samples each (callers cache one per pair)."""
+
+    # the channels of a decimated row, in the order of ``_row_places``' first eight columns
+    ROW_CHANNELS = ("pinion_rotation_angle", "gear_rotation_angle", "pinion_speed", "gear_speed",
+                    "pinion_bearing_fx", "pinion_bearing_fy",
+                    "gear_bearing_fx", "gear_bearing_fy")  # fmt: skip
+
+    def __init__(self, groups: dict[str, tuple[str, ...]], *, frame_id: str, n: int, rows: int,
+                 sample_rate: float) -> None:  # fmt: skip
+        self.n, self.rows, self.sample_rate = n, rows, sample_rate
+        sensors = [g for g in groups if g.startswith("sensors/")]
+        self.head = len(groups) - len(sensors)  # the SignalBlock topics before the rows
+        self.topics: list[str] = []  # each message's topic, in order
+        self._bounds: list[tuple[int, int]] = []  # each message's (start, end) byte
+        # each message's (uint32 word of its stamp, whose stamp: 0 the block's, 1 + r row r's)
+        stamps: list[tuple[int, int]] = []
+        sequences: list[int] = []  # uint64 word of each SignalBlock's sequence
+        self._samples: list[tuple[int, str]] = []  # (float64 word, channel) of each SignalBlock channel
+        row_places = np.zeros((rows, 10), dtype=np.intp)  # float64 words: ROW_CHANNELS' values, efforts
+        buf = bytearray()
+
+        def add(topic: str, tpl: _CdrTemplate, stamp: int) -> dict[str, int]:
+            buf.extend(b"\0" * ((4 - len(buf)) % 8))  # each message at 4 mod 8: its float64s are aligned
+            start = len(buf)
+            buf.extend(tpl.buf)
+            self.topics.append(topic)
+            self._bounds.append((start, len(buf)))
+            stamps.append(((start + tpl.fields["stamp_sec"][0]) // 4, stamp))
+            return {name: start + off for name, (off, _, _) in tpl.fields.items()}
+
+        for g in [g for g in groups if g not in sensors] + [""] + sensors:
+            if g == "":  # the standard-type rows, between the two kinds of SignalBlock topic
+                for r in range(rows):
+                    at = add("joint_states", _joint_state_layout(), 1 + r)
+                    words = [at[f] // 8 + i for f in ("position", "velocity", "effort") for i in (0, 1)]
+                    row_places[r, [0, 1, 2, 3, 8, 9]] = words
+                for body, col in (("pinion", 4), ("gear", 6)):
+                    for r in range(rows):
+                        at = add(f"{body}_bearing/wrench", _wrench_layout(frame_id), 1 + r)
+                        row_places[r, col : col + 2] = at["wrench"] // 8 + np.arange(2)  # force x, y
+                continue
+            names = groups[g]
+            at = add(g, _signal_layout(frame_id, names, _units(names), n), 0)
+            buf[at["sample_rate"] : at["sample_rate"] + 8] = struct.pack("<d", sample_rate)
+            buf[at["n_samples"] : at["n_samples"] + 4] = struct.pack("<I", n)
+            sequences.append(at["sequence"] // 8)
+            self._samples += [(at["samples"] // 8 + i * n, c) for i, c in enumerate(names)]
+        buf.extend(b"\0" * ((-len(buf)) % 8))  # blocks end to end keep the alignment
+        self._template = np.frombuffer(bytes(buf), dtype=np.uint8)
+        self._stamp_words = np.array([w for w, _ in stamps], dtype=np.intp)
+        self._stamp_source = np.array([src for _, src in stamps], dtype=np.intp)
+        self._sequences = np.array(sequences, dtype=np.intp)
+        self._row_places = row_places.reshape(-1)
+
+    def messages(self, channel_sets: list[dict[str, np.ndarray]], *, stamps_ns: np.ndarray,
+                 sequences: np.ndarray, rows: np.ndarray, speeds: np.ndarray,
+                 efforts: np.ndarray) -> list[list[bytes]]:  # fmt: skip
+        """Each block's messages (in ``topics`` order) from its channels, its ROS time [ns] and
+        sequence, the indices of its decimated samples (blocks, rows), its nominal (pinion, gear)
+        speeds [rad/s] and efforts [N m] (blocks, 2)."""
+        k, size, n = len(channel_sets), self._template.size, self.n
+        raw = np.tile(self._template, k).reshape(k, size)
+        words, f8 = raw.view(np.uint32), raw.view(np.float64)  # (blocks, words)
+        row_ns = np.round(np.asarray(rows) / self.sample_rate * 1e9).astype(np.int64)  # as sample_times_ns
+        ns = np.asarray(stamps_ns, dtype=np.int64)[:, None] + np.column_stack([np.zeros(k, np.int64), row_ns])
+        sec, nsec = _stamps(ns[:, self._stamp_source])
+        words[:, self._stamp_words] = sec
+        words[:, self._stamp_words + 1] = nsec
+        raw.view(np.uint64)[:, self._sequences] = np.asarray(sequences, dtype=np.uint64)[:, None]
+        for values, channels in zip(f8, channel_sets, strict=True):
+            for w, c in self._samples:
+                values[w : w + n] = channels[c]
+        if self.rows:
+            pairs = zip(channel_sets, rows, strict=True)
+            picked = np.array([[ch[c][r] for c in self.ROW_CHANNELS] for ch, r in pairs])  # (blocks, 8, rows)
+            efforts = np.repeat(np.asarray(efforts)[:, None, :], self.rows, axis=1)
+            vals = np.concatenate([picked.transpose(0, 2, 1), efforts], axis=2)  # (blocks, rows, 10)
+            vals[:, :, 2:4] += speeds[:, None, :]  # the nominal speeds plus the vibratory ones
+            f8[:, self._row_places] = vals.reshape(k, -1)
+        data = raw.tobytes()
+        return [[data[b * size + a : b * size + e] for a, e in self._bounds] for b in range(k)]
+
+
 def _stamps(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ns // 1_000_000_000, ns % 1_000_000_000
-
-
-def joint_states(block: Block, idx: np.ndarray, *, stamp0_ns: int, speeds: tuple[float, float],
-                 torques: tuple[float, float]) -> list[bytes]:  # fmt: skip
-    """Serialised sensor_msgs/JointState of the two shafts at the decimated samples (angle
-    rad, speed rad/s = nominal + vibratory, effort = applied torque N m)."""
-    return joint_state_rows(
-        sample_times_ns(stamp0_ns, idx / block.sample_rate),
-        np.column_stack([block["pinion_rotation_angle"][idx], block["gear_rotation_angle"][idx]]),
-        np.column_stack([speeds[0] + block["pinion_speed"][idx], speeds[1] + block["gear_speed"][idx]]),
-        np.array([float(torques[0]), float(torques[1])]),
-    )
-
-
-def joint_state_rows(stamps_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                     effort: np.ndarray) -> list[bytes]:  # fmt: skip
-    """``joint_states``' messages from their rows: ROS times [ns], and (pinion, gear) angle [rad],
-    speed [rad/s] and effort [N m] as (messages, 2) arrays (or one row for all)."""
-    sec, nsec = _stamps(stamps_ns)
-    return _joint_state_layout().fill(len(stamps_ns), {"stamp_sec": sec, "stamp_nanosec": nsec,
-                                                       "position": position, "velocity": velocity,
-                                                       "effort": effort})  # fmt: skip
 
 
 @functools.cache
@@ -289,22 +313,6 @@ def _joint_state_layout() -> _CdrTemplate:
     for name in ("position", "velocity", "effort"):
         tpl.array(name, "<f8", 2)
     return tpl
-
-
-def wrenches(block: Block, idx: np.ndarray, *, stamp0_ns: int, frame_id: str) -> dict[str, list[bytes]]:
-    """Serialised geometry_msgs/WrenchStamped of each bearing's force on its shaft (Eq. 18) [N]."""
-    stamps = sample_times_ns(stamp0_ns, idx / block.sample_rate)
-    return {body: wrench_rows(stamps, block[f"{body}_bearing_fx"][idx], block[f"{body}_bearing_fy"][idx],
-                              frame_id=frame_id) for body in ("pinion", "gear")}  # fmt: skip
-
-
-def wrench_rows(stamps_ns: np.ndarray, fx: np.ndarray, fy: np.ndarray, *, frame_id: str) -> list[bytes]:
-    """``wrenches``' messages of one bearing from their rows: ROS times [ns], force x, y [N]."""
-    sec, nsec = _stamps(stamps_ns)
-    w = np.zeros((len(stamps_ns), 6))
-    w[:, 0], w[:, 1] = fx, fy
-    values = {"stamp_sec": sec, "stamp_nanosec": nsec, "wrench": w}
-    return _wrench_layout(frame_id).fill(len(stamps_ns), values)
 
 
 @functools.lru_cache(maxsize=16)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -87,6 +88,7 @@ class RosEncoder:
         self._cache: dict[int, tuple[RunBlock, list]] = {}  # block index -> (block, its messages)
         self._group_keys: tuple[str, ...] = ()
         self._groups: dict[str, tuple[str, ...]] = {}
+        self._layouts: dict[tuple[int, int], conv.BlockLayout] = {}  # (samples, decimated rows) -> layout
         self._last_status: tuple[RunStatus, bytes] | None = None
 
     def messages(self, rb: RunBlock) -> list[tuple[str, bytes]]:
@@ -107,46 +109,50 @@ class RosEncoder:
         self._cache = {rb.index: (rb, msgs) for rb, msgs in zip(blocks, self._encode(blocks), strict=True)}
 
     def _encode(self, blocks: list[RunBlock]) -> list[list[tuple[str, bytes]]]:
-        first = blocks[0].block
-        keys = tuple(first.channels)
-        if keys != self._group_keys:  # the channel set of a run is fixed: its grouping too
-            self._group_keys, self._groups = keys, topic_groups(keys)
-        groups = self._groups
-        fid = self.settings.frame_id
-        together = len(blocks) > 1 and all(rb.block.n == first.n for rb in blocks)
-        out: list[list[tuple[str, bytes]]] = [[] for _ in blocks]
-
-        def signals(sensors: bool) -> None:
-            for g, names in groups.items():
-                if g.startswith("sensors/") != sensors:
-                    continue
-                if together:
-                    msgs = conv.signal_blocks([rb.block.channels for rb in blocks], names, frame_id=fid,
-                                              stamps_ns=[rb.stamp_ns for rb in blocks],
-                                              sequences=[rb.index for rb in blocks],
-                                              sample_rate=first.sample_rate)  # fmt: skip
-                else:
-                    msgs = [conv.signal_block(rb.block.channels, names, stamp_ns=rb.stamp_ns, frame_id=fid,
-                                              sequence=rb.index, sample_rate=rb.block.sample_rate)
-                            for rb in blocks]  # fmt: skip
-                for o, m in zip(out, msgs, strict=True):
-                    o.append((g, m))
-
-        if self.settings.clock:
-            for o, m in zip(out, conv.clocks([rb.stamp_ns for rb in blocks]), strict=True):
-                o.append((CLOCK_TOPIC[0], m))
-        signals(sensors=False)
-        for o, rb, decimated in zip(out, blocks, self._decimated(blocks), strict=True):
-            o += self._pulses(rb) + decimated
-        signals(sensors=True)
-        ratio = self.system.geometry.gear_ratio
-        for o, rb in zip(out, blocks, strict=True):
+        keys = tuple(blocks[0].block.channels)
+        if keys != self._group_keys:  # the channel set of a run is fixed: its grouping and layouts too
+            self._group_keys, self._groups, self._layouts = keys, topic_groups(keys), {}
+        rows = [conv.decimation_indices(rb.block, self.run.decimated_rate) for rb in blocks]
+        shapes = [(rb.block.n, r.size) for rb, r in zip(blocks, rows, strict=True)]
+        fixed: list[list[bytes]] = []
+        a = 0
+        for shape, run in itertools.groupby(shapes):  # blocks of one shape: one layout, one fill
+            e = a + len(list(run))
+            fixed += self._fixed(blocks[a:e], rows[a:e], shape)
+            a = e
+        fid, ratio = self.settings.frame_id, self.system.geometry.gear_ratio
+        clocks = conv.clocks([rb.stamp_ns for rb in blocks]) if self.settings.clock else None
+        out = []
+        for j, (rb, msgs, shape) in enumerate(zip(blocks, fixed, shapes, strict=True)):
+            layout = self._layouts[shape]
+            pairs, cut = list(zip(layout.topics, msgs, strict=True)), layout.head  # the pulses after the head
             state = conv.gearbox_state(rb.block, stamp_ns=rb.stamp_ns, frame_id=fid, sequence=rb.index,
                                        ratio=ratio, rtf=rb.rtf)  # fmt: skip
             truth = conv.ground_truth(rb.block, stamp_ns=rb.stamp_ns, sequence=rb.index,
                                       hunting_period=self.hunting_period)  # fmt: skip
-            o += [("state", state), ("truth", truth)]
+            out.append(([(CLOCK_TOPIC[0], clocks[j])] if clocks else []) + pairs[:cut] + self._pulses(rb)
+                       + pairs[cut:] + [("state", state), ("truth", truth)])  # fmt: skip
         return out
+
+    def _fixed(self, blocks: list[RunBlock], rows: list[np.ndarray],
+               shape: tuple[int, int]) -> list[list[bytes]]:  # fmt: skip
+        """The fixed-layout messages (SignalBlocks, JointState and wrench rows) of blocks of one
+        shape: (samples, decimated rows)."""
+        layout = self._layouts.get(shape)
+        if layout is None:
+            layout = conv.BlockLayout(self._groups, frame_id=self.settings.frame_id, n=shape[0],
+                                      rows=shape[1], sample_rate=blocks[0].block.sample_rate)  # fmt: skip
+            self._layouts[shape] = layout
+        ratio = self.system.geometry.gear_ratio
+        recs = [rb.block.record for rb in blocks]
+        return layout.messages(
+            [rb.block.channels for rb in blocks],
+            stamps_ns=np.array([rb.stamp_ns for rb in blocks], dtype=np.int64),
+            sequences=np.array([rb.index for rb in blocks], dtype=np.uint64),
+            rows=np.array(rows).reshape(len(blocks), shape[1]),
+            speeds=np.array([(r.speed, r.speed / ratio) for r in recs]),
+            efforts=np.array([(r.drive_torque, r.torque * ratio) for r in recs]),
+        )
 
     def _pulses(self, rb: RunBlock) -> list[tuple[str, bytes]]:
         """A block's tachometer pulses, one message a shaft."""
@@ -158,48 +164,6 @@ class RosEncoder:
                 shaft, times_ns, stamp_ns=rb.stamp_ns, frame_id=fid, ppr=self.run.tach_pulses_per_rev
             )
             out.append((f"tach/{shaft}_pulses", pulses))
-        return out
-
-    def _decimated(self, blocks: list[RunBlock]) -> list[list[tuple[str, bytes]]]:
-        """Each block's JointState and bearing wrenches at the decimated rate (the rows of all the
-        blocks filled at once: ``conv.joint_states``' and ``conv.wrenches``' bytes)."""
-        idxs = [conv.decimation_indices(rb.block, self.run.decimated_rate) for rb in blocks]
-        ratio = self.system.geometry.gear_ratio
-        if len(blocks) == 1:  # (the same bytes, for less work than gathering rows)
-            rb, idx, rec = blocks[0], idxs[0], blocks[0].block.record
-            joints = conv.joint_states(rb.block, idx, stamp0_ns=rb.stamp_ns,
-                                       speeds=(rec.speed, rec.speed / ratio),
-                                       torques=(rec.drive_torque, rec.torque * ratio))  # fmt: skip
-            wrenches = conv.wrenches(rb.block, idx, stamp0_ns=rb.stamp_ns, frame_id=self.settings.frame_id)
-            one = [("joint_states", m) for m in joints]
-            return [one + [(f"{body}_bearing/wrench", m) for body, msgs in wrenches.items() for m in msgs]]
-        counts = [i.size for i in idxs]
-        stamps = np.concatenate([conv.sample_times_ns(rb.stamp_ns, i / rb.block.sample_rate)
-                                 for rb, i in zip(blocks, idxs, strict=True)])  # fmt: skip
-
-        def column(name: str) -> np.ndarray:
-            return np.concatenate([rb.block[name][i] for rb, i in zip(blocks, idxs, strict=True)])
-
-        def per_row(values: list) -> np.ndarray:
-            return np.repeat(np.array(values, dtype=float), counts, axis=0)
-
-        recs = [rb.block.record for rb in blocks]
-        joints = conv.joint_state_rows(
-            stamps,
-            np.column_stack([column("pinion_rotation_angle"), column("gear_rotation_angle")]),
-            np.column_stack([per_row([r.speed for r in recs]) + column("pinion_speed"),
-                             per_row([r.speed / ratio for r in recs]) + column("gear_speed")]),
-            per_row([(r.drive_torque, r.torque * ratio) for r in recs]),
-        )  # fmt: skip
-        topics = [("joint_states", joints)]
-        for body in ("pinion", "gear"):
-            msgs = conv.wrench_rows(stamps, column(f"{body}_bearing_fx"), column(f"{body}_bearing_fy"),
-                                    frame_id=self.settings.frame_id)  # fmt: skip
-            topics.append((f"{body}_bearing/wrench", msgs))
-        out, a = [], 0
-        for m in counts:
-            out.append([(topic, msg) for topic, msgs in topics for msg in msgs[a : a + m]])
-            a += m
         return out
 
     def status(self, st: RunStatus) -> bytes:
