@@ -43,7 +43,8 @@ def test_block_layout_is_the_cdr_rclpy_reads(block, frame_id):
     layout, (msgs,), idx = _layout_messages(block, groups, frame_id, 1000.0)
     assert idx.size == 100
     rows = ["joint_states"] * 100 + ["pinion_bearing/wrench"] * 100 + ["gear_bearing/wrench"] * 100
-    assert layout.topics == ["mesh", "probes", *rows, "sensors/x"] and layout.head == 2
+    assert layout.topics == ["mesh", "probes", *rows, "sensors/x"]
+    assert layout.head == 2
     by_topic = {}
     for topic, data in zip(layout.topics, msgs, strict=True):
         by_topic.setdefault(topic, []).append(data)
@@ -84,7 +85,8 @@ def test_block_layout_fills_blocks_together_as_one_by_one(block):
 
     third = deserialize_message(together[2][0], SignalBlock)
     assert (third.sequence, third.header.stamp.sec, third.header.stamp.nanosec) == (11, 5, 250_000_000)
-    assert together[2][1:] != first[1:] and len(together[2]) == len(first) == 2 + 3 * 10
+    assert together[2][1:] != first[1:]
+    assert len(together[2]) == len(first) == 2 + 3 * 10
 
 
 def test_tach_pulses_once_per_revolution(block):

@@ -28,7 +28,9 @@ import fcntl
 import multiprocessing
 import os
 import signal
+import sys
 import time
+import types
 from pathlib import Path
 
 from ..background import Background
@@ -56,7 +58,8 @@ class ProcessBagWriter:
             fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         self._proc = ctx.Process(target=_serve, name="geardyn-bag-writer", daemon=True,
                                  args=(str(path), options, inbox, child_end, os.getpid()))  # fmt: skip
-        self._proc.start()
+        with _main_module_left_out():
+            self._proc.start()
         inbox.close()
         child_end.close()
         self._feeder = Background("geardyn-bag-feeder", max_pending=max_pending)
@@ -128,6 +131,20 @@ class ProcessBagWriter:
         except (EOFError, OSError):
             pass
         return None
+
+
+@contextlib.contextmanager
+def _main_module_left_out():
+    """While a process is spawned: a spawned child first runs the parent's main script (to find
+    what its target may need from it). For ``geardyn`` that imports the whole package, scipy and
+    numba with it: 1.1–1.3 s of a short run's start-up, where the writer needs only this module.
+    Its target needs nothing from ``__main__``, so the child is shown a bare one."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
 
 
 def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pragma: no cover - child

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .block import Block
+from .block import Block, unit_of
 from .mesh_stiffness import CycleTable, MeshStiffnessModel
 
 __all__ = [
@@ -48,16 +48,13 @@ def amplitude_spectrum(x: np.ndarray, sample_rate: float) -> tuple[np.ndarray, n
 
 def channel_summary(block: Block, mesh_frequency: float, channels, orders: int = 5) -> dict[str, dict]:
     """mean, RMS of the alternating part and mesh harmonics of each channel."""
-    out = {}
-    for name in channels:
-        x = block[name]
-        out[name] = {
-            "unit": block.units()[name],
-            "mean": float(np.mean(x)),
-            "rms": float(np.std(x)),
-            "harmonics": [float(a) for a in mesh_harmonics(x, block.sample_rate, mesh_frequency, orders)],
-        }
-    return out
+    channels = list(channels)
+    x = np.column_stack([block[name] for name in channels])  # one least-squares fit for all of them
+    harmonics = mesh_harmonics(x, block.sample_rate, mesh_frequency, orders)
+    means, rms = np.mean(x, axis=0), np.std(x, axis=0)
+    return {name: {"unit": unit_of(name), "mean": float(means[i]), "rms": float(rms[i]),
+                   "harmonics": [float(a) for a in harmonics[:, i]]}
+            for i, name in enumerate(channels)}  # fmt: skip
 
 
 def ste_harmonics(table: CycleTable, orders: int = 5, points: int = 1024) -> np.ndarray:
