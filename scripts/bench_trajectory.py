@@ -103,8 +103,14 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         t0 = None
         next_send = 0.0
+        # the steps' instants: 0.25 s apart, each at a random phase of the node's 10 ms blocks (this
+        # loop otherwise wakes in step with the states it receives, and so would the steps)
+        step_at = seconds + 0.5 + 0.25 * np.arange(STEPS) + np.random.default_rng(7).uniform(0.0, 0.01, STEPS)
         while proc.poll() is None:
-            executor.spin_once(timeout_sec=0.005)  # arrivals are stamped in the callback: exact anyway
+            wake = 0.005
+            if t0 is not None and len(steps) < STEPS:
+                wake = min(wake, max(step_at[len(steps)] - (time.monotonic() - t0), 0.0))
+            executor.spin_once(timeout_sec=wake)  # arrivals are stamped in the callback: exact anyway
             if not states:
                 continue
             now = time.monotonic()
@@ -114,7 +120,7 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
                 next_send = now + 0.01  # 100 Hz
                 torque.publish(Float64(data=56.5 + 20.0 * math.sin(2 * math.pi * 1.0 * t)))
                 speed.publish(Float64(data=510.0 + 50.0 * math.sin(2 * math.pi * 0.5 * t)))
-            elif t >= seconds + 0.5 + 0.25 * len(steps) and len(steps) < STEPS:
+            elif len(steps) < STEPS and t >= step_at[len(steps)]:
                 value = 100.0 if len(steps) % 2 == 0 else 60.0
                 torque.publish(Float64(data=value))
                 steps.append((time.monotonic(), value))
