@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import math
 import multiprocessing
 import os
@@ -49,6 +50,10 @@ def _start(config: GearboxConfig, min_points: int, parent: int) -> None:
     _SYSTEM, _MIN_POINTS = GearSystem.from_config(config), min_points
     # load the compiled kernels now (a first build from their disk cache takes a few hundred ms)
     DiscreteCycle.build(_SYSTEM.model(OperatingCondition.from_config(config)), min_points=min_points)
+    # what start-up made stays (the package, scipy, numba, the system): without this, a full collection
+    # walks it every few hundred builds, 50-60 ms in which the node waits for its new point
+    gc.collect()
+    gc.freeze()
 
 
 def _die_with(parent: int) -> None:
