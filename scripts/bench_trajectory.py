@@ -8,10 +8,11 @@
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
   lateness p99 (its /diagnostics), then ten torque steps and the wall time from each to the first
-  /gearbox/state that reports it, median and max (target: one block + 5 ms); without and with the
-  tooth fault; the same again with the stepping thread under SCHED_FIFO (``realtime_priority``)
-  where this machine permits it, as a rig would run it; and the same node at a standing operating
-  point (no set-points; the steps at the end only), what messaging alone costs.
+  /gearbox/state that reports it, median and max, and the max of the steps to a point built before
+  and to a new one (target: one block + 5 ms); without and with the tooth fault; the same again
+  with the stepping thread under SCHED_FIFO (``realtime_priority``) where this machine permits it,
+  as a rig would run it; and the same node at a standing operating point (no set-points; the steps
+  at the end only), what messaging alone costs.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
 """
@@ -147,6 +148,9 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         "lateness_max_ms": float(values["block_latency_max_ms"]),
         "step_to_state_ms_median": float(np.median(delays)) if delays else None,
         "step_to_state_ms_max": max(delays) if delays else None,
+        # the steps alternate between two torques: the first two go to points not built yet
+        "step_to_new_point_ms_max": max(delays[:2]) if delays else None,
+        "step_to_built_point_ms_max": max(delays[2:]) if len(delays) > 2 else None,
         "step_to_state_ms": delays,
         "states_received": len(states),
         "exit_status": proc.returncode,
@@ -202,7 +206,9 @@ def main() -> None:
             f"({r['deadline_misses_before_steps']} before the steps), "
             f"lateness p99 {r['lateness_p99_ms']:.1f} ms "
             f"(max {r['lateness_max_ms']:.1f}), {STEPS} torque steps -> state median "
-            f"{r['step_to_state_ms_median']:.1f} ms, max {r['step_to_state_ms_max']:.1f} ms"
+            f"{r['step_to_state_ms_median']:.1f} ms, max {r['step_to_state_ms_max']:.1f} ms "
+            f"(to a point built before: max {r['step_to_built_point_ms_max']:.1f} ms; "
+            f"to a new one: max {r['step_to_new_point_ms_max']:.1f} ms)"
         )
 
 
