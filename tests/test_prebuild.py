@@ -200,3 +200,33 @@ def test_a_step_is_not_kept_waiting_for_the_contact_states_before_it():
     assert v_far == [((), None)]
     assert any(regime is not None for _, regime in v_near)
     assert set(v_near[1:]) <= set(later_far)
+
+
+def test_two_workers_share_a_points_variants_and_hand_them_back_in_the_order_asked():
+    """A cracked tooth's new point needs several fault keys built: the two workers build half each,
+    and the point comes back whole, each fault key's drive-contact variant (with its tables) in
+    the order asked for, as one worker gives it."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config, tooth_faults=(CRACK,))
+    from geardyn_ros.core import Stepper
+
+    keys = Stepper(system, base)._keys(base)
+    assert len(keys) >= 2
+    target = dataclasses.replace(base, torque=1.2 * base.torque)
+    variants = [(key, None) for key in keys]
+    got = {}
+    for workers in (2, 1):
+        builder = ProcessBuilder(system.config, workers=workers)
+        try:
+            builder.request(target, variants)
+            op, arrays = builder.newest(wait=120.0)
+        finally:
+            builder.close()
+        assert op == target
+        assert list(arrays) == variants
+        assert all("tables" in a for a in arrays.values())
+        got[workers] = arrays
+    for v in variants:
+        np.testing.assert_array_equal(got[2][v]["P"], got[1][v]["P"])
+    with pytest.raises(ValueError, match="workers = 0"):
+        ProcessBuilder(system.config, workers=0)

@@ -140,18 +140,28 @@ def _warm() -> bool:
 
 
 class ProcessBuilder:
-    """Discretisations of ``config`` built in one spawned process, for the newest requested
-    operating point: an operating point is finished (all its variants) once started; then the
-    newest request is built next, older ones are skipped."""
+    """Discretisations of ``config`` built in ``workers`` spawned processes, for the newest requested
+    operating point: an operating point is finished (all its variants, shared among the workers)
+    once started; then the newest request is built next, older ones are skipped. Two workers by
+    default: a new point with a tooth fault needs several fault keys built (about 35 ms for a
+    cracked tooth of Example II-B in one process), and the node leaves most of a second core
+    idle."""
 
-    def __init__(self, config: GearboxConfig, *, min_points: int = 256) -> None:
+    def __init__(self, config: GearboxConfig, *, min_points: int = 256, workers: int = 2) -> None:
+        if workers < 1:
+            raise ValueError(f"workers = {workers!r} must be at least 1")
         ctx = multiprocessing.get_context("spawn")
-        self._pool = ProcessPoolExecutor(1, mp_context=ctx, initializer=_start,
-                                         initargs=(config, min_points, os.getpid()))  # fmt: skip
+        # a pool of one process each: every worker started and warm before the first request
+        start = (config, min_points, os.getpid())
+        self._pools = [ProcessPoolExecutor(1, mp_context=ctx, initializer=_start, initargs=start)
+                       for _ in range(workers)]  # fmt: skip
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
         self._target: tuple[OperatingCondition, tuple, tuple] | None = None  # newest (op, variants, later)
         self._work: OperatingCondition | None = None  # the point being built
+        self._variants: tuple[Variant, ...] = ()  # ... its variants, in the order asked for
+        self._parts: dict = {}  # ... the arrays of those built so far
+        self._left = 0  # ... its jobs still running
         self._speculative = False  # ... for one of its ``later`` variants
         self._later: list[tuple[OperatingCondition, Variant]] = []  # still to build while idle
         self._extras: list[tuple[OperatingCondition, dict]] = []  # ... built
@@ -160,7 +170,8 @@ class ProcessBuilder:
         self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished
         self._started: OperatingCondition | None = None
         self._error: BaseException | None = None
-        self._pool.submit(_warm).result()  # the worker has imported and built its system
+        for warm in [pool.submit(_warm) for pool in self._pools]:
+            warm.result()  # the worker has imported and built its system
 
     def request(self, op: OperatingCondition, variants: list[Variant], later: list[Variant] = ()) -> None:
         """Build ``op``'s discretisations for these (fault key, contact state) variants (after the
@@ -201,7 +212,7 @@ class ProcessBuilder:
             return ready
 
     def _begin(self) -> None:
-        """Start on the newest request if the worker is free, else on a ``later`` variant (lock held)."""
+        """Start on the newest request if the workers are free, else on a ``later`` variant (lock held)."""
         if self._work is not None:
             return
         if self._target is not None and self._target[0] != self._started:
@@ -215,29 +226,43 @@ class ProcessBuilder:
             return
         if not self._speculative:
             self._started = op
-        self._work = op
+        n = len(self._pools)
+        jobs = [variants[i::n] for i in range(n) if variants[i::n]]  # shared out, one job a worker
+        self._work, self._variants, self._parts, self._left = op, variants, {}, len(jobs)
         try:
-            future = self._pool.submit(_build, op, variants)  # all variants in one round trip
+            futures = [pool.submit(_build, op, job) for pool, job in zip(self._pools, jobs, strict=False)]
         except RuntimeError:  # shut down
             self._work = None
             return
-        future.add_done_callback(self._finished)
+        for future in futures:
+            future.add_done_callback(self._finished)
 
     def _finished(self, future: Future) -> None:
         with self._lock:
-            if future.cancelled() or self._work is None:
+            if future.cancelled():
                 return
             if future.exception() is not None:
-                self._error, self._work = future.exception(), None
+                if self._work is not None:
+                    self._error, self._work = future.exception(), None
+                self._done.notify_all()
+                return
+            part = _from_shared(*future.result())  # (the segment goes, even if the point is dropped)
+            if self._work is None:
+                return
+            self._parts.update(part)
+            self._left -= 1
+            if self._left:
+                return
+            # in the order asked for: each fault key's drive-contact variant (with its tables) first
+            done = (self._work, {v: self._parts[v] for v in self._variants})
+            if self._speculative:
+                self._extras.append(done)
             else:
-                done = (self._work, _from_shared(*future.result()))
-                if self._speculative:
-                    self._extras.append(done)
-                else:
-                    self._ready = done
-                self._work = None
-                self._begin()
+                self._ready = done
+            self._work = None
+            self._begin()
             self._done.notify_all()
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)  # joined: nothing left for the exit hooks
+        for pool in self._pools:
+            pool.shutdown(wait=True, cancel_futures=True)  # joined: nothing left for the exit hooks
