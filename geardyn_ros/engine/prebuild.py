@@ -143,9 +143,9 @@ class ProcessBuilder:
     """Discretisations of ``config`` built in ``workers`` spawned processes, for the newest requested
     operating point: an operating point is finished (all its variants, shared among the workers)
     once started; then the newest request is built next, older ones are skipped. Two workers by
-    default: a new point with a tooth fault needs several fault keys built (about 35 ms for a
-    cracked tooth of Example II-B in one process), and the node leaves most of a second core
-    idle."""
+    default: a new point with a tooth fault needs several fault keys built (a cracked tooth of
+    Example II-B: four, about 21 ms in one process, 13 ms in two), and the node leaves most of a
+    second core idle."""
 
     def __init__(self, config: GearboxConfig, *, min_points: int = 256, workers: int = 2) -> None:
         if workers < 1:

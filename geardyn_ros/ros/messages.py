@@ -180,8 +180,7 @@ class _CdrTemplate:
                          "offsets": [o for _, o in fields.values()], "itemsize": len(self.buf)})  # fmt: skip
 
     def one(self, values: dict) -> bytes:
-        """One message; a field's value may be a list of arrays, its rows in order (no copy
-        into one array first), else anything numpy ravels to the field's values."""
+        """One message; a field's value is anything numpy ravels to the field's values."""
         buf = bytearray(self.buf)
         places = self._places
         for name, value in values.items():
@@ -192,11 +191,7 @@ class _CdrTemplate:
                     continue
                 except struct.error:  # (a float for an integer field: numpy converts it below)
                     pass
-            view = np.frombuffer(buf, dtype, count, off)
-            if isinstance(value, list) and value and isinstance(value[0], np.ndarray):
-                np.stack(value, out=view.reshape(len(value), -1))
-            else:
-                view[:] = np.ravel(value)
+            np.frombuffer(buf, dtype, count, off)[:] = np.ravel(value)
         return bytes(buf)
 
     @functools.cached_property
