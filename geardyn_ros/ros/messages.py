@@ -285,8 +285,8 @@ class BlockLayout:
             for w, c in self._samples:
                 values[w : w + n] = channels[c]
         if self.rows:
-            pairs = zip(channel_sets, rows, strict=True)
-            picked = np.array([[ch[c][r] for c in self.ROW_CHANNELS] for ch, r in pairs])  # (blocks, 8, rows)
+            by_block = zip(channel_sets, rows, strict=True)
+            picked = np.array([[ch[c][r] for c in self.ROW_CHANNELS] for ch, r in by_block])  # (blocks, 8, r)
             efforts = np.repeat(np.asarray(efforts)[:, None, :], self.rows, axis=1)
             vals = np.concatenate([picked.transpose(0, 2, 1), efforts], axis=2)  # (blocks, rows, 10)
             vals[:, :, 2:4] += speeds[:, None, :]  # the nominal speeds plus the vibratory ones
