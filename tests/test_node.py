@@ -242,6 +242,49 @@ def test_bad_startup_parameter_is_rejected(ros):
     assert "xdof" in err
 
 
+_SLOW_SUBSCRIBER = """
+import sys, time
+import rclpy
+from geardyn_msgs.msg import SignalBlock
+rclpy.init()
+node = rclpy.create_node("slow_subscriber")
+got = []
+node.create_subscription(SignalBlock, "/gearbox/mesh", lambda m: got.append(m.sequence), 1000)
+while not got:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print("first", flush=True)
+last = time.monotonic()
+while time.monotonic() - last < 3.0:
+    n = len(got)
+    rclpy.spin_once(node, timeout_sec=0.05)
+    if len(got) > n:
+        last = time.monotonic()
+print(len(got), len(set(got)), flush=True)
+"""
+
+
+def test_sim_time_waits_for_a_reliable_subscriber_that_falls_behind(ros):
+    """As fast as it goes, the node outruns a subscriber: here one stopped for a second (SIGSTOP)
+    a few blocks in. It waits for its acknowledgements instead of overwriting what it has not
+    read, so the subscriber gets every block."""
+    sub = subprocess.Popen([sys.executable, "-c", _SLOW_SUBSCRIBER], stdout=subprocess.PIPE, text=True,
+                           env=os.environ.copy())  # fmt: skip
+    proc = start_node("time_mode:=sim", "max_duration:=10.0", "wait_for_subscribers:=1")
+    try:
+        assert sub.stdout.readline().strip() == "first"
+        os.kill(sub.pid, signal.SIGSTOP)
+        time.sleep(1.0)  # the node, alone, would run all of its 10 s of simulated time meanwhile
+        os.kill(sub.pid, signal.SIGCONT)
+        assert proc.wait(timeout=60) == 0
+        count, distinct = map(int, sub.stdout.readline().split())
+    finally:
+        for p in (proc, sub):
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGCONT)
+                p.kill()
+    assert (count, distinct) == (1000, 1000)
+
+
 def test_sim_time_publishes_clock_and_commands_ramp(ros):
     """Simulated-time mode: /clock advances with the block stamps; a torque command on
     cmd/torque is followed at the configured ramp rate."""
