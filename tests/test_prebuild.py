@@ -254,3 +254,35 @@ def test_a_newer_request_starts_at_once_on_a_free_worker():
         assert [op for op, _ in got] in ([newer], [older, newer])
     finally:
         builder.close()
+
+
+def test_a_build_done_before_its_callback_is_registered_does_not_deadlock():
+    """A worker may finish before the builder has registered its callback (the thread that submitted
+    it preempted meanwhile): the callback then runs at once, in that thread, and takes the
+    builder's lock. So it is registered after the lock is released."""
+    import threading
+    from concurrent.futures import Future
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config)
+    target = dataclasses.replace(base, torque=1.1 * base.torque)
+    builder = ProcessBuilder(system.config, workers=1)
+
+    def done_at_once(fn, op, variants):
+        future = Future()
+        future.set_result((None, {v: {"P": np.zeros(1)} for v in variants}))  # (no shared segment)
+        return future
+
+    real = builder._pools[0].submit
+    builder._pools[0].submit = done_at_once
+    try:
+        asking = threading.Thread(target=builder.request, args=(target, [((), None)]), daemon=True)
+        asking.start()
+        asking.join(timeout=10.0)
+        assert not asking.is_alive(), "deadlocked"
+        op, arrays = builder.newest()
+        assert op == target
+        assert list(arrays) == [((), None)]
+    finally:
+        builder._pools[0].submit = real
+        builder.close()

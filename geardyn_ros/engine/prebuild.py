@@ -199,7 +199,8 @@ class ProcessBuilder:
             if self._target is None or self._target[0] != op:
                 self._quiet, self._asked = now - self._asked > QUIET_S, now
             self._target = (op, tuple(variants), tuple(later) if self._quiet else ())
-            self._begin()
+            started = self._begin()
+        self._watch(started)
 
     def extras(self) -> list[tuple[OperatingCondition, dict]]:
         """The ``later`` variants built since the last call: [(op, arrays by variant)]."""
@@ -227,13 +228,15 @@ class ProcessBuilder:
     def _requested_running(self) -> bool:
         return any(not job.speculative for job, _ in self._jobs.values())
 
-    def _begin(self) -> None:
-        """Start the newest request on the free workers, else ``later`` variants (lock held)."""
+    def _begin(self) -> list[Future]:
+        """Start the newest request on the free workers, else ``later`` variants (lock held); the
+        futures started, for ``_watch`` once the lock is released."""
+        started: list[Future] = []
         while True:
             busy = {worker for _, worker in self._jobs.values()}
             free = [w for w in range(len(self._pools)) if w not in busy]
             if not free:
-                return
+                return started
             if self._target is not None and self._target[0] != self._started:
                 op, variants, later = self._target
                 self._later = [(op, v) for v in later]
@@ -244,19 +247,26 @@ class ProcessBuilder:
                 op, variant = self._later.pop(0)
                 job = _Job(op, (variant,), speculative=True)
             else:
-                return
+                return started
             n = len(free)
             parts = [(w, job.variants[i::n]) for i, w in enumerate(free) if job.variants[i::n]]
             job.left = len(parts)
             try:
                 futures = [(self._pools[w].submit(_build, job.op, part), w) for w, part in parts]
             except RuntimeError:  # shut down
-                return
+                return started
             for future, worker in futures:
                 self._jobs[future] = (job, worker)
-                future.add_done_callback(self._finished)
+                started.append(future)
+
+    def _watch(self, futures: list[Future]) -> None:
+        """Call ``_finished`` when each is done. Not under the lock: a future already done calls it
+        here and now (and it takes the lock)."""
+        for future in futures:
+            future.add_done_callback(self._finished)
 
     def _finished(self, future: Future) -> None:
+        started: list[Future] = []
         with self._lock:
             job, _ = self._jobs.pop(future, (None, None))
             if job is None or future.cancelled():
@@ -275,8 +285,9 @@ class ProcessBuilder:
                 elif job.seq > self._newest:  # (an older point finishing after a newer one is dropped)
                     self._ready, self._newest = done, job.seq
             if self._error is None:
-                self._begin()
+                started = self._begin()
             self._done.notify_all()
+        self._watch(started)
 
     def close(self) -> None:
         for pool in self._pools:
