@@ -232,30 +232,6 @@ def test_two_workers_share_a_points_variants_and_hand_them_back_in_the_order_ask
         ProcessBuilder(system.config, workers=0)
 
 
-def test_a_newer_request_starts_at_once_on_a_free_worker():
-    """A healthy point is one variant: while it builds, a newer request starts on the other worker
-    instead of waiting for it; the newer point is handed out last (the older one before it, or not
-    at all if it finished later)."""
-    system = GearSystem.from_config(load_example("example_ii_b"))
-    base = OperatingCondition.from_config(system.config)
-    older, newer = (dataclasses.replace(base, torque=f * base.torque) for f in (1.1, 1.2))
-    builder = ProcessBuilder(system.config, workers=2)
-    try:
-        builder.request(older, [((), None)])
-        builder.request(newer, [((), None)])  # (a build takes milliseconds: the older one still runs)
-        with builder._lock:
-            running = {(job.op, worker) for job, worker in builder._jobs.values()}
-        assert running == {(older, 0), (newer, 1)}
-        got = []
-        deadline = time.monotonic() + 60.0
-        while (not got or got[-1][0] != newer) and time.monotonic() < deadline:
-            if (r := builder.newest(wait=1.0)) is not None:
-                got.append(r)
-        assert [op for op, _ in got] in ([newer], [older, newer])
-    finally:
-        builder.close()
-
-
 def test_a_build_done_before_its_callback_is_registered_does_not_deadlock():
     """A worker may finish before the builder has registered its callback (the thread that submitted
     it preempted meanwhile): the callback then runs at once, in that thread, and takes the

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import dataclasses
 import gc
 import math
 import multiprocessing
@@ -140,27 +139,13 @@ def _warm() -> bool:
     return _SYSTEM is not None
 
 
-@dataclasses.dataclass
-class _Job:
-    """One operating point's variants being built, shared out among the free workers."""
-
-    op: OperatingCondition
-    variants: tuple[Variant, ...]  # in the order asked for
-    speculative: bool  # one of the ``later`` variants of the point in force
-    seq: int = 0  # the order of the requests it serves (speculative: 0)
-    left: int = 0  # its parts still building
-    parts: dict = dataclasses.field(default_factory=dict)  # the arrays of the variants built
-
-
 class ProcessBuilder:
     """Discretisations of ``config`` built in ``workers`` spawned processes, for the newest requested
-    operating point. A point's variants are shared among the workers free when it is started, and
-    a point once started is finished; a newer request starts at once on a worker left free (a
-    healthy point is one variant: the other worker is free), else next, and older requests not
-    yet started are skipped; of the finished points, only ones newer than any handed out are. Two
-    workers by default: a new point with a tooth fault needs several fault keys built (a cracked
-    tooth of Example II-B: four, about 21 ms in one process, 13 ms in two), and the node leaves
-    most of a second core idle."""
+    operating point: an operating point is finished (all its variants, shared among the workers)
+    once started; then the newest request is built next, older ones are skipped. Two workers by
+    default: a new point with a tooth fault needs several fault keys built (a cracked tooth of
+    Example II-B: four, about 21 ms in one process, 13 ms in two), and the node leaves most of a
+    second core idle."""
 
     def __init__(self, config: GearboxConfig, *, min_points: int = 256, workers: int = 2) -> None:
         if workers < 1:
@@ -173,9 +158,11 @@ class ProcessBuilder:
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
         self._target: tuple[OperatingCondition, tuple, tuple] | None = None  # newest (op, variants, later)
-        self._jobs: dict[Future, tuple[_Job, int]] = {}  # running: future -> (its job, its worker)
-        self._seq = 0  # requests started
-        self._newest = 0  # seq of the newest point finished (handed out or ready)
+        self._work: OperatingCondition | None = None  # the point being built
+        self._variants: tuple[Variant, ...] = ()  # ... its variants, in the order asked for
+        self._parts: dict = {}  # ... the arrays of those built so far
+        self._left = 0  # ... its jobs still running
+        self._speculative = False  # ... for one of its ``later`` variants
         self._later: list[tuple[OperatingCondition, Variant]] = []  # still to build while idle
         self._extras: list[tuple[OperatingCondition, dict]] = []  # ... built
         self._asked = -math.inf  # when another point was last asked for [monotonic s]
@@ -214,8 +201,8 @@ class ProcessBuilder:
         """The newest finished operating point and its arrays by variant (once), or None; waits up to
         ``wait`` s for the point in progress to finish if none is ready."""
         with self._lock:
-            if self._ready is None and self._requested_running() and wait > 0:
-                self._done.wait_for(lambda: self._ready is not None or not self._requested_running(), wait)
+            if self._ready is None and self._work is not None and wait > 0:
+                self._done.wait_for(lambda: self._ready is not None or self._work is None, wait)
             if self._error is not None:
                 raise self._error
             ready, self._ready = self._ready, None
@@ -225,67 +212,63 @@ class ProcessBuilder:
                     self._target = None  # (not before)
             return ready
 
-    def _requested_running(self) -> bool:
-        return any(not job.speculative for job, _ in self._jobs.values())
-
     def _begin(self) -> list[Future]:
-        """Start the newest request on the free workers, else ``later`` variants (lock held); the
-        futures started, for ``_watch`` once the lock is released."""
-        started: list[Future] = []
-        while True:
-            busy = {worker for _, worker in self._jobs.values()}
-            free = [w for w in range(len(self._pools)) if w not in busy]
-            if not free:
-                return started
-            if self._target is not None and self._target[0] != self._started:
-                op, variants, later = self._target
-                self._later = [(op, v) for v in later]
-                self._seq += 1
-                job = _Job(op, variants, speculative=False, seq=self._seq)
-                self._started = op
-            elif self._later and not self._requested_running():
-                op, variant = self._later.pop(0)
-                job = _Job(op, (variant,), speculative=True)
-            else:
-                return started
-            n = len(free)
-            parts = [(w, job.variants[i::n]) for i, w in enumerate(free) if job.variants[i::n]]
-            job.left = len(parts)
-            try:
-                futures = [(self._pools[w].submit(_build, job.op, part), w) for w, part in parts]
-            except RuntimeError:  # shut down
-                return started
-            for future, worker in futures:
-                self._jobs[future] = (job, worker)
-                started.append(future)
+        """Start on the newest request if the workers are free, else on a ``later`` variant (lock
+        held); the futures started, for ``_watch`` once the lock is released."""
+        if self._work is not None:
+            return []
+        if self._target is not None and self._target[0] != self._started:
+            op, variants, later = self._target
+            self._later = [(op, v) for v in later]
+            self._speculative = False
+        elif self._later:
+            op, variant = self._later.pop(0)
+            variants, self._speculative = (variant,), True
+        else:
+            return []
+        if not self._speculative:
+            self._started = op
+        n = len(self._pools)
+        jobs = [variants[i::n] for i in range(n) if variants[i::n]]  # shared out, one job a worker
+        self._work, self._variants, self._parts, self._left = op, variants, {}, len(jobs)
+        try:
+            return [pool.submit(_build, op, job) for pool, job in zip(self._pools, jobs, strict=False)]
+        except RuntimeError:  # shut down
+            self._work = None
+            return []
 
     def _watch(self, futures: list[Future]) -> None:
-        """Call ``_finished`` when each is done. Not under the lock: a future already done calls it
-        here and now (and it takes the lock)."""
+        """Call ``_finished`` when each is done. Not under the lock: a future already done (its
+        build finished while the thread that submitted it was preempted) calls it here and now,
+        and it takes the lock."""
         for future in futures:
             future.add_done_callback(self._finished)
 
     def _finished(self, future: Future) -> None:
         started: list[Future] = []
         with self._lock:
-            job, _ = self._jobs.pop(future, (None, None))
-            if job is None or future.cancelled():
+            if future.cancelled():
                 return
             if future.exception() is not None:
-                self._error = future.exception()
+                if self._work is not None:
+                    self._error, self._work = future.exception(), None
                 self._done.notify_all()
                 return
-            job.parts.update(_from_shared(*future.result()))  # (the segment goes, even if dropped)
-            job.left -= 1
-            if not job.left:
-                # in the order asked for: each fault key's drive-contact variant (with its tables) first
-                done = (job.op, {v: job.parts[v] for v in job.variants})
-                if job.speculative:
-                    self._extras.append(done)
-                elif job.seq > self._newest:  # (an older point finishing after a newer one is dropped)
-                    self._ready, self._newest = done, job.seq
-            if self._error is None:
-                started = self._begin()
+            part = _from_shared(*future.result())  # (the segment goes, even if the point is dropped)
+            if self._work is None:
+                return
+            self._parts.update(part)
+            self._left -= 1
+            if self._left:
+                return
+            # in the order asked for: each fault key's drive-contact variant (with its tables) first
+            done = (self._work, {v: self._parts[v] for v in self._variants})
+            if self._speculative:
+                self._extras.append(done)
+            else:
+                self._ready = done
+            self._work = None
+            started = self._begin()
             self._done.notify_all()
         self._watch(started)
 
