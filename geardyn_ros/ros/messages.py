@@ -275,7 +275,7 @@ class BlockLayout:
         k, size, n = len(channel_sets), self._template.size, self.n
         raw = np.tile(self._template, k).reshape(k, size)
         words, f8 = raw.view(np.uint32), raw.view(np.float64)  # (blocks, words)
-        row_ns = np.round(np.asarray(rows) / self.sample_rate * 1e9).astype(np.int64)  # as sample_times_ns
+        row_ns = sample_times_ns(0, np.asarray(rows) / self.sample_rate)  # offsets from the block's stamp
         ns = np.asarray(stamps_ns, dtype=np.int64)[:, None] + np.column_stack([np.zeros(k, np.int64), row_ns])
         sec, nsec = _stamps(ns[:, self._stamp_source])
         words[:, self._stamp_words] = sec
