@@ -285,6 +285,26 @@ def test_sim_time_waits_for_a_reliable_subscriber_that_falls_behind(ros):
     assert (count, distinct) == (1000, 1000)
 
 
+def test_sim_time_shortens_the_fastdds_heartbeat():
+    """A reliable subscriber's acknowledgements come with Fast DDS's heartbeats (every 3 s by
+    default): in simulated time the node's writers heartbeat every 10 ms, through its profile,
+    when the command line asks for simulated time."""
+    import xml.etree.ElementTree as ET
+
+    from geardyn_ros.ros.node import SIM_TIME_FASTDDS_PROFILE, _sim_time_asked
+
+    ns = {"dds": "http://www.eprosima.com"}
+    root = ET.parse(SIM_TIME_FASTDDS_PROFILE).getroot()
+    writer = root.find("dds:profiles/dds:data_writer", ns)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("dds:times/dds:heartbeat_period", ns)
+    assert (period.find("dds:sec", ns).text, period.find("dds:nanosec", ns).text) == ("0", "10000000")
+    assert _sim_time_asked(["geardyn", "--ros-args", "-p", "max_duration:=1", "-p", "time_mode:=sim"])
+    assert _sim_time_asked(["geardyn", "--ros-args", "--param", "time_mode:=sim"])
+    assert not _sim_time_asked(["geardyn", "--ros-args", "-p", "time_mode:=realtime"])
+    assert not _sim_time_asked(["geardyn"])
+
+
 def test_sim_time_publishes_clock_and_commands_ramp(ros):
     """Simulated-time mode: /clock advances with the block stamps; a torque command on
     cmd/torque is followed at the configured ramp rate."""

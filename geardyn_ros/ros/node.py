@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import itertools
 import json
 import os
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -102,6 +104,9 @@ _STARTUP = {
 
 
 _SWITCH_INTERVAL_S = 5e-4
+# in simulated time, Fast DDS heartbeats every 10 ms, unless the user gives a profile of their own
+SIM_TIME_FASTDDS_PROFILE = Path(__file__).with_name("fastdds_sim_time.xml")
+_FASTDDS_PROFILE_VARS = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
 _RUN_SETTINGS = ("sample_rate", "block_duration", "decimated_rate", "tach_pulses_per_rev", "tach_duty",
                  "seed", "model")  # fmt: skip
@@ -497,6 +502,12 @@ def _rerun_target_ok(target: str) -> bool:
     return True
 
 
+def _sim_time_asked(args: list[str]) -> bool:
+    """``time_mode:=sim`` among the command line's parameter overrides (``-p`` / ``--param``)."""
+    return any(a in ("-p", "--param") and b.replace(" ", "") == "time_mode:=sim"
+               for a, b in itertools.pairwise(args))  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the node until Ctrl-C / SIGTERM (exit 0); ``argv`` as rclpy takes it (``[prog, --ros-args,
     ...]``). ``geardyn node`` (geardyn_ros.cli.node) turns its options into parameters."""
@@ -505,6 +516,8 @@ def main(argv: list[str] | None = None) -> int:
     # shut the context down under a publishing thread).
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    if _sim_time_asked(args) and not any(v in os.environ for v in _FASTDDS_PROFILE_VARS):
+        os.environ[_FASTDDS_PROFILE_VARS[0]] = str(SIM_TIME_FASTDDS_PROFILE)  # read when DDS starts
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

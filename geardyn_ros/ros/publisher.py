@@ -22,11 +22,13 @@ class RosPublisherSink:
     block is computed (``stage``), published when it is due (``write``).
 
     In simulated time the node runs as fast as it can, and a reliable subscriber slower than that
-    would lose messages once ``qos.depth`` blocks were waiting for it (a pass of blocks fills a
-    depth of 10 at once). So before a block that would overrun the depth, the sink waits until
-    every reliable subscriber has acknowledged what it was sent (at most ``ACK_TIMEOUT_S``, so
-    that a stalled subscriber does not hold the run forever): the run goes at its slowest
-    reliable subscriber's pace, and loses nothing."""
+    would lose messages once a topic's history depth of them were waiting for it (a pass of
+    blocks fills a depth of 10 at once). So before a message that would overrun its topic's
+    depth, the sink waits until every reliable subscriber of that topic has acknowledged what it
+    was sent (at most ``ACK_TIMEOUT_S``, so that a stalled subscriber does not hold the run
+    forever): the run goes at its slowest reliable subscriber's pace, and loses nothing. The
+    acknowledgements answer the writers' heartbeats, which Fast DDS sends every 3 s by default;
+    the node's simulated-time profile makes it 10 ms (``node.SIM_TIME_FASTDDS_PROFILE``)."""
 
     paced = True
 
@@ -42,8 +44,9 @@ class RosPublisherSink:
                 message_class(CLOCK_TOPIC[1]), CLOCK_TOPIC[0], 10
             )
         reliable = qos.reliability == ReliabilityPolicy.RELIABLE
-        self._ack_every = qos.depth if encoder.settings.clock and reliable else 0  # [blocks]
-        self._unacked = 0  # blocks published since the subscribers last acknowledged all
+        self._wait_acks = encoder.settings.clock and reliable
+        self._depth = {rel: p.qos_profile.depth for rel, p in self.pubs.items()}
+        self._unacked = dict.fromkeys(self.pubs, 0)  # messages since the topic's subscribers acknowledged all
 
     def subscriptions(self) -> int:
         """Subscriptions matched on the block topics and /clock (not /diagnostics)."""
@@ -56,21 +59,30 @@ class RosPublisherSink:
         self.encoder.encode(blocks)
 
     def write(self, rb: RunBlock) -> None:
-        if self._ack_every and self._unacked >= self._ack_every:
-            self._wait_acknowledged()
+        if not self._wait_acks:
+            for rel, data in self.encoder.messages(rb):
+                self.pubs[rel].publish(data)
+            return
         for rel, data in self.encoder.messages(rb):
-            self.pubs[rel].publish(data)
-        self._unacked += 1
+            self._publish(rel, data)
 
-    def _wait_acknowledged(self) -> None:
-        deadline = time.monotonic() + ACK_TIMEOUT_S
-        for pub in self.pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
-        self._unacked = 0
+    def _publish(self, rel: str, data) -> None:
+        if self._wait_acks:
+            if self._unacked[rel] >= self._depth[rel]:
+                self.pubs[rel].wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+                self._unacked[rel] = 0
+            self._unacked[rel] += 1
+        self.pubs[rel].publish(data)
 
     def status(self, st: RunStatus) -> None:
-        self.pubs[DIAGNOSTICS_TOPIC[0]].publish(self.encoder.status(st))
+        self._publish(DIAGNOSTICS_TOPIC[0], self.encoder.status(st))
 
     def close(self) -> None:
-        if self._ack_every and self._unacked:  # the last blocks reach the subscribers before the node goes
-            self._wait_acknowledged()
+        if not self._wait_acks:
+            return
+        # the last blocks reach their subscribers before the node goes (not /diagnostics, which
+        # would wait for a heartbeat: 3 s under a profile of the user's own)
+        deadline = time.monotonic() + ACK_TIMEOUT_S
+        for rel, pub in self.pubs.items():
+            if rel != DIAGNOSTICS_TOPIC[0] and self._unacked[rel] and pub.get_subscription_count():
+                pub.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
