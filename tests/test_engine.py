@@ -3,7 +3,9 @@ sinks are attached, run settings with one set of bounds, and the newcomer's reci
 added in the sensor model and the registry alone reaches the ROS topic, the bag, the npz and the
 sweep index."""
 
+import dataclasses
 import json
+import time
 
 import numpy as np
 import pytest
@@ -272,9 +274,9 @@ def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_res
             events.append(("record", rb.index))
 
     class Watch(Pacer):
-        def wait(self, k):
+        def wait(self, k, wake=None):
             events.append(("due", k))
-            super().wait(k)
+            return super().wait(k, wake)
 
     settings = RunSettings(block_duration=0.002)
     pacer = Watch(settings.block_seconds, 4.0, stop=threading.Event())  # 4x real time: quick
@@ -307,3 +309,68 @@ def test_collector_with_keep_holds_only_the_kept_blocks_and_their_edges():
     kept = whole.tach_edges()["pinion"]
     t0 = tail.blocks[0].t0
     np.testing.assert_array_equal(tail.tach_edges()["pinion"], kept[kept >= t0 - 1e-12])
+
+
+def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch):
+    """A paced run with a lookahead computes blocks ahead (in passes) while the operating point
+    stands, and a change (two torque set-points, then a bearing defect) sends it back to the state
+    before the first block not yet due to be computed. Every block is then the block computed just
+    in time, one by one, with the same operating points and defect: channels (noise, filters,
+    tachometer jitter) to rounding (as an unpaced run's passes), the records the same."""
+    import threading
+
+    from geardyn_ros.core.config import BearingFault, GearboxConfig
+    from geardyn_ros.engine import Pacer, SetPoints
+
+    data = ii_b.config.model_dump()
+    data["sensors"]["probes"].update(noise_rms_v=0.01, bandwidth_hz=10000.0)
+    data["sensors"]["tach"]["jitter_s"] = 1e-6
+    data["sensors"]["accelerometer"]["noise_rms_m_per_s2"] = 0.3
+    system = GearSystem.from_config(GearboxConfig.model_validate(data))
+    settings = RunSettings(block_duration=0.005, seed=3)
+    op0 = OperatingCondition.from_config(system.config)
+    source = SetPoints(op0, block_seconds=settings.block_seconds)
+    engine = Engine(system, settings, source)
+    restores = []
+    restore = Engine.restore
+    monkeypatch.setattr(Engine, "restore", lambda self, state: (restores.append(state[0]), restore(self, state)))
+    pacer = Pacer(settings.block_seconds, stop=threading.Event(), lookahead=0.05)
+    fault = BearingFault(kind="outer_race", bearing="pinion", width_m=2e-4)
+
+    def changes():
+        for t, change in ((0.10, 1.2), (0.16, 0.9), (0.24, None)):
+            time.sleep(max(pacer.wall0 + t - time.monotonic(), 0.0))
+            if change is None:
+                engine.set_bearing_faults((fault,))
+            else:
+                op = dataclasses.replace(op0, torque=change * op0.torque)
+                source.set(op)
+                engine.prepare(op)
+
+    keep = Collector()
+    thread = threading.Thread(target=changes)
+    thread.start()
+    engine.run([keep], samples=70 * settings.block_samples, pacer=pacer)
+    thread.join()
+    blocks = list(keep.blocks)
+    assert len(blocks) == 70
+    assert [b.sequence for b in blocks] == list(range(70))
+    assert restores, "no block computed ahead was dropped"
+    history = [{"block": k, **b.record.op.as_dict()} for k, b in enumerate(blocks)
+               if k == 0 or b.record.op != blocks[k - 1].record.op]  # fmt: skip
+    assert len(history) == 3  # both set-points came in
+    with_fault = [k for k, b in enumerate(blocks) if any(f.get("kind") == "outer_race_defect" for f in b.record.faults)]
+    assert with_fault
+    assert with_fault == list(range(with_fault[0], 70))
+    ref = Engine(system, settings, Schedule(op0, history=history))
+    edges = keep.edges
+    for k, b in enumerate(blocks):
+        if k == with_fault[0]:
+            ref.set_bearing_faults((fault,))
+        a = ref.step()
+        assert a.block.record == b.record, k
+        for name, v in a.block.channels.items():
+            np.testing.assert_allclose(b[name], v, rtol=0, atol=1e-9 * max(np.abs(v).max(), 1e-300),
+                                       err_msg=f"{name}, block {k}")  # fmt: skip
+        for shaft, t in a.tach_edges.items():
+            np.testing.assert_allclose(edges[shaft][k], t, rtol=0, atol=1e-12)

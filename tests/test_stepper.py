@@ -238,3 +238,41 @@ def test_blocks_computed_in_one_pass_are_the_blocks_one_by_one(systems, case):
         assert sum(b.record.impacts for b in passes) > 24 * 20
     with pytest.raises(ValueError, match="count = 0"):
         together.advance_blocks(512, 0)
+
+
+@pytest.mark.parametrize("case", ["healthy", "root crack", "separating"])
+def test_the_states_within_a_pass_are_those_of_the_blocks_one_by_one(systems, case):
+    """A paced run computing blocks ahead goes back to the state before any of them:
+    ``advance_blocks_with_states`` gives it, for each block of a pass, as ``advance`` block by block
+    leaves it (to rounding), and a stepper restored to one continues with the pass's blocks. A pass
+    that changes its contact state (II-A separating in every mesh cycle) gives no states."""
+    from geardyn_ros.core.config import ToothFault
+
+    system = systems["example_ii_a" if case == "separating" else "example_ii_b"]
+    kw = {"speed": 9400 * np.pi / 30, "torque": 11.3} if case == "separating" else {}
+    if case == "root crack":
+        kw["tooth_faults"] = (ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001),)
+    op = OperatingCondition.from_config(system.config, **kw)
+    one_by_one, together = Stepper(system, op), Stepper(system, op)
+    one_by_one.advance(512)
+    together.advance(512)
+    blocks, states = together.advance_blocks_with_states(512, 7)
+    if case == "separating":
+        assert states is None
+        return
+    assert len(states) == 7
+    for st in states:
+        now = one_by_one.state()
+        assert [st[k] for k in ("_k", "_cycles_done", "_cycles", "_sequence", "_op")] == [
+            now[k] for k in ("_k", "_cycles_done", "_cycles", "_sequence", "_op")]
+        assert st["_t_cs"] == pytest.approx(now["_t_cs"], rel=1e-13, abs=0)
+        assert st["_rot0"] == pytest.approx(now["_rot0"], rel=1e-13, abs=0)
+        np.testing.assert_allclose(st["_z_cs"], now["_z_cs"], rtol=0, atol=1e-9 * np.abs(now["_z_cs"]).max())
+        one_by_one.advance(512)
+    together.restore(states[4])
+    again = together.advance_blocks(512, 3)
+    for a, b in zip(again, blocks[4:], strict=True):
+        assert (a.t0, a.sequence, a.record.mesh_cycle, a.record.faults) == (b.t0, b.sequence, b.record.mesh_cycle,
+                                                                          b.record.faults)
+        for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "pinion_rotation_angle"):
+            np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-9 * np.abs(b[name]).max())

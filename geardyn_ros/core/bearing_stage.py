@@ -57,6 +57,28 @@ class BearingStage:
         """The defects in force from the next block on (None: as configured); any thread."""
         self._pending = self.system.config.bearings.faults if faults is None else tuple(faults)
 
+    @property
+    def idle(self) -> bool:
+        """No defect in force or pending and no response ringing: ``process`` changes nothing."""
+        d = self.defects
+        return self._pending is None and (d is None or (not d.faults and self.response.quiet))
+
+    def state(self) -> int | None:
+        """The stage's state while ``idle``, to go back to with :meth:`restore`."""
+        return None if self.defects is None else self.defects._count
+
+    def restore(self, state: int | None) -> None:
+        """Back to an ``idle`` :meth:`state`: a defect that came into force since is pending again
+        (unless another is pending already), and its response is gone."""
+        if self.defects is None:
+            return
+        if self.defects.faults:
+            if self._pending is None:
+                self._pending = self.defects.faults
+            self.defects.set_faults((), {})
+        self.defects._count = state
+        self.response.reset()
+
     def reset(self) -> None:
         self.response.reset()
 

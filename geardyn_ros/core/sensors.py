@@ -65,6 +65,22 @@ class SensorSuite:
         for a in self._accels.values():
             a.reset()
 
+    def state(self) -> tuple:
+        """The transducers' state (filters, tachometer phases), to go back to with :meth:`restore`."""
+        def copied(zi):
+            return None if zi is None else zi.copy()
+
+        return (copied(self._probe_zi), dict(self._tach_last),
+                [(copied(a._mode_zi), copied(a._lp_zi)) for a in self._accels.values()])  # fmt: skip
+
+    def restore(self, state: tuple) -> None:
+        probe_zi, tach_last, accels = state
+        self._probe_zi = None if probe_zi is None else probe_zi.copy()
+        self._tach_last = dict(tach_last)
+        for a, (mode_zi, lp_zi) in zip(self._accels.values(), accels, strict=True):
+            a._mode_zi = None if mode_zi is None else mode_zi.copy()
+            a._lp_zi = None if lp_zi is None else lp_zi.copy()
+
     def warm(self, block: Block) -> None:
         """Load the compiled loops now (on ``block``, with a suite of the same spec: this one's state
         is untouched), not in the first real-time block."""

@@ -459,6 +459,7 @@ class Stepper:
         self._models: list[tuple[int, LTVModel]] = []  # (first sample, model) in force, in the pass
         self._chunk = _MAX_CHUNK
         self._last_change = -math.inf  # time of the last contact change [s]
+        self._spans: list[tuple[dict, _Span]] | None = None  # a pass's committed spans, when asked for
         self.check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
@@ -469,6 +470,11 @@ class Stepper:
     @property
     def op(self) -> OperatingCondition:
         return self._op
+
+    @property
+    def pending(self) -> OperatingCondition | None:
+        """An operating point set and not in force yet (waiting for its discretisations)."""
+        return self._pending
 
     @property
     def time(self) -> float:
@@ -524,6 +530,18 @@ class Stepper:
         t = self._t_c
         d.crossing(np.ascontiguousarray(self._z_cs), 0.0, 0.0, 2e-7 * t, 1.0, 1.0, True, 1e-7 * t, 0)
 
+    def state(self) -> dict:
+        """Everything advancing changes, to go back to with :meth:`restore` (a paced run computing
+        blocks ahead). Advancing rebinds its attributes and never changes their objects in place,
+        so a shallow copy is the state; the caches of discretisations stay shared."""
+        state = dict(vars(self))
+        del state["_spans"]
+        return state
+
+    def restore(self, state: dict) -> None:
+        """Back to a :meth:`state` of this stepper."""
+        vars(self).update(state)
+
     def set_operating_point(self, op: OperatingCondition) -> None:
         """Change speed/torque/friction/oil temperature from the next block on."""
         if op.kind != self._op.kind:
@@ -547,6 +565,43 @@ class Stepper:
         point (a change set now enters at the first; one set later, at the next call): the samples
         of ``count`` calls of ``advance`` (to rounding), each block with its own record, for a
         fraction of the per-call work. A run that is not paced takes its blocks this way."""
+        return self._advance_blocks(n_samples, count, wait=wait)
+
+    def advance_blocks_with_states(self, n_samples: int, count: int) -> tuple[list[Block], list[dict] | None]:
+        """``advance_blocks``, and the :meth:`state` before each block: exactly the state ``count``
+        calls of ``advance`` would have there (each block's commit of the pass's cycle-start states,
+        in turn). None instead of the states unless the pass was one span in full drive contact at
+        the operating point in force (no contact change, no new operating point)."""
+        before = self.state()
+        self._spans = []
+        try:
+            blocks = self._advance_blocks(n_samples, count)
+            spans = self._spans
+        finally:
+            self._spans = None
+        if (spans is None or len(spans) != 1 or self._op is not before["_op"] or len(self._models) != 1
+                or before["_regime"] != self._all_drive):  # fmt: skip
+            return blocks, None
+        span = spans[0][1]
+        states, st, cycles = [before], before, 0
+        for i in range(1, count):
+            st = dict(st)  # what _commit of a span ending at the block's start leaves
+            k = before["_k"] + i * n_samples
+            adv = max(math.floor((st["_t0"] + k / self.sample_rate - st["_t_cs"]) / st["_t_c"] + _TIE), 0)
+            st["_cycles_done"] += adv
+            st["_rot0"] += st["_op"].speed * adv * st["_t_c"]
+            st["_cycles"] += adv
+            st["_t_cs"] = st["_t_anchor"] + st["_cycles"] * st["_t_c"]
+            cycles += adv
+            st["_z_cs"] = span.Z0[cycles]
+            st["_k"] = k
+            if self._nonlinear:
+                st["_chunk"] = min(2 * st["_chunk"], _MAX_CHUNK)
+            st["_sequence"] = before["_sequence"] + i
+            states.append(st)
+        return blocks, states
+
+    def _advance_blocks(self, n_samples: int, count: int, *, wait: float = 0.0) -> list[Block]:
         if n_samples <= 0:
             raise ValueError(f"n_samples = {n_samples!r} must be positive")
         if count <= 0:
@@ -839,6 +894,8 @@ class Stepper:
 
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
+        if self._spans is not None:
+            self._spans.append((self.state(), span))
         adv = span.adv
         # Keep the cycle containing the next sample as the anchor.
         self._advance_anchor(adv)
@@ -893,6 +950,7 @@ class Stepper:
             if keep:
                 parts.append({name: v[:keep] for name, v in out.items()})
             self._change_contact(span, t_sw, c_sw, regime)
+            self._spans = None  # (no states within the pass)
             self._k += keep
             self._models.append((self._k, self._model))
             if impact:

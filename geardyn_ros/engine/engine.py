@@ -111,13 +111,24 @@ class Pacer:
 
     The lead (how long before its due instant a block is computed) follows the work of recent
     blocks: 1.5 times the longest of the last 100 (computing and preparing them, without the time
-    spent waiting for a discretisation) plus 1 ms, at least 1.5 ms and at most 40 % of a block."""
+    spent waiting for a discretisation) plus 1 ms, at least 1.5 ms and at most 40 % of a block.
 
-    def __init__(
-        self, block_seconds: float, rate: float = 1.0, *, stop: threading.Event | None = None
-    ) -> None:
+    ``lookahead`` [s of run time]: while the operating point stands still, the run computes the
+    blocks of up to this much time ahead, several in one go right after publishing a block (once
+    half of them have gone out, and only as many as leave the next block on time), and publishes
+    each when it is due: work done in one go costs a fraction of the same work done after a sleep
+    each block. A change (a set-point, a fault, a reset) wakes the run, which drops every block
+    computed ahead that would not have been computed yet just in time, goes back to the state
+    before the first of them, and computes it just in time: each block holds what it would hold
+    computed just in time. 0: every block just in time."""
+
+    def __init__(self, block_seconds: float, rate: float = 1.0, *, stop: threading.Event | None = None,
+                 lookahead: float = 0.0) -> None:  # fmt: skip
+        if not (math.isfinite(lookahead) and lookahead >= 0.0):
+            raise ValueError(f"lookahead = {lookahead!r} s must be finite and at least 0")
         self.t_block = block_seconds
         self.rate = rate
+        self.ahead = math.floor(lookahead / block_seconds + 1e-9)  # [blocks] beyond the one due next
         self.stop = stop or threading.Event()
         self.wall0 = time.monotonic()
         self.misses = 0
@@ -149,17 +160,26 @@ class Pacer:
         """Note the work of a block (computing and preparing it) [s]."""
         self.work_s.append(seconds)
 
-    def wait(self, k: int) -> None:
-        """Sleep until block ``k`` is due."""
-        self._due = self.due(k)
-        self._sleep_until(self._due)
+    def committed(self, k: int) -> bool:
+        """Block ``k`` would be computed by now just in time."""
+        return time.monotonic() >= self.due(k) - self.lead
 
-    def _sleep_until(self, t: float) -> None:
+    def wait(self, k: int, wake: threading.Event | None = None) -> bool:
+        """Sleep until block ``k`` is due; True if ``wake`` was set first (and is cleared)."""
+        self._due = self.due(k)
+        return self._sleep_until(self._due, wake)
+
+    def _sleep_until(self, t: float, wake: threading.Event | None = None) -> bool:
         while not self.stop.is_set():
             left = t - time.monotonic()
             if left <= 0:
-                return
-            time.sleep(min(left, 0.05))
+                return False
+            if wake is None:
+                time.sleep(min(left, 0.05))
+            elif wake.wait(min(left, 0.05)):
+                wake.clear()
+                return True
+        return False
 
     def sent(self) -> None:
         """The block went out now: note its lateness."""
@@ -199,6 +219,10 @@ class Engine:
         self.compute_rtf = 0.0
         self._cpu_mark = (time.monotonic(), time.process_time())
         self._contact = ContactTally()
+        # set by any change to later blocks: the source's set-points, faults, a reset
+        self.changed: threading.Event = getattr(source, "changed", None) or threading.Event()
+        self._ahead_passes = True  # blocks computed ahead in passes (until a pass meets a contact change)
+        self._ahead_cost = 0.0  # [s] per block computed ahead, the last time
 
     @property
     def time(self) -> float:
@@ -212,14 +236,36 @@ class Engine:
         """A set-point the source will return from the next block: with a builder (real time), its
         discretisations are started now (any thread), not when the block asks for them."""
         self.stepper.prepare(op)
+        self.changed.set()
 
     def set_bearing_faults(self, faults: tuple | None) -> None:
         """The bearing defects in force from the next block (None: as configured; any thread)."""
         self.bearings.set_faults(faults)
+        self.changed.set()
 
     def request_reset(self, initial: str = "steady") -> None:
         """Reset the state before the next block (any thread)."""
         self._reset = initial
+        self.changed.set()
+
+    def standing(self) -> bool:
+        """Every later block is at the operating point in force, until a change: the source stands,
+        no change is pending in the stepper, no reset, no bearing defect (whose slip is random)."""
+        standing = getattr(self.source, "standing", None)
+        return (standing is not None and standing(self.op) and self.stepper.pending is None
+                and self._reset is None and self.bearings.idle)  # fmt: skip
+
+    def state(self) -> tuple:
+        """The run's state before the next block, to go back to with :meth:`restore`."""
+        return (self.index, self._samples, self.op, self.stepper.state(), self.sensors.state(),
+                self.bearings.state())  # fmt: skip
+
+    def restore(self, state: tuple) -> None:
+        """Back to a :meth:`state` taken while ``standing``."""
+        self.index, self._samples, self.op, stepper, sensors, bearings = state
+        self.stepper.restore(stepper)
+        self.sensors.restore(sensors)
+        self.bearings.restore(bearings)
 
     def stamp_ns(self, sample: int) -> int:
         """ROS time [ns] of run sample ``sample``."""
@@ -259,10 +305,37 @@ class Engine:
 
     def _compute(self, count: int, n: int, wait: float) -> list[RunBlock]:
         """``count`` blocks of ``n`` samples at the operating point in force, in one pass."""
-        k, k0 = self.index, self._samples
         c0 = time.perf_counter()
         physics = [self.bearings.process(b) for b in self.stepper.advance_blocks(n, count, wait=wait)]
-        sensed = self.sensors.sense(physics, k0)
+        sensed = self.sensors.sense(physics, self._samples)
+        return self._blocks(physics, sensed, n, c0)
+
+    def ahead(self, count: int) -> tuple[list[RunBlock], list[tuple]] | None:
+        """While ``standing``: the next ``count`` whole blocks, the physics in one pass and the
+        sensors block by block, and the :meth:`state` before each. None, the state as before, when
+        the pass cannot give the states within it (a contact change)."""
+        n = self.settings.block_samples
+        before, bearings = self.state(), self.bearings.state()
+        events = self.stepper.contact_events
+        c0 = time.perf_counter()
+        phys, stepper_states = self.stepper.advance_blocks_with_states(n, count)
+        if stepper_states is None:
+            self.restore(before)
+            if self.stepper.contact_events != events:  # contact changes: the next passes would meet more
+                self._ahead_passes = False
+            return None
+        physics = [self.bearings.process(b) for b in phys]
+        states, sensed = [], []
+        for j, (b, st) in enumerate(zip(physics, stepper_states, strict=True)):
+            k0 = self._samples + j * n
+            states.append((self.index + j, k0, self.op, st, self.sensors.state(), bearings))
+            sensed += self.sensors.sense([b], k0)
+        return self._blocks(physics, sensed, n, c0), states
+
+    def _blocks(self, physics: list[Block], sensed: list, n: int, c0: float) -> list[RunBlock]:
+        """The run blocks of consecutive blocks of ``n`` samples (their physics and sensors), the
+        run's counters advanced past them (``c0``: when their computation began)."""
+        count, k, k0 = len(physics), self.index, self._samples
         busy = time.perf_counter() - c0 - self.stepper.waited
         self.compute_rtf = count * n / self.settings.sample_rate / max(busy, 1e-9)
         self.index += count
@@ -301,58 +374,105 @@ class Engine:
 
     def _loop(self, sinks, statuses, *, start, samples, pacer, stop, status_period, report_rtf, realtime,
               progress) -> None:  # fmt: skip
-        fs = self.settings.sample_rate
         if pacer is not None:
             pacer.start()
-        wall0 = time.monotonic()
-        next_status = 0.0
-        # sinks that publish go out at the due instant (prepared before it), the others after them:
-        # their threads then work while the loop sleeps, not around the instant
-        paced = [s for s in sinks if getattr(s, "paced", False)] if pacer is not None else []
-        rest = [s for s in sinks if s not in paced]
-        staging = [s for s in sinks if hasattr(s, "stage")]
-        # an unpaced run computes its blocks BATCH_SECONDS at a time (the physics and sensors of
-        # a block cost less in one pass with the next ones); a paced run, one by one, just in time
-        batch = max(1, math.floor(BATCH_SECONDS / self.settings.block_seconds + 1e-9))
+        deliver = _Delivery(self, sinks, statuses, start=start, samples=samples, pacer=pacer,
+                            status_period=status_period, report_rtf=report_rtf, realtime=realtime,
+                            progress=progress)  # fmt: skip
         if pacer is not None:
-            batch = 1
-        n_block = self.settings.block_samples
+            self._paced(deliver, pacer, start=start, samples=samples, stop=stop)
+            return
+        # an unpaced run computes its blocks BATCH_SECONDS at a time (the physics and sensors of
+        # a block cost less in one pass with the next ones)
+        batch = max(1, math.floor(BATCH_SECONDS / self.settings.block_seconds + 1e-9))
         while not stop.is_set() and (samples is None or self._samples < samples):
-            count, n = batch, None
-            if samples is not None:
-                whole = (samples - self._samples) // n_block
-                count, n = (min(batch, whole), None) if whole else (1, samples - self._samples)
-            wait = pacer.wait_compute(self.index - start) if pacer is not None else 0.0
-            t_work = time.monotonic()
+            count, n = self._next_count(batch, samples)
             try:
-                blocks = self.steps(count, n, wait=wait)
+                blocks = self.steps(count, n)
             except DivergenceError as err:
-                self._status(statuses, pacer, healthy=False, message=str(err), realtime=realtime)
+                deliver.failed(err)
                 raise
-            for s in staging:
-                s.stage(blocks)
-            done = self._samples - sum(rb.block.n for rb in blocks)  # samples done before these blocks
-            for rb in blocks:
-                done += rb.block.n
-                self._contact.add(rb.block)
-                if pacer is not None:
-                    pacer.worked(time.monotonic() - t_work - self.stepper.waited)
-                    pacer.wait(rb.index - start)
-                for s in paced:
-                    s.write(rb)
-                if pacer is not None:
-                    pacer.sent()
-                for s in rest:
-                    s.write(rb)
-                if report_rtf:
-                    run_time = done / fs - start * self.settings.block_seconds
-                    self.rtf = run_time / max(time.monotonic() - wall0, 1e-9)
-                if progress is not None and samples is not None:
-                    progress(done, samples)
-                if status_period is not None and rb.block.t0 >= next_status - 1e-12:
-                    self._status(statuses, pacer, healthy=True, message="running", realtime=realtime,
-                                 stamp_ns=rb.end_ns)  # fmt: skip
-                    next_status = rb.block.t0 + status_period
+            for rb in deliver.computed(blocks):
+                deliver.write(rb)
+
+    def _next_count(self, batch: int, samples: int | None) -> tuple[int, int | None]:
+        """How many blocks to compute next, at most ``batch``, and of how many samples (None: the
+        settings'; the run's last block may be shorter)."""
+        if samples is None:
+            return batch, None
+        n_block = self.settings.block_samples
+        whole = (samples - self._samples) // n_block
+        return (min(batch, whole), None) if whole else (1, samples - self._samples)
+
+    def _paced(self, deliver: _Delivery, pacer: Pacer, *, start: int, samples: int | None,
+               stop: threading.Event) -> None:  # fmt: skip
+        """One block just in time, or, while the operating point stands still, blocks computed ahead
+        (``_compute_ahead``); a change drops the blocks computed ahead that were not due to be
+        computed yet, and goes back to the state before them."""
+        ahead: deque[tuple[RunBlock, tuple | None]] = deque()  # computed, not written: (block, state before)
+        self.changed.clear()
+        while not stop.is_set() and (samples is None or self._samples < samples or ahead):
+            if not ahead:
+                count, n = self._next_count(1, samples)
+                wait = pacer.wait_compute(self.index - start)
+                t_work = time.monotonic()
+                try:
+                    blocks = deliver.computed(self.steps(count, n, wait=wait))
+                except DivergenceError as err:
+                    deliver.failed(err)
+                    raise
+                pacer.worked(time.monotonic() - t_work - self.stepper.waited)
+                ahead.append((blocks[0], None))
+            rb = ahead[0][0]
+            if pacer.wait(rb.index - start, wake=self.changed):
+                self._drop_ahead(ahead, pacer, start)
+                continue  # the first block left, or none: computed just in time
+            ahead.popleft()
+            deliver.write(rb)
+            if len(ahead) <= pacer.ahead // 2 and pacer.ahead and self.standing():
+                self._compute_ahead(ahead, deliver, pacer, start, samples)
+
+    def _compute_ahead(self, ahead: deque, deliver: _Delivery, pacer: Pacer, start: int,
+                       samples: int | None) -> None:  # fmt: skip
+        """Up to the pacer's lookahead of whole blocks ahead (fewer before the run's end) in one
+        pass, each with the state before it, as many as leave the first one not yet published on
+        time (by the cost of recent passes); block by block after a pass met a contact change."""
+        count = pacer.ahead - len(ahead)
+        if samples is not None:
+            count = min(count, (samples - self._samples) // self.settings.block_samples)
+        first = ahead[0][0].index if ahead else self.index  # the next block to go out
+        t0 = time.monotonic()
+        if self._ahead_cost:
+            count = min(count, math.floor((pacer.due(first - start) - t0 - 1e-3) / (1.5 * self._ahead_cost)))
+        if count <= 0 or self.changed.is_set() or not self.bearings.idle:
+            return
+        try:
+            got = self.ahead(count) if self._ahead_passes else None
+            if got is None:
+                got = [], []
+                for _ in range(count):
+                    if self.changed.is_set() or not self.bearings.idle:
+                        break
+                    got[1].append(self.state())
+                    got[0].extend(self.steps(1))
+        except DivergenceError as err:
+            deliver.failed(err)
+            raise
+        blocks, states = got
+        if blocks:
+            deliver.computed(blocks)
+            ahead.extend(zip(blocks, states, strict=True))
+            self._ahead_cost = (time.monotonic() - t0) / len(blocks)
+
+    def _drop_ahead(self, ahead: deque, pacer: Pacer, start: int) -> None:
+        """After a change: drop the blocks computed ahead that just in time would not be computed
+        yet, back to the state before the first of them."""
+        for i, (rb, state) in enumerate(ahead):
+            if state is not None and not pacer.committed(rb.index - start):
+                self.restore(state)
+                while len(ahead) > i:
+                    ahead.pop()
+                return
 
     def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool,
                 stamp_ns: int | None = None) -> None:  # fmt: skip
@@ -399,6 +519,54 @@ class ContactTally:
                "back_contact_fraction": self.back / n, "impacts": self.impacts}  # fmt: skip
         self._reset()
         return out
+
+
+class _Delivery:
+    """Hands computed blocks to the sinks: ``computed`` (the staging sinks prepare them) and, block by
+    block in order, ``write`` (in a paced run at the block's due instant to the sinks that publish,
+    then to the others), with the run's real-time factor, progress and status."""
+
+    def __init__(self, engine: Engine, sinks, statuses, *, start, samples, pacer, status_period, report_rtf,
+                 realtime, progress) -> None:  # fmt: skip
+        self.engine, self.statuses, self.start, self.samples = engine, statuses, start, samples
+        self.pacer, self.status_period, self.report_rtf = pacer, status_period, report_rtf
+        self.realtime, self.progress = realtime, progress
+        # sinks that publish go out at the due instant (prepared before it), the others after them:
+        # their threads then work while the loop sleeps, not around the instant
+        self.paced = [s for s in sinks if getattr(s, "paced", False)] if pacer is not None else []
+        self.rest = [s for s in sinks if s not in self.paced]
+        self.staging = [s for s in sinks if hasattr(s, "stage")]
+        self.wall0 = time.monotonic()
+        self.next_status = 0.0
+
+    def computed(self, blocks: list[RunBlock]) -> list[RunBlock]:
+        for s in self.staging:
+            s.stage(blocks)
+        return blocks
+
+    def failed(self, err: DivergenceError) -> None:
+        self.engine._status(self.statuses, self.pacer, healthy=False, message=str(err),
+                            realtime=self.realtime)
+
+    def write(self, rb: RunBlock) -> None:
+        e = self.engine
+        e._contact.add(rb.block)
+        for s in self.paced:
+            s.write(rb)
+        if self.pacer is not None:
+            self.pacer.sent()
+        for s in self.rest:
+            s.write(rb)
+        done = round(rb.block.t0 * e.settings.sample_rate) + rb.block.n  # samples of the run so far
+        if self.report_rtf:
+            run_time = done / e.settings.sample_rate - self.start * e.settings.block_seconds
+            e.rtf = run_time / max(time.monotonic() - self.wall0, 1e-9)
+        if self.progress is not None and self.samples is not None:
+            self.progress(done, self.samples)
+        if self.status_period is not None and rb.block.t0 >= self.next_status - 1e-12:
+            e._status(self.statuses, self.pacer, healthy=True, message="running", realtime=self.realtime,
+                      stamp_ns=rb.end_ns)  # fmt: skip
+            self.next_status = rb.block.t0 + self.status_period
 
 
 def block_count(duration: float, settings: RunSettings) -> int:

@@ -16,6 +16,11 @@ __all__ = ["Constant", "OperatingPointSource", "Ramp", "Schedule", "SetPoints"]
 
 
 class OperatingPointSource(Protocol):
+    """Gives each block's operating point. A source may also say when its points stand still
+    (``standing(current)``: every later block gets ``current`` until something changes) and
+    signal a change (``changed``, a ``threading.Event`` it sets): a paced run then computes blocks
+    ahead of time while it stands, and recomputes them from the change on (``Pacer.lookahead``)."""
+
     initial: OperatingCondition
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
@@ -30,6 +35,9 @@ class Constant:
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
         return current
+
+    def standing(self, current: OperatingCondition) -> bool:
+        return True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +93,7 @@ class SetPoints:
         self._target = initial
         self._profile: list | None = None  # [profile, run time of its start]
         self._lock = threading.Lock()
+        self.changed = threading.Event()  # set when the target or profile changes
         self.dt = block_seconds
         self.speed_ramp, self.torque_ramp = speed_ramp, torque_ramp
 
@@ -96,6 +105,8 @@ class SetPoints:
     def set(self, op: OperatingCondition) -> None:
         """A new target (ends a profile being played)."""
         with self._lock:
+            if op != self._target or self._profile is not None:  # (a controller repeats its set-point)
+                self.changed.set()
             self._target = op
             self._profile = None
 
@@ -106,6 +117,12 @@ class SetPoints:
         with self._lock:
             self._target = base
             self._profile = [profile, None]
+            self.changed.set()
+
+    def standing(self, current: OperatingCondition) -> bool:
+        """No profile playing and ``current`` at the target: every later block gets ``current``."""
+        with self._lock:
+            return self._profile is None and self._target == current
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
         with self._lock:

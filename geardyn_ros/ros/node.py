@@ -84,6 +84,8 @@ _STARTUP = {
     "time_mode": ("realtime", "realtime (wall clock) or sim (publish /clock)"),
     "rate_factor": (0.0, "sim mode: simulated s per wall s (0: as fast as possible)"),
     "max_duration": (0.0, "stop after this much simulated time [s] (0: run until shut down)"),
+    "lookahead": (0.1, "paced: while the operating point stands, compute this much time of blocks "
+                  "ahead [s], recomputed from a change on (0: every block just in time)"),
     "seed": (0, "seed of the sensors' noise (same seed, same data)"),
     "wait_for_subscribers": (0, "start once the node's topics have this many subscriptions in total"),
     "speed_ramp": (0.0, "max rate of change of the speed set-point [rad/s^2] (0: step)"),
@@ -209,6 +211,7 @@ class GearboxNode(Node):
             ("time_mode", p["time_mode"] in ("realtime", "sim"), "realtime or sim"),
             ("rate_factor", p["rate_factor"] >= 0.0, ">= 0"),
             ("max_duration", p["max_duration"] >= 0.0, ">= 0"),
+            ("lookahead", 0.0 <= p["lookahead"] <= 1.0, "0 to 1 s"),
             ("wait_for_subscribers", 0 <= p["wait_for_subscribers"] <= 1000, "0 to 1000"),
             ("speed_ramp", p["speed_ramp"] >= 0.0, ">= 0"),
             ("torque_ramp", p["torque_ramp"] >= 0.0, ">= 0"),
@@ -431,7 +434,8 @@ class GearboxNode(Node):
         sim = p["time_mode"] == "sim"
         pacer = None
         if not sim or p["rate_factor"] > 0:  # simulated s per wall s
-            pacer = Pacer(self.settings.block_seconds, p["rate_factor"] if sim else 1.0, stop=self._stop)
+            pacer = Pacer(self.settings.block_seconds, p["rate_factor"] if sim else 1.0, stop=self._stop,
+                          lookahead=p["lookahead"])  # fmt: skip
         while not self._stop.is_set() and self.publisher.subscriptions() < p["wait_for_subscribers"]:
             time.sleep(0.01)
         self.engine.time_origin_ns = 0 if sim else self.get_clock().now().nanoseconds
