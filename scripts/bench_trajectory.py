@@ -14,7 +14,7 @@
   as a rig would run it; and the same node at a standing operating point (no set-points; the steps
   at the end only), what messaging alone costs.
 
-    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1]
+    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--param lookahead:=0] [--hil-only]
 """
 
 from __future__ import annotations
@@ -166,34 +166,39 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--seconds", type=float, default=10.0, help="HIL duration [s]")
     ap.add_argument("--runup-seconds", type=float, default=1.0, help="offline run-up duration [s]")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a node parameter for every HIL run (repeatable), e.g. lookahead:=0")
+    ap.add_argument("--hil-only", action="store_true", help="skip the offline run-up")
     args = ap.parse_args()
     crack = (ToothFault.model_validate(CRACK),)
-    res = {
-        "offline": {"healthy": offline(args.runup_seconds, ()), "cracked": offline(args.runup_seconds, crack)}
-    }
+    res = {"offline": {} if args.hil_only else {"healthy": offline(args.runup_seconds, ()),
+                                                 "cracked": offline(args.runup_seconds, crack)}}  # fmt: skip
+    extra = tuple(args.param)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
     rclpy.init()
     node = rclpy.create_node("bench_trajectory_client")
     executor = SingleThreadedExecutor()  # one for the run: rclpy.spin_once(node) rebuilds one per call
     executor.add_node(node)
-    res["hil"] = {"healthy": hil(node, executor, args.seconds, "configured"),
-                  "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER)}  # fmt: skip
+    res["hil"] = {"healthy": hil(node, executor, args.seconds, "configured", params=extra),
+                  "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, params=extra)}  # fmt: skip
     if _fifo_permitted():  # what a rig would run: the stepping thread under SCHED_FIFO
-        rt = (f"realtime_priority:={RT_PRIORITY}",)
+        rt = (f"realtime_priority:={RT_PRIORITY}", *extra)
         for name, faults in (("healthy", "configured"), ("cracked", CRACK_PARAMETER)):
             res["hil"][f"{name}, realtime_priority"] = hil(node, executor, args.seconds, faults, params=rt)
     # the same node, recording, at a standing operating point: what messaging alone costs
-    res["standing"] = {"healthy": hil(node, executor, args.seconds, "configured", moving=False),
-                       "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, moving=False)}
+    res["standing"] = {
+        "healthy": hil(node, executor, args.seconds, "configured", moving=False, params=extra),
+        "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, moving=False, params=extra),
+    }
     node.destroy_node()
     rclpy.shutdown()
     if args.json:
         print(json.dumps(res))
         return
-    print(
-        f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant (target <= 1.25):"
-    )
+    if res["offline"]:
+        print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant "
+              "(target <= 1.25):")  # fmt: skip
     for name, r in res["offline"].items():
         print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f}")
     print(f"HIL, {args.seconds:g} s of sine set-points at 100 Hz, recording (targets: 0 misses, p99 < 2 ms, "

@@ -459,7 +459,7 @@ class Stepper:
         self._models: list[tuple[int, LTVModel]] = []  # (first sample, model) in force, in the pass
         self._chunk = _MAX_CHUNK
         self._last_change = -math.inf  # time of the last contact change [s]
-        self._spans: list[tuple[dict, _Span]] | None = None  # a pass's committed spans, when asked for
+        self._spans: list[_Span] | None = None  # a pass's committed spans, when asked for
         self.check_faults(op)
         self._use(op)
         self._anchor(self._t0)  # time at which the current mesh cycle started
@@ -582,7 +582,7 @@ class Stepper:
         if (spans is None or len(spans) != 1 or self._op is not before["_op"] or len(self._models) != 1
                 or before["_regime"] != self._all_drive):  # fmt: skip
             return blocks, None
-        span = spans[0][1]
+        span = spans[0]
         states, st, cycles = [before], before, 0
         for i in range(1, count):
             st = dict(st)  # what _commit of a span ending at the block's start leaves
@@ -895,7 +895,7 @@ class Stepper:
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
         if self._spans is not None:
-            self._spans.append((self.state(), span))
+            self._spans.append(span)
         adv = span.adv
         # Keep the cycle containing the next sample as the anchor.
         self._advance_anchor(adv)

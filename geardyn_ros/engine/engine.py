@@ -315,7 +315,7 @@ class Engine:
         sensors block by block, and the :meth:`state` before each. None, the state as before, when
         the pass cannot give the states within it (a contact change)."""
         n = self.settings.block_samples
-        before, bearings = self.state(), self.bearings.state()
+        before = self.state()
         events = self.stepper.contact_events
         c0 = time.perf_counter()
         phys, stepper_states = self.stepper.advance_blocks_with_states(n, count)
@@ -328,7 +328,7 @@ class Engine:
         states, sensed = [], []
         for j, (b, st) in enumerate(zip(physics, stepper_states, strict=True)):
             k0 = self._samples + j * n
-            states.append((self.index + j, k0, self.op, st, self.sensors.state(), bearings))
+            states.append((self.index + j, k0, self.op, st, self.sensors.state(), before[5]))
             sensed += self.sensors.sense([b], k0)
         return self._blocks(physics, sensed, n, c0), states
 
