@@ -14,7 +14,8 @@
   as a rig would run it; and the same node at a standing operating point (no set-points; the steps
   at the end only), what messaging alone costs.
 
-    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--param lookahead:=0] [--hil-only]
+    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--hil-only]
+                                       [--param lookahead:=0 ...]
 """
 
 from __future__ import annotations
