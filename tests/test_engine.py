@@ -48,19 +48,25 @@ def test_sensors_run_once_per_block_whatever_the_sinks(tmp_path, capsys, counted
     assert counted == alone  # the same, with the bag, Rerun and the summary attached
 
 
+def _noisy(system: GearSystem) -> GearSystem:
+    """``system`` with noisy, filtered probes, a jittering tachometer and noisy accelerometers."""
+    from geardyn_ros.core.config import GearboxConfig
+
+    data = system.config.model_dump()
+    data["sensors"]["probes"].update(noise_rms_v=0.01, bandwidth_hz=10000.0)
+    data["sensors"]["tach"]["jitter_s"] = 1e-6
+    data["sensors"]["accelerometer"]["noise_rms_m_per_s2"] = 0.3
+    return GearSystem.from_config(GearboxConfig.model_validate(data))
+
+
 def test_an_unpaced_run_gives_the_blocks_of_one_computed_block_by_block(ii_b):
     """An unpaced run computes BATCH_SECONDS of blocks in one pass (physics, sensors, messages):
     the same channels to rounding, the same noise and tachometer jitter, the same records, each
     tachometer edge in the block whose samples saw it, and the same message bytes from blocks that
     are the same."""
-    from geardyn_ros.core.config import GearboxConfig
     from geardyn_ros.ros.outputs import OutputSettings, RosEncoder
 
-    data = ii_b.config.model_dump()
-    data["sensors"]["probes"].update(noise_rms_v=0.01, bandwidth_hz=10000.0)
-    data["sensors"]["tach"]["jitter_s"] = 1e-6
-    data["sensors"]["accelerometer"]["noise_rms_m_per_s2"] = 0.3
-    system = GearSystem.from_config(GearboxConfig.model_validate(data))
+    system = _noisy(ii_b)
     settings = RunSettings(seed=4, tach_pulses_per_rev=60)
     stepped = Engine(system, settings)
     singles = [stepped.step() for _ in range(13)]
@@ -319,14 +325,10 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
     tachometer jitter) to rounding (as an unpaced run's passes), the records the same."""
     import threading
 
-    from geardyn_ros.core.config import BearingFault, GearboxConfig
+    from geardyn_ros.core.config import BearingFault
     from geardyn_ros.engine import Pacer, SetPoints
 
-    data = ii_b.config.model_dump()
-    data["sensors"]["probes"].update(noise_rms_v=0.01, bandwidth_hz=10000.0)
-    data["sensors"]["tach"]["jitter_s"] = 1e-6
-    data["sensors"]["accelerometer"]["noise_rms_m_per_s2"] = 0.3
-    system = GearSystem.from_config(GearboxConfig.model_validate(data))
+    system = _noisy(ii_b)
     settings = RunSettings(block_duration=0.005, seed=3)
     op0 = OperatingCondition.from_config(system.config)
     source = SetPoints(op0, block_seconds=settings.block_seconds)
