@@ -240,6 +240,13 @@ def test_bad_startup_parameter_is_rejected(ros):
     assert proc.returncode == 2
     assert "model" in err
     assert "xdof" in err
+    for bad, words in (("lookahead:=2.0", ("lookahead = 2.0", "0 to 1 s")),
+                       ("lookahead:=0", ("'lookahead'", "INTEGER", "DOUBLE", "0.0"))):  # fmt: skip
+        proc = start_node(bad)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 2
+        assert all(w in err for w in words), err
+        assert "Traceback" not in err
 
 
 _SLOW_SUBSCRIBER = """

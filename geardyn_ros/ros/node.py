@@ -32,6 +32,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -531,6 +532,10 @@ def main(argv: list[str] | None = None) -> int:
         node.start()
         while not stop.is_set() and not node.finished.is_set():
             executor.spin_once(timeout_sec=0.05)
+    except InvalidParameterTypeException as err:  # e.g. lookahead:=0 for a floating-point parameter
+        print(f"geardyn node: error: {err} (write a floating-point value with a decimal point, e.g. 0.0)",
+              file=sys.stderr)  # fmt: skip
+        return 2
     except (ConfigError, ValueError, RuntimeError) as err:  # RuntimeError: e.g. no Rerun viewer to spawn
         print(f"geardyn node: error: {err}", file=sys.stderr)
         return 2
