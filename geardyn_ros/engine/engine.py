@@ -128,7 +128,7 @@ class Pacer:
             raise ValueError(f"lookahead = {lookahead!r} s must be finite and at least 0")
         self.t_block = block_seconds
         self.rate = rate
-        self.ahead = math.floor(lookahead / block_seconds + 1e-9)  # [blocks] beyond the one due next
+        self.ahead_blocks = math.floor(lookahead / block_seconds + 1e-9)  # the lookahead [blocks]
         self.stop = stop or threading.Event()
         self.wall0 = time.monotonic()
         self.misses = 0
@@ -429,7 +429,7 @@ class Engine:
                 continue  # the first block left, or none: computed just in time
             ahead.popleft()
             deliver.write(rb)
-            if len(ahead) <= pacer.ahead // 2 and pacer.ahead and self.standing():
+            if pacer.ahead_blocks and len(ahead) <= pacer.ahead_blocks // 2 and self.standing():
                 self._compute_ahead(ahead, deliver, pacer, start, samples)
 
     def _compute_ahead(self, ahead: deque, deliver: _Delivery, pacer: Pacer, start: int,
@@ -437,7 +437,7 @@ class Engine:
         """Up to the pacer's lookahead of whole blocks ahead (fewer before the run's end) in one
         pass, each with the state before it, as many as leave the first one not yet published on
         time (by the cost of recent passes); block by block after a pass met a contact change."""
-        count = pacer.ahead - len(ahead)
+        count = pacer.ahead_blocks - len(ahead)
         if samples is not None:
             count = min(count, (samples - self._samples) // self.settings.block_samples)
         first = ahead[0][0].index if ahead else self.index  # the next block to go out
