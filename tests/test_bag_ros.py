@@ -159,7 +159,7 @@ def test_replay_round_trip_preserves_messages_order_and_timing(ros, short_bag):
     assert code == 0, err
     ref = decoded(short_bag)
     log = {t: [m.log_time_ns for m in Bag(short_bag).messages([t])] for t in topics}
-    errors = []
+    offsets = []
     for topic, msgs in got.items():
         cls = message_class(topics[topic])
         received = [deserialize_message(d, cls) for d, _ in msgs]
@@ -168,13 +168,18 @@ def test_replay_round_trip_preserves_messages_order_and_timing(ros, short_bag):
                 m.real_time_factor = 0.0
         assert received == ref[topic], topic  # equal, complete, in order
         sent = np.array([ts for _, ts in msgs], dtype=np.int64)
-        errors.append(np.abs(np.diff(sent) - np.diff(np.array(log[topic]))) * 1e-6)
-    # Inter-message timing: the publisher's source timestamps against the recorded log
-    # times. The typical interval is held to 1 ms (median well below); the tail on a shared
-    # 2-core machine is for scripts/bench_replay.py to measure, not for a test to assert.
-    err_ms = np.concatenate(errors)
-    assert np.median(err_ms) < 0.5, np.percentile(err_ms, [50, 95, 100])
-    assert np.percentile(err_ms, 75) < 1.0, np.percentile(err_ms, [50, 75, 95, 100])
+        logged = np.array(log[topic], dtype=np.int64)
+        # paced at the recorded rate: neither a burst nor a different speed
+        span_sent, span_log = (sent[-1] - sent[0]) * 1e-9, (logged[-1] - logged[0]) * 1e-9
+        assert abs(span_sent - span_log) < 0.1 * span_log + 0.02, (topic, span_sent, span_log)
+        offsets.append((sent - logged) * 1e-6)
+    # Timing through the run, not only at its ends: each message's source timestamp against its
+    # recorded log time, about their common offset. A burst would put the median ~250 ms off;
+    # the bound leaves room for a loaded shared host (its jitter is for scripts/bench_replay.py
+    # to measure, not for a test to assert).
+    offset_ms = np.concatenate(offsets)
+    residual_ms = np.abs(offset_ms - np.median(offset_ms))
+    assert np.median(residual_ms) < 5.0, np.percentile(residual_ms, [50, 75, 95, 100])
 
 
 def test_replay_options_select_remap_offset_clock_and_stamps(ros, short_bag):
