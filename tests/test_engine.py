@@ -376,3 +376,39 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
                                        err_msg=f"{name}, block {k}")  # fmt: skip
         for shaft, t in a.tach_edges.items():
             np.testing.assert_allclose(edges[shaft][k], t, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("lookahead", [None, 0.0, 0.05], ids=["unpaced", "just-in-time", "ahead"])
+def test_a_run_away_state_is_reported_unhealthy_raised_and_the_sinks_closed(ii_b, status_sink, lookahead):
+    """Whichever way the blocks are computed (unpaced passes, paced one by one, or ahead), a state
+    that runs away stops the run: the status sinks hear why (unhealthy), the error goes on to the
+    caller, and every sink is closed with the blocks written before it."""
+    import threading
+
+    from geardyn_ros.core import DivergenceError
+    from geardyn_ros.engine import Pacer
+
+    settings = RunSettings(block_duration=0.005)
+    engine = Engine(ii_b, settings)
+
+    class Corrupting(Collector):
+        closed = False
+
+        def write(self, rb):
+            super().write(rb)
+            if rb.index == 2:  # the state the next computation starts from runs away
+                engine.stepper._z_cs = engine.stepper._z_cs * 1e6
+
+        def close(self):
+            self.closed = True
+
+    sink = Corrupting()
+    pacer = None if lookahead is None else Pacer(settings.block_seconds, stop=threading.Event(),
+                                                 lookahead=lookahead)  # fmt: skip
+    with pytest.raises(DivergenceError, match="ran away"):
+        engine.run([sink, status_sink], samples=40 * settings.block_samples, pacer=pacer, status_period=10.0)
+    assert sink.closed
+    assert 3 <= len(sink.blocks) < 40
+    last = status_sink.seen[-1]
+    assert not last.healthy
+    assert "ran away" in last.message

@@ -10,12 +10,13 @@ time. ``Engine.run(sinks)`` is the loop: step (when paced, as late as is safe), 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -387,11 +388,8 @@ class Engine:
         batch = max(1, math.floor(BATCH_SECONDS / self.settings.block_seconds + 1e-9))
         while not stop.is_set() and (samples is None or self._samples < samples):
             count, n = self._next_count(batch, samples)
-            try:
+            with deliver.reporting_divergence():
                 blocks = self.steps(count, n)
-            except DivergenceError as err:
-                deliver.failed(err)
-                raise
             for rb in deliver.computed(blocks):
                 deliver.write(rb)
 
@@ -416,11 +414,8 @@ class Engine:
                 count, n = self._next_count(1, samples)
                 wait = pacer.wait_compute(self.index - start)
                 t_work = time.monotonic()
-                try:
+                with deliver.reporting_divergence():
                     blocks = deliver.computed(self.steps(count, n, wait=wait))
-                except DivergenceError as err:
-                    deliver.failed(err)
-                    raise
                 pacer.worked(time.monotonic() - t_work - self.stepper.waited)
                 ahead.append((blocks[0], None))
             rb = ahead[0][0]
@@ -446,7 +441,7 @@ class Engine:
             count = min(count, math.floor((pacer.due(first - start) - t0 - 1e-3) / (1.5 * self._ahead_cost)))
         if count <= 0 or self.changed.is_set() or not self.bearings.idle:
             return
-        try:
+        with deliver.reporting_divergence():
             got = self.ahead(count) if self._ahead_passes else None
             if got is None:
                 got = [], []
@@ -455,9 +450,6 @@ class Engine:
                         break
                     got[1].append(self.state())
                     got[0].extend(self.steps(1))
-        except DivergenceError as err:
-            deliver.failed(err)
-            raise
         blocks, states = got
         if blocks:
             deliver.computed(blocks)
@@ -544,9 +536,15 @@ class _Delivery:
             s.stage(blocks)
         return blocks
 
-    def failed(self, err: DivergenceError) -> None:
-        self.engine._status(self.statuses, self.pacer, healthy=False, message=str(err),
-                            realtime=self.realtime)
+    @contextlib.contextmanager
+    def reporting_divergence(self) -> Iterator[None]:
+        """A DivergenceError inside is reported to the status sinks (unhealthy), then raised."""
+        try:
+            yield
+        except DivergenceError as err:
+            self.engine._status(self.statuses, self.pacer, healthy=False, message=str(err),
+                                realtime=self.realtime)
+            raise
 
     def write(self, rb: RunBlock) -> None:
         e = self.engine
