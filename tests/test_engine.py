@@ -5,7 +5,6 @@ sweep index."""
 
 import dataclasses
 import json
-import time
 
 import numpy as np
 import pytest
@@ -329,7 +328,7 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
     from geardyn_ros.engine import Pacer, SetPoints
 
     system = _noisy(ii_b)
-    settings = RunSettings(block_duration=0.005, seed=3)
+    settings = RunSettings(block_duration=0.01, seed=3)
     op0 = OperatingCondition.from_config(system.config)
     source = SetPoints(op0, block_seconds=settings.block_seconds)
     engine = Engine(system, settings, source)
@@ -339,9 +338,25 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
     pacer = Pacer(settings.block_seconds, stop=threading.Event(), lookahead=0.05)
     fault = BearingFault(kind="outer_race", bearing="pinion", width_m=2e-4)
 
-    def changes():
-        for t, change in ((0.10, 1.2), (0.16, 0.9), (0.24, None)):
-            time.sleep(max(pacer.wall0 + t - time.monotonic(), 0.0))
+    pending = [(10, 1.2), (25, 0.9), (40, None)]  # (after block, torque factor or the defect)
+
+    class Changing(Collector):
+        """Keeps the blocks, and makes each change once the run has gone past its block with a
+        block computed ahead that just in time would not be computed yet (so that some must be
+        dropped, whatever the host's speed)."""
+
+        computed = -1
+
+        def stage(self, blocks):
+            self.computed = blocks[-1].index
+
+        def write(self, rb):
+            super().write(rb)
+            if not pending or rb.index < pending[0][0] or self.computed < rb.index + 2:
+                return
+            if pacer.committed(self.computed):
+                return
+            change = pending.pop(0)[1]
             if change is None:
                 engine.set_bearing_faults((fault,))
             else:
@@ -349,11 +364,9 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
                 source.set(op)
                 engine.prepare(op)
 
-    keep = Collector()
-    thread = threading.Thread(target=changes)
-    thread.start()
+    keep = Changing()
     engine.run([keep], samples=70 * settings.block_samples, pacer=pacer)
-    thread.join()
+    assert not pending, "a change found no block computed ahead to drop"
     blocks = list(keep.blocks)
     assert len(blocks) == 70
     assert [b.sequence for b in blocks] == list(range(70))
@@ -412,3 +425,36 @@ def test_a_run_away_state_is_reported_unhealthy_raised_and_the_sinks_closed(ii_b
     last = status_sink.seen[-1]
     assert not last.healthy
     assert "ran away" in last.message
+
+
+def test_one_slow_pass_does_not_stop_the_blocks_ahead(ii_b):
+    """The size of a pass ahead follows the cost of the last one; a pass inflated by a stall of
+    the host (here: said to have cost 0.1 s a block) must not stop the blocks ahead for good."""
+    import threading
+
+    from geardyn_ros.engine import Pacer
+
+    settings = RunSettings(block_duration=0.01)
+    engine = Engine(ii_b, settings)
+    pacer = Pacer(settings.block_seconds, stop=threading.Event(), lookahead=0.05)
+
+    class Watch(Collector):
+        computed = -1
+
+        def __init__(self):
+            super().__init__()
+            self.ahead_after_stall: list[int] = []
+
+        def stage(self, blocks):
+            self.computed = blocks[-1].index
+
+        def write(self, rb):
+            super().write(rb)
+            if rb.index == 5:
+                engine._ahead_cost = 0.1
+            elif rb.index > 5 and self.computed > rb.index + 1:
+                self.ahead_after_stall.append(rb.index)
+
+    watch = Watch()
+    engine.run([watch], samples=45 * settings.block_samples, pacer=pacer)
+    assert watch.ahead_after_stall, "no block was computed ahead after the stall"

@@ -67,19 +67,14 @@ class SensorSuite:
 
     def state(self) -> tuple:
         """The transducers' state (filters, tachometer phases), to go back to with :meth:`restore`."""
-        def copied(zi):
-            return None if zi is None else zi.copy()
-
-        return (copied(self._probe_zi), dict(self._tach_last),
-                [(copied(a._mode_zi), copied(a._lp_zi)) for a in self._accels.values()])  # fmt: skip
+        return (_copied(self._probe_zi), dict(self._tach_last), [a.state() for a in self._accels.values()])
 
     def restore(self, state: tuple) -> None:
         probe_zi, tach_last, accels = state
-        self._probe_zi = None if probe_zi is None else probe_zi.copy()
+        self._probe_zi = _copied(probe_zi)
         self._tach_last = dict(tach_last)
-        for a, (mode_zi, lp_zi) in zip(self._accels.values(), accels, strict=True):
-            a._mode_zi = None if mode_zi is None else mode_zi.copy()
-            a._lp_zi = None if lp_zi is None else lp_zi.copy()
+        for a, st in zip(self._accels.values(), accels, strict=True):
+            a.restore(st)
 
     def warm(self, block: Block) -> None:
         """Load the compiled loops now (on ``block``, with a suite of the same spec: this one's state
@@ -212,6 +207,13 @@ class _Accelerometer:
         self._mode_zi: np.ndarray | None = None  # (modes, 2)
         self._lp_zi: np.ndarray | None = None  # (1, sections, 2)
 
+    def state(self) -> tuple:
+        """The filter states (structural modes, low-pass), to go back to with :meth:`restore`."""
+        return _copied(self._mode_zi), _copied(self._lp_zi)
+
+    def restore(self, state: tuple) -> None:
+        self._mode_zi, self._lp_zi = map(_copied, state)
+
     def process(self, forces: np.ndarray, noise) -> np.ndarray:
         """Acceleration [m/s^2] from the bearing forces (4, n); ``noise(sd, n)`` gives the noise (drawn
         only when there is noise: a generator costs ~25 us)."""
@@ -257,3 +259,7 @@ def _tach(block: Block, pulses_per_rev: int, duty: float, last: dict) -> tuple[d
         edges[shaft] = (times, seen)
         last[shaft] = (phase, t_last)
     return waves, edges
+
+
+def _copied(zi: np.ndarray | None) -> np.ndarray | None:
+    return None if zi is None else zi.copy()

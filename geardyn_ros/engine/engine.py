@@ -438,7 +438,13 @@ class Engine:
         first = ahead[0][0].index if ahead else self.index  # the next block to go out
         t0 = time.monotonic()
         if self._ahead_cost:
-            count = min(count, math.floor((pacer.due(first - start) - t0 - 1e-3) / (1.5 * self._ahead_cost)))
+            room = pacer.due(first - start) - t0 - 1e-3  # [s] before the next block must go out
+            fits = math.floor(room / (1.5 * self._ahead_cost))
+            if room > 0 and fits < 1:
+                # the cost is from the last pass, which a stall of the host inflates: let it decay,
+                # or one stall would stop the blocks ahead for the rest of the run
+                self._ahead_cost *= 0.8
+            count = min(count, fits)
         if count <= 0 or self.changed.is_set() or not self.bearings.idle:
             return
         with deliver.reporting_divergence():
