@@ -13,7 +13,8 @@ from numba import njit
 
 __all__ = [
     "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
-    "cycle_starts", "find_crossing", "hermite_states", "locate", "mesh_channels", "pair_margin",
+    "cycle_starts", "drive_augmented", "find_crossing", "hermite_states", "locate", "mesh_channels",
+    "pair_margin",
 ]  # fmt: skip
 
 BASE_CHANNELS = (
@@ -421,3 +422,85 @@ def build_cycle(A1, A2, As, Ae, dt, d, P, C):  # pragma: no cover - compiled
                     C[j, r, n + c] = da
                     C[j, r, 2 * n + c] = -3.0 * za - 2.0 * da + 3.0 * zb - db
                     C[j, r, 3 * n + c] = 2.0 * za + da - 2.0 * zb + db
+
+
+@njit(cache=True, nogil=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """np.interp(x, xp, fp) for one x, with its rounding (ends held, exact at the nodes)."""
+    m = xp.size
+    if x >= xp[m - 1]:
+        return fp[m - 1]
+    if x < xp[0]:
+        return fp[0]
+    j = np.searchsorted(xp, x, side="right") - 1  # xp[j] <= x < xp[j + 1]
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[j]
+    if math.isnan(out):
+        out = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(out) and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def drive_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+                    a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, excR, R,
+                    out):  # pragma: no cover - compiled
+    """``LTVModel.augmented`` at roll distances s (P,) with the drive flanks alone in contact, into
+    out (P, n + 1, n + 1), zeroed here; the same operations in the same order as the numpy form.
+
+    k0 / k1 (slots, nodes of the segment) and xs0 / xs1: the cycle table's two segments (s < s_exit,
+    s >= s_exit); ``on`` the drive slots in contact; mu(u) tabulated (mu_u, mu_v) or ``mu_mean``;
+    rho = (a_p X_p + a_g X_g) / D; c = zeta2 sqrt(k J_e); excR = exc R."""
+    N = mass.size
+    n_osc = exc.size
+    n = 2 * N + n_osc
+    out[:] = 0.0
+    eK = np.empty(N)
+    eC = np.empty(N)
+    for p in range(s.size):
+        x = s[p]
+        Ks = 0.0
+        Cs = 0.0
+        KG = 0.0
+        CG = 0.0
+        Kf = 0.0
+        Cf = 0.0
+        for i in range(offsets.size):
+            k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
+            k = k * on[i]
+            c = zeta2 * math.sqrt(k * J_e)
+            u = x + offsets[i]
+            sign = -1.0 if u < L_AP else 1.0
+            mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+            X_p = L_XA + u
+            X_g = L_XY - X_p
+            rho = (a_p * X_p + a_g * X_g) / D
+            mus = mu * sign
+            Ks += k
+            Cs += c
+            KG += mus * k * rho
+            CG += mus * c * rho
+            Kf += mus * k
+            Cf += mus * c
+        eK[0] = Ks + KG
+        eC[0] = Cs + CG
+        if N > 1:
+            eK[1], eK[2], eK[3], eK[4] = Ks, -Ks, Kf, -Kf
+            eC[1], eC[2], eC[3], eC[4] = Cs, -Cs, Cf, -Cf
+        A = out[p]
+        for a in range(N):
+            A[a, N + a] = 1.0
+            for b in range(N):
+                kb = K_bear[a] if a == b else 0.0
+                cb = C_bear[a] if a == b else 0.0
+                A[N + a, b] = -(eK[a] * g[b] + kb) / mass[a]
+                A[N + a, N + b] = -(eC[a] * g[b] + cb) / mass[a]
+            A[N + a, n] = f[a] / mass[a]
+            for j in range(n_osc):
+                A[N + a, 2 * N + j] = -(eK[a] * exc[j] + eC[a] * excR[j]) / mass[a]
+        for i in range(n_osc):
+            for j in range(n_osc):
+                A[2 * N + i, 2 * N + j] = R[i, j]

@@ -82,6 +82,14 @@ class CycleTable:
     def _segments(self) -> tuple[np.ndarray, np.ndarray]:
         return self.segment == 0, self.segment == 1
 
+    @cached_property
+    def segment_stiffness(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s, k) of each segment, k as (slots, nodes), contiguous: what compiled code interpolates."""
+        out = []
+        for sel in self._segments:
+            out += [np.ascontiguousarray(self.s[sel]), np.ascontiguousarray(self.k[sel].T)]
+        return tuple(out)
+
     def _interp(self, s, values: np.ndarray) -> np.ndarray:
         s = np.asarray(s, dtype=float)
         if s.ndim == 0:  # one point (reference integrators): one segment, no masks

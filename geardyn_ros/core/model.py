@@ -34,6 +34,7 @@ from typing import Literal
 
 import numpy as np
 
+from ._kernels import drive_augmented
 from .config import ConfigError, GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
@@ -576,6 +577,18 @@ class LTVModel:
     def augmented(self, s) -> np.ndarray:
         """[[A(s), B(s) exc, b(s)], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
         s = np.asarray(s, dtype=float)
+        n = self.n_state
+        if not self.coasting:  # the drive flanks alone: compiled
+            out = np.empty((s.size, n + 1, n + 1))
+            t = self.table
+            drive_augmented(np.ascontiguousarray(s.ravel()), *t.segment_stiffness, t.s_exit, t.offsets,
+                            self.drive_on, *self._drive_constants, self.mass, self.K_bear, self.C_bear,
+                            self.g, self.forcing, self.exc, self.exc @ self.R, self.R, out)  # fmt: skip
+            return out.reshape(*s.shape, n + 1, n + 1)
+        return self._augmented(s)
+
+    def _augmented(self, s: np.ndarray) -> np.ndarray:
+        """``augmented`` in numpy, any contact state."""
         N, n = self.n_dof, self.n_state
         eK, eC, eKc, eCc = self._couplings(s)  # once: the matrices and the excitation columns share them
         K, C = self._matrices(eK, eC, eKc, eCc)
@@ -593,6 +606,16 @@ class LTVModel:
             out[..., N : 2 * N, 2 * N : n] = -gen / self.mass[:, None]
             out[..., 2 * N : n, 2 * N : n] = self.R
         return out
+
+    @cached_property
+    def _drive_constants(self) -> tuple:
+        """The friction table and the constants of ``_terms``, as ``drive_augmented`` takes them."""
+        sysm, g, fr = self.system, self.system.geometry, self.friction
+        b = sysm.bodies
+        mu_u, mu_v = (fr.u, fr.mu_of_u) if fr.local else (np.zeros(1), np.zeros(1))
+        return (np.ascontiguousarray(mu_u, dtype=float), np.ascontiguousarray(mu_v, dtype=float),
+                float(fr.mu_mean), bool(fr.local), g.L_AP, g.L_XA, g.L_XY, b.J_g * g.r_bp, b.J_p * g.r_bg,
+                sysm.D, 2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e)  # fmt: skip
 
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """dz/dt at roll distance s (for reference integrators)."""
