@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "BASE_CHANNELS", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
+    "BASE_CHANNELS", "balance_powers", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
     "cycle_starts", "drive_augmented", "find_crossing", "hermite_states", "locate", "mesh_channels",
     "pair_margin",
 ]  # fmt: skip
@@ -504,3 +504,40 @@ def drive_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mea
         for i in range(n_osc):
             for j in range(n_osc):
                 A[2 * N + i, 2 * N + j] = R[i, j]
+
+
+@njit(cache=True, nogil=True)
+def balance_powers(X, d):  # pragma: no cover - compiled
+    """Into d (n,): the powers of two of ``stepper._balance`` for the batch X (batch, n, n)."""
+    n = X.shape[-1]
+    M = np.zeros((n, n))
+    for b in range(X.shape[0]):
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    M[i, j] = max(M[i, j], abs(X[b, i, j]))
+    d[:] = 1.0
+    for _ in range(40):
+        changed = False
+        for i in range(n):
+            c = 0.0
+            r = 0.0
+            for j in range(n):
+                c = max(c, M[j, i])
+                r = max(r, M[i, j])
+            if c == 0.0 or r == 0.0:
+                continue
+            x = 0.5 * math.log2(r / c)
+            e = math.floor(x)  # x rounded half to even, as Python's round
+            if x - e > 0.5 or (x - e == 0.5 and e % 2 != 0):
+                e += 1
+            f = 2.0**e
+            if f != 1.0:
+                d[i] *= f
+                for j in range(n):
+                    M[i, j] /= f
+                for j in range(n):
+                    M[j, i] *= f
+                changed = True
+        if not changed:
+            break

@@ -30,6 +30,7 @@ from typing import Protocol
 import numpy as np
 
 from ._kernels import (
+    balance_powers,
     build_cycle,
     channel_names,
     coast_channels,
@@ -112,23 +113,8 @@ def _balance(X: np.ndarray) -> np.ndarray:
     alike, over a batch (the sweeps of LAPACK's gebal on the batch's largest magnitudes). Positions
     [m] and velocities [m/s] differ by the mesh frequencies: unbalanced, the exponent's norm is
     ~1e4 where the dynamics' is ~0.25."""
-    mag = np.abs(X).max(axis=tuple(range(X.ndim - 2))) if X.ndim > 2 else np.abs(X)
-    M = mag * (1.0 - np.eye(X.shape[-1]))
-    d = np.ones(X.shape[-1])
-    for _ in range(40):
-        changed = False
-        for i in range(d.size):
-            c, r = M[:, i].max(), M[i, :].max()
-            if c == 0.0 or r == 0.0:
-                continue
-            f = 2.0 ** round(0.5 * math.log2(r / c))
-            if f != 1.0:
-                d[i] *= f
-                M[i, :] /= f
-                M[:, i] *= f
-                changed = True
-        if not changed:
-            break
+    d = np.empty(X.shape[-1])
+    balance_powers(np.ascontiguousarray(X.reshape(-1, *X.shape[-2:])), d)
     return d
 
 
