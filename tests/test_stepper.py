@@ -281,7 +281,7 @@ def test_the_states_within_a_pass_are_those_of_the_blocks_one_by_one(systems, ca
 @pytest.mark.parametrize("case", ["ii_a", "ii_b_local", "coulomb", "sdof", "eccentric", "cracked", "separated"])
 def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, case):
     """``LTVModel.augmented`` (compiled, drive flanks alone) gives what the numpy form gives, to the
-    last bit: every discretisation is built from it."""
+    last bit: every discretisation is built from it. ``rhs`` (compiled too) to rounding."""
     from geardyn_ros.core.config import ToothFault
 
     sysm = systems["example_ii_a" if case == "ii_a" else "example_ii_b"]
@@ -307,3 +307,8 @@ def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, cas
     compiled, numpy_form = m.augmented(s), m._augmented(s)
     assert np.array_equal(compiled, numpy_form)
     assert np.array_equal(m.augmented(s.reshape(2, -1)), numpy_form.reshape(2, -1, *numpy_form.shape[1:]))
+    # and the right-hand side the reference integrators call, at random states
+    rng = np.random.default_rng(2)
+    for x in s[::50]:
+        z = rng.standard_normal(m.n_state) * np.concatenate([np.full(2 * m.n_dof, 1e-5), np.ones(m.n_osc)])
+        np.testing.assert_allclose(m.rhs(x, z), m._rhs(x, z), rtol=1e-13, atol=0)

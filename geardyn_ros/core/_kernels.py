@@ -13,8 +13,8 @@ from numba import njit
 
 __all__ = [
     "BASE_CHANNELS", "balance_powers", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
-    "cycle_starts", "drive_augmented", "find_crossing", "hermite_states", "locate", "mesh_channels",
-    "pair_margin",
+    "cycle_starts", "drive_augmented", "drive_rhs", "find_crossing", "hermite_states", "locate",
+    "mesh_channels", "pair_margin",
 ]  # fmt: skip
 
 BASE_CHANNELS = (
@@ -445,6 +445,41 @@ def _interp(x, xp, fp):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+                   a_p, a_g, D, zeta2, J_e, eK, eC):  # pragma: no cover - compiled
+    """The drive flanks' coupling columns e_K, e_C at roll distance x (``LTVModel.coupling``), into
+    eK, eC (n_dof,): the same operations in the same order as the numpy form."""
+    Ks = 0.0
+    Cs = 0.0
+    KG = 0.0
+    CG = 0.0
+    Kf = 0.0
+    Cf = 0.0
+    for i in range(offsets.size):
+        k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
+        k = k * on[i]
+        c = zeta2 * math.sqrt(k * J_e)
+        u = x + offsets[i]
+        sign = -1.0 if u < L_AP else 1.0
+        mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+        X_p = L_XA + u
+        X_g = L_XY - X_p
+        rho = (a_p * X_p + a_g * X_g) / D
+        mus = mu * sign
+        Ks += k
+        Cs += c
+        KG += mus * k * rho
+        CG += mus * c * rho
+        Kf += mus * k
+        Cf += mus * c
+    eK[0] = Ks + KG
+    eC[0] = Cs + CG
+    if eK.size > 1:
+        eK[1], eK[2], eK[3], eK[4] = Ks, -Ks, Kf, -Kf
+        eC[1], eC[2], eC[3], eC[4] = Cs, -Cs, Cf, -Cf
+
+
+@njit(cache=True, nogil=True)
 def drive_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
                     a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, excR, R,
                     out):  # pragma: no cover - compiled
@@ -461,35 +496,8 @@ def drive_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mea
     eK = np.empty(N)
     eC = np.empty(N)
     for p in range(s.size):
-        x = s[p]
-        Ks = 0.0
-        Cs = 0.0
-        KG = 0.0
-        CG = 0.0
-        Kf = 0.0
-        Cf = 0.0
-        for i in range(offsets.size):
-            k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
-            k = k * on[i]
-            c = zeta2 * math.sqrt(k * J_e)
-            u = x + offsets[i]
-            sign = -1.0 if u < L_AP else 1.0
-            mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
-            X_p = L_XA + u
-            X_g = L_XY - X_p
-            rho = (a_p * X_p + a_g * X_g) / D
-            mus = mu * sign
-            Ks += k
-            Cs += c
-            KG += mus * k * rho
-            CG += mus * c * rho
-            Kf += mus * k
-            Cf += mus * c
-        eK[0] = Ks + KG
-        eC[0] = Cs + CG
-        if N > 1:
-            eK[1], eK[2], eK[3], eK[4] = Ks, -Ks, Kf, -Kf
-            eC[1], eC[2], eC[3], eC[4] = Cs, -Cs, Cf, -Cf
+        _drive_columns(s[p], xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA,
+                       L_XY, a_p, a_g, D, zeta2, J_e, eK, eC)  # fmt: skip
         A = out[p]
         for a in range(N):
             A[a, N + a] = 1.0
@@ -541,3 +549,33 @@ def balance_powers(X, d):  # pragma: no cover - compiled
                 changed = True
         if not changed:
             break
+
+
+@njit(cache=True, nogil=True)
+def drive_rhs(x, z, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+              a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, R):  # pragma: no cover - compiled
+    """``LTVModel.rhs`` (dz/dt at roll distance x) with the drive flanks alone in contact."""
+    N = mass.size
+    n_osc = exc.size
+    eK = np.empty(N)
+    eC = np.empty(N)
+    _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+                   a_p, a_g, D, zeta2, J_e, eK, eC)  # fmt: skip
+    dz = np.empty(z.size)
+    delta = 0.0
+    ddelta = 0.0
+    for a in range(N):
+        delta += g[a] * z[a]
+        ddelta += g[a] * z[N + a]
+    for j in range(n_osc):  # the eccentricities' part: exc . w and exc . (R w)
+        delta += exc[j] * z[2 * N + j]
+        rw = 0.0
+        for i in range(n_osc):
+            rw += R[j, i] * z[2 * N + i]
+        dz[2 * N + j] = rw
+        ddelta += exc[j] * rw
+    for a in range(N):
+        force = f[a] - eK[a] * delta - eC[a] * ddelta - K_bear[a] * z[a] - C_bear[a] * z[N + a]
+        dz[a] = z[N + a]
+        dz[N + a] = force / mass[a]
+    return dz

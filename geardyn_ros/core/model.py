@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._kernels import drive_augmented
+from ._kernels import drive_augmented, drive_rhs
 from .config import ConfigError, GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
@@ -619,6 +619,15 @@ class LTVModel:
 
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """dz/dt at roll distance s (for reference integrators)."""
+        if not self.coasting:  # the drive flanks alone: compiled
+            t = self.table
+            return drive_rhs(float(s), np.asarray(z, dtype=float), *t.segment_stiffness, t.s_exit, t.offsets,
+                             self.drive_on, *self._drive_constants, self.mass, self.K_bear, self.C_bear,
+                             self.g, self.forcing, self.exc, self.R)  # fmt: skip
+        return self._rhs(s, z)
+
+    def _rhs(self, s: float, z: np.ndarray) -> np.ndarray:
+        """``rhs`` in numpy, any contact state."""
         N = self.n_dof
         q, v, w = z[:N], z[N : 2 * N], z[2 * N :]
         eK, eC = self.coupling(np.asarray(s, dtype=float))
