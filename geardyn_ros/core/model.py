@@ -620,11 +620,15 @@ class LTVModel:
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """dz/dt at roll distance s (for reference integrators)."""
         if not self.coasting:  # the drive flanks alone: compiled
-            t = self.table
-            return drive_rhs(float(s), np.asarray(z, dtype=float), *t.segment_stiffness, t.s_exit, t.offsets,
-                             self.drive_on, *self._drive_constants, self.mass, self.K_bear, self.C_bear,
-                             self.g, self.forcing, self.exc, self.R)  # fmt: skip
+            return drive_rhs(float(s), np.asarray(z, dtype=float), *self._rhs_arguments)
         return self._rhs(s, z)
+
+    @cached_property
+    def _rhs_arguments(self) -> tuple:
+        """What ``drive_rhs`` takes after (s, z), built once (a reference integration calls it ~1e6 times)."""
+        t = self.table
+        return (*t.segment_stiffness, t.s_exit, t.offsets, self.drive_on, *self._drive_constants, self.mass,
+                self.K_bear, self.C_bear, self.g, self.forcing, self.exc, self.R)  # fmt: skip
 
     def _rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """``rhs`` in numpy, any contact state."""
