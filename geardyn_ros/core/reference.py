@@ -105,9 +105,14 @@ def contact_reference_solution(system, op, z0: np.ndarray, regime, t_eval: np.nd
             te = min(max(tt, a + pad), b - pad)
             return m.rhs((te - c0) / t_c * lam, y)
 
-        def margins(tt, y, m=m, c0=c_start):
-            d, c = m.contact_margins(np.array((tt - c0) / t_c * lam), y)
-            return np.concatenate([d, c])
+        last: list = [None, None]  # solve_ivp calls every event at the same (t, y): the margins once
+
+        def margins(tt, y, m=m, c0=c_start, last=last):
+            key = (tt, y.tobytes())
+            if last[0] != key:
+                d, c = m.contact_margins(np.array((tt - c0) / t_c * lam), y)
+                last[:] = key, np.concatenate([d, c])
+            return last[1]
 
         states = np.concatenate(reg)
         now = margins(t, z)
