@@ -3,7 +3,8 @@
 
 * offline: a run-up of Example II-B from 1000 to 5000 rpm over ``--runup-seconds`` (engine only,
   in this process), against the same run at a constant 3000 rpm: the wall-time ratio, without
-  and with a 1 mm root crack on pinion tooth 3 (target <= 1.25);
+  and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), and what each new operating point
+  (every block of the run-up) costs beyond a block at a standing one;
 * hardware in the loop: the node in real time with recording on, for ``--seconds``, while an
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
@@ -65,8 +66,10 @@ def offline(seconds: float, faults: tuple) -> dict:
         t0 = time.perf_counter()
         engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
         wall[name] = time.perf_counter() - t0
+    blocks = samples // settings.block_samples  # each block of the run-up is a new operating point
     return {"constant_wall_s": wall["constant"], "run_up_wall_s": wall["run_up"],
-            "ratio": wall["run_up"] / wall["constant"]}  # fmt: skip
+            "ratio": wall["run_up"] / wall["constant"],
+            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3}  # fmt: skip
 
 
 RT_PRIORITY = 50  # SCHED_FIFO priority of the node's stepping thread in the real-time-scheduled runs
@@ -201,7 +204,8 @@ def main() -> None:
         print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant "
               "(target <= 1.25):")  # fmt: skip
     for name, r in res["offline"].items():
-        print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f}")
+        print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f} "
+              f"(a new operating point costs {r['new_point_ms']:.1f} ms, its exact build included)")
     print(f"HIL, {args.seconds:g} s of sine set-points at 100 Hz, recording (targets: 0 misses, p99 < 2 ms, "
           "step < 15 ms):")  # fmt: skip
     rows = [(name, r) for name, r in res["hil"].items()]

@@ -431,7 +431,8 @@ class Engine:
                        samples: int | None) -> None:  # fmt: skip
         """Up to the pacer's lookahead of whole blocks ahead (fewer before the run's end) in one
         pass, each with the state before it, as many as leave the first one not yet published on
-        time (by the cost of recent passes); block by block after a pass met a contact change."""
+        time (by the cost of the last pass, decaying while it alone stops one); block by block after a
+        pass met a contact change."""
         count = pacer.ahead_blocks - len(ahead)
         if samples is not None:
             count = min(count, (samples - self._samples) // self.settings.block_samples)
