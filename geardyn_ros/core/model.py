@@ -580,10 +580,8 @@ class LTVModel:
         n = self.n_state
         if not self.coasting:  # the drive flanks alone: compiled
             out = np.empty((s.size, n + 1, n + 1))
-            t = self.table
-            drive_augmented(np.ascontiguousarray(s.ravel()), *t.segment_stiffness, t.s_exit, t.offsets,
-                            self.drive_on, *self._drive_constants, self.mass, self.K_bear, self.C_bear,
-                            self.g, self.forcing, self.exc, self.exc @ self.R, self.R, out)  # fmt: skip
+            flat = np.ascontiguousarray(s.ravel())
+            drive_augmented(flat, *self._drive_arguments, self.exc @ self.R, self.R, out)
             return out.reshape(*s.shape, n + 1, n + 1)
         return self._augmented(s)
 
@@ -608,27 +606,24 @@ class LTVModel:
         return out
 
     @cached_property
-    def _drive_constants(self) -> tuple:
-        """The friction table and the constants of ``_terms``, as ``drive_augmented`` takes them."""
-        sysm, g, fr = self.system, self.system.geometry, self.friction
+    def _drive_arguments(self) -> tuple:
+        """What the compiled ``drive_augmented`` and ``drive_rhs`` take after their first arguments, up to
+        ``exc``: the stiffness table's segments, the friction table and the constants of ``_terms``,
+        the matrices' parts. Built once per model (a reference integration calls ``rhs`` ~1e6 times)."""
+        sysm, g, fr, t = self.system, self.system.geometry, self.friction, self.table
         b = sysm.bodies
         mu_u, mu_v = (fr.u, fr.mu_of_u) if fr.local else (np.zeros(1), np.zeros(1))
-        return (np.ascontiguousarray(mu_u, dtype=float), np.ascontiguousarray(mu_v, dtype=float),
+        return (*t.segment_stiffness, t.s_exit, t.offsets, self.drive_on,
+                np.ascontiguousarray(mu_u, dtype=float), np.ascontiguousarray(mu_v, dtype=float),
                 float(fr.mu_mean), bool(fr.local), g.L_AP, g.L_XA, g.L_XY, b.J_g * g.r_bp, b.J_p * g.r_bg,
-                sysm.D, 2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e)  # fmt: skip
+                sysm.D, 2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e,
+                self.mass, self.K_bear, self.C_bear, self.g, self.forcing, self.exc)  # fmt: skip
 
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """dz/dt at roll distance s (for reference integrators)."""
         if not self.coasting:  # the drive flanks alone: compiled
-            return drive_rhs(float(s), np.asarray(z, dtype=float), *self._rhs_arguments)
+            return drive_rhs(float(s), np.asarray(z, dtype=float), *self._drive_arguments, self.R)
         return self._rhs(s, z)
-
-    @cached_property
-    def _rhs_arguments(self) -> tuple:
-        """What ``drive_rhs`` takes after (s, z), built once (a reference integration calls it ~1e6 times)."""
-        t = self.table
-        return (*t.segment_stiffness, t.s_exit, t.offsets, self.drive_on, *self._drive_constants, self.mass,
-                self.K_bear, self.C_bear, self.g, self.forcing, self.exc, self.R)  # fmt: skip
 
     def _rhs(self, s: float, z: np.ndarray) -> np.ndarray:
         """``rhs`` in numpy, any contact state."""
