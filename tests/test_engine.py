@@ -439,21 +439,24 @@ def test_one_slow_pass_does_not_stop_the_blocks_ahead(ii_b):
     pacer = Pacer(settings.block_seconds, stop=threading.Event(), lookahead=0.05)
 
     class Watch(Collector):
-        computed = -1
+        written = -1
+        stalled = False
 
         def __init__(self):
             super().__init__()
             self.ahead_after_stall: list[int] = []
 
         def stage(self, blocks):
-            self.computed = blocks[-1].index
+            # just in time, the block computed is the one after the last written
+            if self.stalled and blocks[-1].index > self.written + 1:
+                self.ahead_after_stall.append(blocks[-1].index)
 
         def write(self, rb):
             super().write(rb)
+            self.written = rb.index
             if rb.index == 5:
                 engine._ahead_cost = 0.1
-            elif rb.index > 5 and self.computed > rb.index + 1:
-                self.ahead_after_stall.append(rb.index)
+                self.stalled = True
 
     watch = Watch()
     engine.run([watch], samples=45 * settings.block_samples, pacer=pacer)
