@@ -1,7 +1,9 @@
-"""Compiled per-sample inner loops of the stepper (numba, cached on disk).
+"""Compiled inner loops of the stepper and the model (numba, cached on disk).
 
-Both kernels are pure functions of their array arguments; the stepper calls them once per
-block. Channel columns are laid out as in ``channel_names``.
+Every kernel is a pure function of its array arguments: the per-sample loops the stepper calls
+once per block (channel columns laid out as in ``channel_names``), the build of a cycle's
+discretisation and its balancing, and A(s) and dz/dt with the drive flanks alone in contact
+(``LTVModel.augmented`` and ``rhs``, whose numpy forms serve coast-flank contact and the tests).
 """
 
 from __future__ import annotations
