@@ -19,9 +19,11 @@ $(STAMP): pyproject.toml msg_defs/geardyn_msgs/CMakeLists.txt $(wildcard msg_def
 run: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST} $(BIN)/geardyn node
 
+# on two workers, then alone what checks wall-clock behaviour (a replay's timing, the soak)
 test: $(STAMP)
 	$(BIN)/ruff check geardyn_ros tests scripts
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 -m "not serial"
+	$(BIN)/python -m pytest -m serial
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_stepper.py

@@ -146,6 +146,7 @@ def _subscribe(node, topics: dict[str, str], got: dict):
         )  # fmt: skip
 
 
+@pytest.mark.serial
 def test_replay_round_trip_preserves_messages_order_and_timing(ros, short_bag):
     node, ex = ros
     info = Bag(short_bag).info()

@@ -34,7 +34,9 @@ def test_colcon_builds_the_workspace_and_the_node_runs_from_the_install_space(tm
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "--quiet", *_requirements()], check=True)
+    # no byte-compiling of the wheels' 30 000 files: a quarter of the install's time, and Python
+    # compiles what the node imports when it first imports it
+    subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--no-compile", *_requirements()], check=True)
     src = tmp_path / "ws" / "src" / "geardyn_ros"
     files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
                            check=True, capture_output=True).stdout.decode().split("\0")  # fmt: skip
@@ -49,6 +51,8 @@ def test_colcon_builds_the_workspace_and_the_node_runs_from_the_install_space(tm
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     assert "Finished <<< geardyn_msgs" in build.stdout
     assert "Finished <<< geardyn_ros" in build.stdout
+    # an ordinary ament_cmake package: its C type support built and installed
+    assert list((ws / "install" / "geardyn_msgs").rglob("libgeardyn_msgs__rosidl_typesupport_c.so"))
     bag = tmp_path / "run.mcap"
     script = (
         ". install/setup.sh && "

@@ -1,12 +1,7 @@
 """The geardyn_msgs interface package: built and installed by the one `pip install`."""
 
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
-
-import pytest
 
 MSG_DIR = Path(__file__).resolve().parents[1] / "msg_defs" / "geardyn_msgs" / "msg"
 
@@ -36,19 +31,3 @@ def test_every_field_is_documented():
                 continue
             assert "#" in line, f"{path.name}: undocumented field {code!r}"
             assert re.match(r"^[\w/]+(\[\])? \w+", code), f"{path.name}: {code!r}"
-
-
-@pytest.mark.slow
-def test_interface_package_builds_standalone(tmp_path):
-    """The package is an ordinary ament_cmake package: configure and build it on its own
-    against the installed ROS 2 prefix, as colcon would in a workspace."""
-    cmake = shutil.which("cmake")
-    if cmake is None:
-        pytest.fail("cmake is needed to build msg_defs/geardyn_msgs")
-    prefix = Path(sys.prefix)
-    src = MSG_DIR.parent
-    env = {"PATH": f"{prefix / 'bin'}:/usr/bin:/bin", "AMENT_PREFIX_PATH": str(prefix)}
-    subprocess.run([cmake, "-S", str(src), "-B", str(tmp_path), f"-DGEARDYN_ROS_PREFIX={prefix}",
-                    f"-DPython3_EXECUTABLE={sys.executable}"], check=True, env=env, capture_output=True)  # fmt: skip
-    subprocess.run([cmake, "--build", str(tmp_path), "-j2"], check=True, env=env, capture_output=True)
-    assert list(tmp_path.rglob("libgeardyn_msgs__rosidl_typesupport_c.so"))

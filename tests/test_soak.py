@@ -22,6 +22,7 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "soak_node.py"
 
 
 @pytest.mark.slow
+@pytest.mark.serial
 def test_a_minute_of_real_time_with_split_recording_and_rerun():
     run = subprocess.run([sys.executable, str(SCRIPT), "--seconds", "60", "--split-seconds", "20", "--json"],
                          capture_output=True, text=True, timeout=300)  # fmt: skip

@@ -278,35 +278,41 @@ def test_the_states_within_a_pass_are_those_of_the_blocks_one_by_one(systems, ca
             np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-9 * np.abs(b[name]).max())
 
 
-@pytest.mark.parametrize("case", ["ii_a", "ii_b_local", "coulomb", "sdof", "eccentric", "cracked", "separated"])
+@pytest.mark.parametrize("case", ["ii_a", "ii_b_local", "coulomb", "sdof", "eccentric", "cracked", "separated",
+                                  "coasting", "coasting_local_eccentric", "coasting_sdof"])
 def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, case):
-    """``LTVModel.augmented`` (compiled, drive flanks alone) gives what the numpy form gives, to the
-    last bit: every discretisation is built from it. ``rhs`` (compiled too) to rounding."""
+    """``LTVModel.augmented`` (compiled) gives what the numpy form gives, to the last bit, in every
+    contact state: every discretisation is built from it. ``rhs`` (compiled too) to rounding."""
     from geardyn_ros.core.config import ToothFault
 
     sysm = systems["example_ii_a" if case == "ii_a" else "example_ii_b"]
-    if case == "ii_b_local":  # mu(roll angle) directly: the tabulated friction
+    if "local" in case:  # mu(roll angle) directly: the tabulated friction
         data = sysm.config.model_dump()
         data["friction"].update(law="benedict_kelley", evaluation="local")
         sysm = GearSystem.from_config(parse_config(data))
     kw = {"coulomb": dict(friction_law="constant", mu=0.05),
           "sdof": dict(kind="sdof"), "eccentric": dict(pinion_eccentricity_m=2e-5, gear_eccentricity_m=1e-5),
-          "separated": dict(contact="nonlinear")}.get(case, {})  # fmt: skip
+          "separated": dict(contact="nonlinear"), "coasting": dict(contact="nonlinear"),
+          "coasting_local_eccentric": dict(contact="nonlinear", pinion_eccentricity_m=2e-5, gear_eccentricity_m=1e-5),
+          "coasting_sdof": dict(contact="nonlinear", kind="sdof")}.get(case, {})  # fmt: skip
     op = default_op(sysm, **kw)
     slot_faults, regime = (), None
     if case == "cracked":
         slot_faults = ((1, ToothFault(kind="root_crack", gear="pinion", tooth=0, crack_depth_m=1e-3)),)
+    n_slots, (_, n_coast) = sysm.stiffness.slot_offsets.size, sysm.coast_slots
     if case == "separated":
-        n_slots, (_, n_coast) = sysm.stiffness.slot_offsets.size, sysm.coast_slots
         regime = ((True,) + (False,) + (True,) * (n_slots - 2), (False,) * n_coast)
+    if case.startswith("coasting"):  # a pair let go on the drive flanks, the coast flanks touching
+        regime = ((False,) + (True,) * (n_slots - 1), (True,) * n_coast)
     m = sysm.model(op, slot_faults, regime)
-    assert not m.coasting
-    assert m.friction.local == (case == "ii_b_local")
+    assert m.coasting == case.startswith("coasting")
+    assert m.friction.local == ("local" in case)
     lam = sysm.geometry.base_pitch
     s = np.concatenate([np.random.default_rng(1).uniform(0.0, lam, 500), m.table.s, m.breakpoints, [0.0, lam]])
     compiled, numpy_form = m.augmented(s), m._augmented(s)
     assert np.array_equal(compiled, numpy_form)
-    assert np.array_equal(m.augmented(s.reshape(2, -1)), numpy_form.reshape(2, -1, *numpy_form.shape[1:]))
+    even = 2 * (s.size // 2)  # and in the caller's shape
+    assert np.array_equal(m.augmented(s[:even].reshape(2, -1)), numpy_form[:even].reshape(2, -1, *numpy_form.shape[1:]))
     # and the right-hand side the reference integrators call, at random states
     rng = np.random.default_rng(2)
     for x in s[::50]:

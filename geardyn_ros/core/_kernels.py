@@ -2,8 +2,8 @@
 
 Every kernel is a pure function of its array arguments: the per-sample loops the stepper calls
 once per block (channel columns laid out as in ``channel_names``), the build of a cycle's
-discretisation and its balancing, and A(s) and dz/dt with the drive flanks alone in contact
-(``LTVModel.augmented`` and ``rhs``, whose numpy forms serve coast-flank contact and the tests).
+discretisation and its balancing, and A(s) and dz/dt in any contact state (``LTVModel.augmented``
+and ``rhs``, whose numpy forms are the tests' oracle).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from numba import njit
 
 __all__ = [
     "BASE_CHANNELS", "balance_powers", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
-    "cycle_starts", "drive_augmented", "drive_rhs", "find_crossing", "hermite_states", "locate",
-    "mesh_channels", "pair_margin",
+    "cycle_starts", "find_crossing", "hermite_states", "locate",
+    "mesh_channels", "model_augmented", "model_rhs", "pair_margin",
 ]  # fmt: skip
 
 BASE_CHANNELS = (
@@ -482,35 +482,97 @@ def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean
 
 
 @njit(cache=True, nogil=True)
-def drive_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
-                    a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, excR, R,
-                    out):  # pragma: no cover - compiled
-    """``LTVModel.augmented`` at roll distances s (P,) with the drive flanks alone in contact, into
-    out (P, n + 1, n + 1), zeroed here; the same operations in the same order as the numpy form.
+def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p,
+                   a_g, D, zeta2, J_e, c0, lam, on, lo, hi, gc, hc, eK, eC):  # pragma: no cover - compiled
+    """The coast flanks' coupling columns at roll distance x (``LTVModel.coast_coupling``), into eK, eC
+    (n_dof,): coast pair j at u = c0 + j lam - x on the path, with the stiffness a drive pair has there
+    (``CycleTable.along_path``; zero outside the support [lo, hi]); the numpy form's operations."""
+    n_slots = offsets.size
+    Ks = 0.0
+    Cs = 0.0
+    KG = 0.0
+    CG = 0.0
+    Kf = 0.0
+    Cf = 0.0
+    for j in range(on.size):
+        u = c0 + lam * j - x
+        k = 0.0
+        if lo <= u <= hi:
+            slot = 0  # np.searchsorted(-offsets, -u, "left"): the offsets fall
+            while slot < n_slots and offsets[slot] > u:
+                slot += 1
+            slot = min(slot, n_slots - 1)
+            if u < offsets[slot]:  # the slot whose cycle window [offset, offset + lam) holds u
+                slot = min(slot + 1, n_slots - 1)
+            y = min(max(u - offsets[slot], 0.0), lam * (1 - 1e-15))
+            k = _interp(y, xs1, k1[slot]) if y >= s_exit else _interp(y, xs0, k0[slot])
+        k = k * on[j]
+        c = zeta2 * math.sqrt(k * J_e)
+        sign = -1.0 if u < L_AP else 1.0
+        mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+        X_p = L_XA + u
+        X_g = L_XY - X_p
+        rho = (a_p * X_p + a_g * X_g) / D
+        mus = mu * sign
+        Ks += k
+        Cs += c
+        KG += mus * k * rho
+        CG += mus * c * rho
+        Kf += mus * k
+        Cf += mus * c
+    for a in range(eK.size):
+        e0 = 1.0 if a == 0 else 0.0
+        eK[a] = Ks * gc[a] + KG * e0 + Kf * hc[a]
+        eC[a] = Cs * gc[a] + CG * e0 + Cf * hc[a]
+
+
+@njit(cache=True, nogil=True)
+def model_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+                    a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, coasting, c0, lam, on_c, lo, hi,
+                    gc, hc, backlash, excc, excR, excRc, R, out):  # pragma: no cover - compiled
+    """``LTVModel.augmented`` at roll distances s (P,), into out (P, n + 1, n + 1), zeroed here; the
+    same operations in the same order as the numpy form.
 
     k0 / k1 (slots, nodes of the segment) and xs0 / xs1: the cycle table's two segments (s < s_exit,
     s >= s_exit); ``on`` the drive slots in contact; mu(u) tabulated (mu_u, mu_v) or ``mu_mean``;
-    rho = (a_p X_p + a_g X_g) / D; c = zeta2 sqrt(k J_e); excR = exc R."""
+    rho = (a_p X_p + a_g X_g) / D; c = zeta2 sqrt(k J_e); excR = exc R. With ``coasting``, the coast
+    slots ``on_c`` in contact (``_coast_columns``), their compression g_c . q - backlash (+ excc . w),
+    excRc = excc R."""
     N = mass.size
     n_osc = exc.size
     n = 2 * N + n_osc
     out[:] = 0.0
     eK = np.empty(N)
     eC = np.empty(N)
+    eKc = np.zeros(N)
+    eCc = np.zeros(N)
     for p in range(s.size):
         _drive_columns(s[p], xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA,
                        L_XY, a_p, a_g, D, zeta2, J_e, eK, eC)  # fmt: skip
+        if coasting:
+            _coast_columns(s[p], xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, local, L_AP, L_XA,
+                           L_XY, a_p, a_g, D, zeta2, J_e, c0, lam, on_c, lo, hi, gc, hc, eKc,
+                           eCc)  # fmt: skip
         A = out[p]
         for a in range(N):
             A[a, N + a] = 1.0
             for b in range(N):
                 kb = K_bear[a] if a == b else 0.0
                 cb = C_bear[a] if a == b else 0.0
-                A[N + a, b] = -(eK[a] * g[b] + kb) / mass[a]
-                A[N + a, N + b] = -(eC[a] * g[b] + cb) / mass[a]
+                if coasting:
+                    A[N + a, b] = -((eK[a] * g[b] + kb) + eKc[a] * gc[b]) / mass[a]
+                    A[N + a, N + b] = -((eC[a] * g[b] + cb) + eCc[a] * gc[b]) / mass[a]
+                else:
+                    A[N + a, b] = -(eK[a] * g[b] + kb) / mass[a]
+                    A[N + a, N + b] = -(eC[a] * g[b] + cb) / mass[a]
             A[N + a, n] = f[a] / mass[a]
+            if coasting:  # the coast flanks' backlash term -e_K (g_c q - b)
+                A[N + a, n] += eKc[a] * backlash / mass[a]
             for j in range(n_osc):
-                A[N + a, 2 * N + j] = -(eK[a] * exc[j] + eC[a] * excR[j]) / mass[a]
+                gen = eK[a] * exc[j] + eC[a] * excR[j]
+                if coasting:
+                    gen = gen + eKc[a] * excc[j] + eCc[a] * excRc[j]
+                A[N + a, 2 * N + j] = -gen / mass[a]
         for i in range(n_osc):
             for j in range(n_osc):
                 A[2 * N + i, 2 * N + j] = R[i, j]
@@ -554,30 +616,47 @@ def balance_powers(X, d):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def drive_rhs(x, z, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
-              a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, R):  # pragma: no cover - compiled
-    """``LTVModel.rhs`` (dz/dt at roll distance x) with the drive flanks alone in contact."""
+def model_rhs(x, z, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+              a_p, a_g, D, zeta2, J_e, mass, K_bear, C_bear, g, f, exc, coasting, c0, lam, on_c, lo, hi,
+              gc, hc, backlash, excc, R):  # pragma: no cover - compiled
+    """``LTVModel.rhs``: dz/dt at roll distance x (the arguments as ``model_augmented``'s)."""
     N = mass.size
     n_osc = exc.size
     eK = np.empty(N)
     eC = np.empty(N)
     _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
                    a_p, a_g, D, zeta2, J_e, eK, eC)  # fmt: skip
+    eKc = np.zeros(N)
+    eCc = np.zeros(N)
     dz = np.empty(z.size)
     delta = 0.0
     ddelta = 0.0
+    beta = 0.0
+    dbeta = 0.0
     for a in range(N):
         delta += g[a] * z[a]
         ddelta += g[a] * z[N + a]
-    for j in range(n_osc):  # the eccentricities' part: exc . w and exc . (R w)
-        delta += exc[j] * z[2 * N + j]
+    if coasting:
+        _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
+                       a_p, a_g, D, zeta2, J_e, c0, lam, on_c, lo, hi, gc, hc, eKc, eCc)  # fmt: skip
+        for a in range(N):
+            beta += gc[a] * z[a]
+            dbeta += gc[a] * z[N + a]
+        beta -= backlash
+    for j in range(n_osc):  # the gear errors' part: exc . w and exc . (R w), the same for the coast flanks
         rw = 0.0
         for i in range(n_osc):
             rw += R[j, i] * z[2 * N + i]
         dz[2 * N + j] = rw
+        delta += exc[j] * z[2 * N + j]
         ddelta += exc[j] * rw
+        if coasting:
+            beta += excc[j] * z[2 * N + j]
+            dbeta += excc[j] * rw
     for a in range(N):
         force = f[a] - eK[a] * delta - eC[a] * ddelta - K_bear[a] * z[a] - C_bear[a] * z[N + a]
+        if coasting:
+            force = force - eKc[a] * beta - eCc[a] * dbeta
         dz[a] = z[N + a]
         dz[N + a] = force / mass[a]
     return dz

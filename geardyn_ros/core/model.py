@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._kernels import drive_augmented, drive_rhs
+from ._kernels import model_augmented, model_rhs
 from .config import ConfigError, GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
@@ -575,18 +575,16 @@ class LTVModel:
         return f
 
     def augmented(self, s) -> np.ndarray:
-        """[[A(s), B(s) exc, b(s)], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state."""
+        """[[A(s), B(s) exc, b(s)], [0, R, 0], [0, 0, 0]]: (..., n+1, n+1), n = n_state (compiled)."""
         s = np.asarray(s, dtype=float)
         n = self.n_state
-        if not self.coasting:  # the drive flanks alone: compiled
-            out = np.empty((s.size, n + 1, n + 1))
-            flat = np.ascontiguousarray(s.ravel())
-            drive_augmented(flat, *self._drive_arguments, self.exc @ self.R, self.R, out)
-            return out.reshape(*s.shape, n + 1, n + 1)
-        return self._augmented(s)
+        out = np.empty((s.size, n + 1, n + 1))
+        model_augmented(np.ascontiguousarray(s.ravel()), *self._kernel_arguments, self.exc @ self.R,
+                        self.exc_coast @ self.R, self.R, out)  # fmt: skip
+        return out.reshape(*s.shape, n + 1, n + 1)
 
     def _augmented(self, s: np.ndarray) -> np.ndarray:
-        """``augmented`` in numpy, any contact state."""
+        """``augmented`` in numpy (the compiled form's oracle)."""
         N, n = self.n_dof, self.n_state
         eK, eC, eKc, eCc = self._couplings(s)  # once: the matrices and the excitation columns share them
         K, C = self._matrices(eK, eC, eKc, eCc)
@@ -606,27 +604,29 @@ class LTVModel:
         return out
 
     @cached_property
-    def _drive_arguments(self) -> tuple:
-        """What the compiled ``drive_augmented`` and ``drive_rhs`` take after their first arguments, up to
-        ``exc``: the stiffness table's segments, the friction table and the constants of ``_terms``,
-        the matrices' parts. Built once per model (a reference integration calls ``rhs`` ~1e6 times)."""
+    def _kernel_arguments(self) -> tuple:
+        """What the compiled ``model_augmented`` and ``model_rhs`` take after their first arguments, up
+        to the coast flanks' ``excc``: the stiffness table's segments, the friction table and the
+        constants of ``_terms``, the matrices' parts, the coast slots. Built once per model (a reference
+        integration calls ``rhs`` ~1e6 times)."""
         sysm, g, fr, t = self.system, self.system.geometry, self.friction, self.table
         b = sysm.bodies
         mu_u, mu_v = (fr.u, fr.mu_of_u) if fr.local else (np.zeros(1), np.zeros(1))
+        lo, hi = sysm.stiffness.support
         return (*t.segment_stiffness, t.s_exit, t.offsets, self.drive_on,
                 np.ascontiguousarray(mu_u, dtype=float), np.ascontiguousarray(mu_v, dtype=float),
                 float(fr.mu_mean), bool(fr.local), g.L_AP, g.L_XA, g.L_XY, b.J_g * g.r_bp, b.J_p * g.r_bg,
                 sysm.D, 2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e,
-                self.mass, self.K_bear, self.C_bear, self.g, self.forcing, self.exc)  # fmt: skip
+                self.mass, self.K_bear, self.C_bear, self.g, self.forcing, self.exc,
+                bool(self.coasting), float(self.coast_start), g.base_pitch, self.coast_on, float(lo),
+                float(hi), self.g_coast, self.h_coast, float(self.backlash), self.exc_coast)  # fmt: skip
 
     def rhs(self, s: float, z: np.ndarray) -> np.ndarray:
-        """dz/dt at roll distance s (for reference integrators)."""
-        if not self.coasting:  # the drive flanks alone: compiled
-            return drive_rhs(float(s), np.asarray(z, dtype=float), *self._drive_arguments, self.R)
-        return self._rhs(s, z)
+        """dz/dt at roll distance s (for reference integrators; compiled)."""
+        return model_rhs(float(s), np.asarray(z, dtype=float), *self._kernel_arguments, self.R)
 
     def _rhs(self, s: float, z: np.ndarray) -> np.ndarray:
-        """``rhs`` in numpy, any contact state."""
+        """``rhs`` in numpy (the compiled form's oracle)."""
         N = self.n_dof
         q, v, w = z[:N], z[N : 2 * N], z[2 * N :]
         eK, eC = self.coupling(np.asarray(s, dtype=float))
