@@ -28,7 +28,12 @@ def _run_with_builder(system, base, targets, settings):
         for target in targets:
             setpoints.set(target)
             blocks.append(engine.step())
-            assert blocks[-1].op == blocks[-2].op, "a build cannot be ready in the block that asks for it"
+            # a build cannot be ready in the block that asks for it: the point in force holds, with a
+            # new torque at once (the interim point: the stiffness and friction of the load in force)
+            held = blocks[-2].op
+            if target.torque != held.torque:
+                held = dataclasses.replace(held, torque=target.torque, stiffness_torque=system.mesh_torque(held))
+            assert blocks[-1].op == held
             deadline = time.monotonic() + 60.0
             while blocks[-1].op != target and time.monotonic() < deadline:
                 time.sleep(0.005)

@@ -318,3 +318,27 @@ def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, cas
     for x in s[::50]:
         z = rng.standard_normal(m.n_state) * np.concatenate([np.full(2 * m.n_dof, 1e-5), np.ones(m.n_osc)])
         np.testing.assert_allclose(m.rhs(x, z), m._rhs(x, z), rtol=1e-13, atol=0)
+
+
+def test_an_interim_points_discretisation_is_the_point_in_forces_scaled(systems):
+    """An interim point (a new torque's forcing, the stiffness and friction of the load in force)
+    takes the discretisation of the point in force with the forcing's column scaled: the exact
+    build of its own model to rounding, so a real-time node needs no build to take a new torque."""
+    from geardyn_ros.core import DiscreteCycle
+
+    sysm = systems["example_ii_b"]
+    op = default_op(sysm)
+    base = DiscreteCycle.build(sysm.model(op))
+    for factor in (1.3, 0.6):
+        interim = dataclasses.replace(op, torque=factor * op.torque, stiffness_torque=sysm.mesh_torque(op))
+        model = sysm.model(interim)
+        assert abs(model.W / base.model.W - factor) < 1e-14
+        assert model.table.total_load == base.model.table.total_load  # the load in force's contact analysis
+        scaled, built = base.scaled(model), DiscreteCycle.build(model)
+        for name in ("P", "C"):
+            a, b = getattr(scaled, name), getattr(built, name)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
+        # and the forcing's part is what moved: the response's mean follows the new load
+        assert np.abs(scaled.P[:, :-1, -1] - base.P[:, :-1, -1]).max() > 0.1 * np.abs(base.P[:, :-1, -1]).max()
+    with pytest.raises(ValueError, match="stiffness_torque"):
+        dataclasses.replace(op, stiffness_torque=-1.0)

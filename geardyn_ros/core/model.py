@@ -251,7 +251,10 @@ class OperatingCondition:
     ``tooth_faults`` its gear errors (None: as configured), so they can change while running.
     ``torque`` is the load (brake) torque referred to the pinion; ``acceleration`` the pinion's
     angular acceleration imposed by the drive, whose gear-side inertia the mesh also carries
-    (:meth:`GearSystem.mesh_torque`).
+    (:meth:`GearSystem.mesh_torque`). ``stiffness_torque`` [N m], when set, is the mesh torque at
+    which the loaded contact analysis (the mesh stiffness) and the friction are evaluated instead
+    of the mesh torque itself: a real-time node's *interim* point, which takes a new torque's
+    forcing at once while the new point's own discretisation is built (``Stepper``).
     """
 
     speed: float  # pinion speed [rad/s]
@@ -265,8 +268,12 @@ class OperatingCondition:
     tooth_faults: tuple[ToothFault, ...] | None = None
     acceleration: float = 0.0  # pinion angular acceleration [rad/s^2]
     contact: str | None = None  # nonlinear / linear (None: the configuration's pair.contact)
+    stiffness_torque: float | None = None  # [N m] an interim point's (see above); None: the mesh torque
 
     def __post_init__(self) -> None:
+        if self.stiffness_torque is not None and not (math.isfinite(self.stiffness_torque)
+                                                      and self.stiffness_torque >= 0):  # fmt: skip
+            raise ValueError(f"stiffness_torque = {self.stiffness_torque!r} N m must be a finite number >= 0")
         for name in ("speed", "torque", "oil_temp_c", "acceleration"):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -397,9 +404,11 @@ class LTVModel:
         if self.coasting and self.contact == "linear":
             raise ValueError("coast-flank contact needs contact: nonlinear")
         self.torque = sysm.mesh_torque(self.op)  # what the mesh carries [N m]
-        self.table: CycleTable = sysm.stiffness.cycle_table(self.torque, self.slot_faults)
+        # the load of the contact analysis and the friction: the mesh torque, or an interim point's
+        load = self.torque if self.op.stiffness_torque is None else self.op.stiffness_torque
+        self.table: CycleTable = sysm.stiffness.cycle_table(load, self.slot_faults)
         self.friction: FrictionState = sysm.friction.state(
-            torque=self.torque, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
+            torque=load, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
             law=self.op.friction_law, mu=self.op.mu,
         )  # fmt: skip
         self.mesh_period = g.mesh_period(self.op.speed)

@@ -21,6 +21,7 @@ phase continuous, so run-ups and load steps give real transients.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -225,6 +226,23 @@ class DiscreteCycle:
     def from_arrays(cls, model: LTVModel, arrays: dict) -> DiscreteCycle:
         return cls(model=model, monodromy=arrays["P"][-1], **arrays)
 
+    def scaled(self, model: LTVModel) -> DiscreteCycle:
+        """This discretisation for ``model``, which differs from this one's in its forcing W alone
+        (an interim point's, ``Stepper``). The forcing is the augmented matrices' last column and
+        enters every transition, node product and Hermite coefficient linearly, through their last
+        column: those scale by W'/W. The pairs' stiffness and friction arrays are the same."""
+        if not self.model.W > 0:
+            raise ValueError("a discretisation without load has no forcing to scale")
+        r = model.W / self.model.W
+        na = self.P.shape[1]
+        P = self.P.copy()
+        P[:, :-1, -1] *= r
+        C = None
+        if self.C is not None:
+            C = self.C.copy()
+            C[:, :, na - 1 :: na] *= r  # the last column of each of the four coefficient blocks
+        return DiscreteCycle.from_arrays(model, {**self.arrays(), "P": P, "C": C})
+
     def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
         """Augmented state at the cycle start of the steady-state response."""
         return periodic_state(self.monodromy, self.model.n_osc, w)
@@ -410,8 +428,13 @@ class Stepper:
     ``initial``: ``steady`` (periodic steady state, the default), ``static`` (static
     deflection at rest) or ``rest`` (undeformed, at rest: the load is applied suddenly).
     With a ``builder`` (real time), a new operating point whose discretisations are not built yet
-    waits, the current one holding, until the builder has them: the blocks stay on time and the
-    change enters a block or two later (the records say what was in force).
+    waits until the builder has them: the blocks stay on time and the change enters a block or two
+    later (the records say what was in force). A new torque takes effect at once meanwhile, as an
+    *interim* point (``OperatingCondition.stiffness_torque``): the point in force with the new
+    torque's forcing, its mesh stiffness and friction those of the load in force. Its
+    discretisations are those of the point in force with the forcing scaled (the forcing enters
+    the exact discretisation linearly), no build; the stiffness's own dependence on the load
+    follows with the new point's build.
     """
 
     def __init__(self, system: GearSystem, op: OperatingCondition, *, sample_rate: float = 51200.0,
@@ -434,6 +457,7 @@ class Stepper:
         self._k = 0  # index of the next sample
         self._t0 = float(t0)
         self._pending: OperatingCondition | None = None
+        self._interim_base: dict[OperatingCondition, OperatingCondition] = {}  # interim -> scaled point
         self._cycles_done = 0  # mesh cycles completed since the start (continuous across op changes)
         self._faults = FaultSchedule((), system)
         self._checked: set[tuple] = set()  # tooth-fault sets found usable
@@ -631,7 +655,12 @@ class Stepper:
             self._used[(key, regime)] = self._sequence
         disc = self._cache.get((op, key) if regime is None else (op, key, regime))
         if disc is None:
-            disc = DiscreteCycle.build(self.system.model(op, key, regime), min_points=self.min_points)
+            base = self._interim_base.get(op)
+            model = self.system.model(op, key, regime)
+            if base is not None and not model.coasting:  # (the coast flanks' backlash term is not the load's)
+                disc = self._discretise(base, key, regime).scaled(model)
+            else:
+                disc = DiscreteCycle.build(model, min_points=self.min_points)
             self._store(op, key, disc, regime)
         return disc
 
@@ -702,9 +731,26 @@ class Stepper:
         got = self.builder.newest(wait)
         self.waited = time.monotonic() - t0
         if got is None:
-            return None
+            return self._interim(op)
         self._take(*got)
         return got[0] if got[0] != self._op else None
+
+    def _interim(self, op: OperatingCondition) -> OperatingCondition | None:
+        """The point in force with ``op``'s torque, its stiffness and friction at the load in force
+        (see the class docstring), while ``op`` is built; None if the torque does not change, or
+        the point in force carries no load to scale from."""
+        cur = self._op
+        base = self._interim_base.get(cur, cur)
+        if op.torque == cur.torque or base.stiffness_torque is not None:
+            return None
+        load = self.system.mesh_torque(base)
+        interim = dataclasses.replace(cur, torque=op.torque, stiffness_torque=load)
+        try:
+            if not load > 0 or self.system.mesh_torque(interim) < 0:
+                return None
+        except ValueError:  # the gear's inertia would drive the pinion at the new torque
+            return None
+        return interim
 
     def _take(self, done: OperatingCondition, arrays: dict) -> None:
         """Cache what the builder made for ``done`` (arrays by variant)."""
@@ -724,9 +770,12 @@ class Stepper:
         (never the point in force: dropping it would rebuild it on the stepping path)."""
         self._cache[(op, key) if regime is None else (op, key, regime)] = disc
         if len(self._cache) > 160:
-            keep = {getattr(self, "_op", None), self._pending, op}
+            cur = getattr(self, "_op", None)
+            keep = {cur, self._interim_base.get(cur), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
                 del self._cache[k]
+            held = {k[0] for k in self._cache} | keep
+            self._interim_base = {i: b for i, b in self._interim_base.items() if i in held}
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
@@ -764,6 +813,8 @@ class Stepper:
             self._faults = FaultSchedule(faults, self.system, since=self._cycles_done)
         if self.system.contact_law(op) == "linear":
             self._regime = self._all_drive  # (the teeth back in drive contact)
+        if op.stiffness_torque is not None and op not in self._interim_base:
+            self._interim_base_for(op)
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
         self._nonlinear = disc.model.contact == "nonlinear"
@@ -773,6 +824,20 @@ class Stepper:
         self._t_c = disc.model.mesh_period
         self._limit = 1e3 * max(float(disc.model.table.ste.max()), 1e-9)
         self._names = channel_names(disc.kS.shape[1])
+
+    def _interim_base_for(self, op: OperatingCondition) -> None:
+        """Note the point whose discretisations the interim point ``op`` scales: the one in force
+        (or the one it scales), where ``op`` differs from it in its torque alone and its load is
+        ``op``'s stiffness torque (so a replay of a recorded run scales the same ones). Otherwise
+        ``op``'s discretisations are built."""
+        cur = getattr(self, "_op", None)
+        base = self._interim_base.get(cur, cur)
+        if base is None or base.stiffness_torque is not None:
+            return
+        same = dataclasses.replace(op, torque=base.torque, acceleration=base.acceleration,
+                                   stiffness_torque=None)  # fmt: skip
+        if same == base and self.system.mesh_torque(base) == op.stiffness_torque > 0:
+            self._interim_base[op] = base
 
     def _anchor(self, t_cycle_start: float) -> None:
         self._t_anchor = self._t_cs = t_cycle_start
