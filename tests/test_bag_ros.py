@@ -256,6 +256,7 @@ def test_replay_skips_a_topic_recorded_with_another_definition_of_its_type(ros, 
     assert "skipped /gearbox/truth" in err
 
 
+@pytest.mark.serial  # (it checks the replay's timing too)
 def test_replay_reads_a_rosbag2_directory_with_standard_and_unknown_types(ros, tmp_path):
     """A bag written by another implementation of rosbag2's MCAP storage (the rosbags
     library: a directory with metadata.yaml), standard types, plus a type not installed here."""

@@ -20,6 +20,7 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from geardyn_ros.bag import Bag  # noqa: E402
 from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example  # noqa: E402
 from geardyn_ros.core.units import LBF_IN  # noqa: E402
 from geardyn_ros.engine import simulate  # noqa: E402
@@ -156,10 +157,11 @@ def _set(node, ex, **values):
     return fut.result().results[0]
 
 
-def test_parameter_change_and_rejection(ros):
+def test_parameter_change_and_rejection(ros, tmp_path):
     node, ex = ros
     got = collect(node, {"/gearbox/mesh": SignalBlock, "/gearbox/state": GearboxState})
-    proc = start_node("max_duration:=4.0", "wait_for_subscribers:=2")
+    bag = tmp_path / "run.mcap"
+    proc = start_node("max_duration:=4.0", "wait_for_subscribers:=2", f"record:={bag}")
     assert spin_until(ex, lambda: len(got["/gearbox/mesh"]) > 20, 30)
     for bad, fragment in ((dict(pinion_speed=-5.0), "speed"), (dict(pinion_torque=float("nan")), "torque"),
                           (dict(friction_law="stribeck"), "friction_law"),
@@ -181,16 +183,24 @@ def test_parameter_change_and_rejection(ros):
     assert torques[-1] == pytest.approx(700 * LBF_IN)
     dte = _decode(msgs, "dte")
     assert np.mean(dte[-1]) > 1.2 * np.mean(dte[0])  # the new, heavier-loaded steady state
-    # The transient is the model's own: replay the same change at the same block offline.
+    # The transient is the model's own: replay offline what was in force, block by block (the
+    # recording's history). The new torque took effect at once, as an interim point (the stiffness
+    # and friction of the load before) while the builder made the new point, which followed.
     switch = next(s.sequence for s in got["/gearbox/state"] if s.pinion_torque > 600 * LBF_IN)
+    history = Bag(bag).info().geardyn()["operating_points"]
+    changes = {e["block"]: OperatingCondition.from_dict(e) for e in history}
+    op1, interim = changes[0], changes[switch]
     cfg = load_example("example_ii_b")
-    d = cfg.operating_point
-    op1 = OperatingCondition(speed=d.pinion_speed_rad_per_s, torque=d.pinion_torque_n_m,
-                             oil_temp_c=d.oil_temperature_c, friction_law="benedict_kelley")  # fmt: skip
+    assert interim == dataclasses.replace(op1, torque=700 * LBF_IN, stiffness_torque=op1.torque)
+    after = [k for k in changes if k > switch]
+    assert after
+    assert changes[after[0]] == dataclasses.replace(op1, torque=700 * LBF_IN)
     st = Stepper(GearSystem.from_config(cfg), op1)
-    offline = {k: st.advance(512)["dte"] for k in range(switch)}
-    st.set_operating_point(dataclasses.replace(op1, torque=700 * LBF_IN))
-    offline |= {k: st.advance(512)["dte"] for k in range(switch, switch + 20)}
+    offline = {}
+    for k in range(switch + 20):
+        if k in changes and k:
+            st.set_operating_point(changes[k])
+        offline[k] = st.advance(512)["dte"]
     by_seq = dict(zip((m.sequence for m in msgs), dte, strict=True))
     for k in range(switch - 2, switch + 20):
         assert np.allclose(by_seq[k], offline[k], rtol=1e-10, atol=1e-18), k

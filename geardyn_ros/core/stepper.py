@@ -731,25 +731,30 @@ class Stepper:
         got = self.builder.newest(wait)
         self.waited = time.monotonic() - t0
         if got is None:
-            return self._interim(op)
+            return self._interim(op, self._op)
         self._take(*got)
-        return got[0] if got[0] != self._op else None
+        done = got[0]
+        if done == op:
+            return op
+        # a step towards op (the newest point built), with op's torque at once
+        step = self._interim(op, done) or done
+        return step if step != self._op else None
 
-    def _interim(self, op: OperatingCondition) -> OperatingCondition | None:
-        """The point in force with ``op``'s torque, its stiffness and friction at the load in force
-        (see the class docstring), while ``op`` is built; None if the torque does not change, or
-        the point in force carries no load to scale from."""
-        cur = self._op
-        base = self._interim_base.get(cur, cur)
-        if op.torque == cur.torque or base.stiffness_torque is not None:
+    def _interim(self, op: OperatingCondition, point: OperatingCondition) -> OperatingCondition | None:
+        """``point`` (in force, or built) with ``op``'s torque, its stiffness and friction at the load
+        of ``point`` (see the class docstring), while ``op`` is built; None if the torque does not
+        change, or there is no load to scale from."""
+        base = self._interim_base.get(point, point)
+        if op.torque == point.torque or base.stiffness_torque is not None:
             return None
         load = self.system.mesh_torque(base)
-        interim = dataclasses.replace(cur, torque=op.torque, stiffness_torque=load)
+        interim = dataclasses.replace(point, torque=op.torque, stiffness_torque=load)
         try:
             if not load > 0 or self.system.mesh_torque(interim) < 0:
                 return None
         except ValueError:  # the gear's inertia would drive the pinion at the new torque
             return None
+        self._interim_base[interim] = base
         return interim
 
     def _take(self, done: OperatingCondition, arrays: dict) -> None:
@@ -826,10 +831,10 @@ class Stepper:
         self._names = channel_names(disc.kS.shape[1])
 
     def _interim_base_for(self, op: OperatingCondition) -> None:
-        """Note the point whose discretisations the interim point ``op`` scales: the one in force
-        (or the one it scales), where ``op`` differs from it in its torque alone and its load is
-        ``op``'s stiffness torque (so a replay of a recorded run scales the same ones). Otherwise
-        ``op``'s discretisations are built."""
+        """For an interim point ``op`` set from outside (a replay of a recorded run): the point whose
+        discretisations it scales is the one in force (or the one that scales), where ``op``
+        differs from it in its torque alone and its load is ``op``'s stiffness torque, as it was in
+        the run. Otherwise ``op``'s discretisations are built (the same to rounding)."""
         cur = getattr(self, "_op", None)
         base = self._interim_base.get(cur, cur)
         if base is None or base.stiffness_torque is not None:
