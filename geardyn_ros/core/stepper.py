@@ -745,7 +745,9 @@ class Stepper:
         of ``point`` (see the class docstring), while ``op`` is built; None if the torque does not
         change, or there is no load to scale from."""
         base = self._interim_base.get(point, point)
-        if op.torque == point.torque or base.stiffness_torque is not None:
+        # a step: a stream of set-points that moves a little every block is followed by the builds
+        # (an interim costs its copies of the arrays, about 1 ms a block)
+        if abs(op.torque - point.torque) <= NEARBY * abs(point.torque) or base.stiffness_torque is not None:
             return None
         load = self.system.mesh_torque(base)
         interim = dataclasses.replace(point, torque=op.torque, stiffness_torque=load)
@@ -755,6 +757,8 @@ class Stepper:
         except ValueError:  # the gear's inertia would drive the pinion at the new torque
             return None
         self._interim_base[interim] = base
+        while len(self._interim_base) > 64:  # (oldest first)
+            del self._interim_base[next(iter(self._interim_base))]
         return interim
 
     def _take(self, done: OperatingCondition, arrays: dict) -> None:
@@ -779,8 +783,7 @@ class Stepper:
             keep = {cur, self._interim_base.get(cur), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
                 del self._cache[k]
-            held = {k[0] for k in self._cache} | keep
-            self._interim_base = {i: b for i, b in self._interim_base.items() if i in held}
+
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
@@ -820,6 +823,10 @@ class Stepper:
             self._regime = self._all_drive  # (the teeth back in drive contact)
         if op.stiffness_torque is not None and op not in self._interim_base:
             self._interim_base_for(op)
+        prev = getattr(self, "_op", None)
+        if prev is not None and prev != op and prev.stiffness_torque is not None:
+            for k in [k for k in self._cache if k[0] == prev]:  # an interim's copies go when it does
+                del self._cache[k]
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
         self._nonlinear = disc.model.contact == "nonlinear"
