@@ -184,17 +184,18 @@ def test_parameter_change_and_rejection(ros, tmp_path):
     dte = _decode(msgs, "dte")
     assert np.mean(dte[-1]) > 1.2 * np.mean(dte[0])  # the new, heavier-loaded steady state
     # The transient is the model's own: replay offline what was in force, block by block (the
-    # recording's history). The new torque took effect at once, as an interim point (the stiffness
+    # recording's history). The new torque took effect at once: as an interim point (the stiffness
     # and friction of the load before) while the builder made the new point, which followed.
     switch = next(s.sequence for s in got["/gearbox/state"] if s.pinion_torque > 600 * LBF_IN)
     history = Bag(bag).info().geardyn()["operating_points"]
     changes = {e["block"]: OperatingCondition.from_dict(e) for e in history}
-    op1, interim = changes[0], changes[switch]
+    op1, new = changes[0], dataclasses.replace(changes[0], torque=700 * LBF_IN)
     cfg = load_example("example_ii_b")
-    assert interim == dataclasses.replace(op1, torque=700 * LBF_IN, stiffness_torque=op1.torque)
-    after = [k for k in changes if k > switch]
-    assert after
-    assert changes[after[0]] == dataclasses.replace(op1, torque=700 * LBF_IN)
+    if changes[switch] != new:  # (unless the build came within the block's slack)
+        assert changes[switch] == dataclasses.replace(new, stiffness_torque=op1.torque)
+        after = [k for k in changes if k > switch]
+        assert after
+        assert changes[after[0]] == new
     st = Stepper(GearSystem.from_config(cfg), op1)
     offline = {}
     for k in range(switch + 20):

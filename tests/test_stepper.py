@@ -323,22 +323,36 @@ def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, cas
 def test_an_interim_points_discretisation_is_the_point_in_forces_scaled(systems):
     """An interim point (a new torque's forcing, the stiffness and friction of the load in force)
     takes the discretisation of the point in force with the forcing's column scaled: the exact
-    build of its own model to rounding, so a real-time node needs no build to take a new torque."""
+    build of its own model to rounding (its transitions, samples and contact margins), so a
+    real-time node needs no build, and no copy of the arrays, to take a new torque."""
     from geardyn_ros.core import DiscreteCycle
 
     sysm = systems["example_ii_b"]
-    op = default_op(sysm)
-    base = DiscreteCycle.build(sysm.model(op))
-    for factor in (1.3, 0.6):
+    for op, factor in itertools.product((default_op(sysm), default_op(sysm, speed=100 * np.pi / 30)), (1.3, 0.6)):
+        base = DiscreteCycle.build(sysm.model(op))
+        assert (base.C is None) == (op.speed < 20)  # at 100 rpm the samples are exact (no Hermite)
         interim = dataclasses.replace(op, torque=factor * op.torque, stiffness_torque=sysm.mesh_torque(op))
         model = sysm.model(interim)
         assert abs(model.W / base.model.W - factor) < 1e-14
         assert model.table.total_load == base.model.table.total_load  # the load in force's contact analysis
         scaled, built = base.scaled(model), DiscreteCycle.build(model)
-        for name in ("P", "C"):
-            a, b = getattr(scaled, name), getattr(built, name)
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
+        assert scaled.P is base.P  # shared: no copies, no build
+        close = dict(rtol=0, atol=1e-13 * np.abs(built.monodromy).max())
+        np.testing.assert_allclose(scaled.monodromy, built.monodromy, **close)
+        lam = sysm.geometry.base_pitch
+        for x in (0.0, 0.3 * lam, 0.77 * lam, lam):
+            np.testing.assert_allclose(scaled.transition(x), built.transition(x), **close)
+        # the samples of a cycle from a state, and the contact margins there
+        Z0 = built.steady_state()[None, :]
+        j, theta = built.locate(np.linspace(0.0, lam, 97))
+        cyc = np.zeros(j.size, dtype=np.int64)
+        a, b = scaled.states(j, theta, cyc, Z0), built.states(j, theta, cyc, Z0)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+        np.testing.assert_allclose(scaled.steady_state(), built.steady_state(), rtol=1e-10)
+        s = np.linspace(0.0, lam, 33)
+        m_a, m_b = scaled.cycle_margins(Z0[0], s, 0), built.cycle_margins(Z0[0], s, 0)
+        np.testing.assert_allclose(m_a, m_b, rtol=0, atol=1e-9 * np.abs(m_b).max())
         # and the forcing's part is what moved: the response's mean follows the new load
-        assert np.abs(scaled.P[:, :-1, -1] - base.P[:, :-1, -1]).max() > 0.1 * np.abs(base.P[:, :-1, -1]).max()
+        assert np.abs(scaled.steady_state() - base.steady_state()).max() > 0.1 * np.abs(base.steady_state()[:-1]).max()
     with pytest.raises(ValueError, match="stiffness_torque"):
         dataclasses.replace(op, stiffness_torque=-1.0)

@@ -171,6 +171,7 @@ class DiscreteCycle:
     balance: np.ndarray  # (n,) the powers of two that balance the cycle's Magnus exponents
     kcS: np.ndarray  # (P, coast slots) coast pairs' stiffness at the ends of each interval (nonlinear
     kcE: np.ndarray  # contact; (P, 0) for the linear model). kS ... kcE: in or out of contact alike
+    forcing: float = 1.0  # what the arrays' forcing column (their last) is multiplied by (``scaled``)
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
@@ -230,18 +231,22 @@ class DiscreteCycle:
         """This discretisation for ``model``, which differs from this one's in its forcing W alone
         (an interim point's, ``Stepper``). The forcing is the augmented matrices' last column and
         enters every transition, node product and Hermite coefficient linearly, through their last
-        column: those scale by W'/W. The pairs' stiffness and friction arrays are the same."""
+        column: the arrays are shared, and applied with the augmented state's last entry (the
+        forcing's multiplier) scaled by W'/W (``forcing``); the monodromy is a scaled copy."""
         if not self.model.W > 0:
             raise ValueError("a discretisation without load has no forcing to scale")
-        r = model.W / self.model.W
-        na = self.P.shape[1]
-        P = self.P.copy()
-        P[:, :-1, -1] *= r
-        C = None
-        if self.C is not None:
-            C = self.C.copy()
-            C[:, :, na - 1 :: na] *= r  # the last column of each of the four coefficient blocks
-        return DiscreteCycle.from_arrays(model, {**self.arrays(), "P": P, "C": C})
+        f = self.forcing * model.W / self.model.W
+        mono = self.P[-1].copy()
+        mono[:-1, -1] *= f
+        return dataclasses.replace(self, model=model, monodromy=mono, forcing=f)
+
+    def _forced(self, Z: np.ndarray) -> np.ndarray:
+        """Augmented states Z (..., n+1) with the forcing's multiplier applied (``forcing``)."""
+        if self.forcing == 1.0:
+            return Z
+        Z = np.array(Z, dtype=float)
+        Z[..., -1] *= self.forcing
+        return Z
 
     def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
         """Augmented state at the cycle start of the steady-state response."""
@@ -265,12 +270,14 @@ class DiscreteCycle:
     def states(self, j: np.ndarray, theta: np.ndarray, cyc: np.ndarray, Z0: np.ndarray) -> np.ndarray:
         """States (S, n) in intervals j at fractions theta, from cycle-start states Z0[cyc]."""
         n = self.monodromy.shape[0] - 1
+        Z0 = self._forced(Z0)
         if self.C is not None:
             out = np.empty((j.size, n))
             hermite_states(self.C, j, theta, cyc, Z0, out)
             return out
         lam, t_c = self.model.system.geometry.base_pitch, self.model.mesh_period
         z_node = np.einsum("sij,sj->si", self.P[j], Z0[cyc])
+        z_node[:, -1] = 1.0  # (the model's own Magnus step on: its forcing is the model's)
         s_a = self.s_nodes[j]
         s = s_a + theta * (self.s_nodes[j + 1] - s_a)
         part = _magnus(self.model, s_a, s, (s - s_a) / lam * t_c)
@@ -289,15 +296,19 @@ class DiscreteCycle:
     def _partial(self, s: float) -> np.ndarray:
         j = min(max(int(np.searchsorted(self.s_nodes, s, side="right")) - 1, 0), self.intervals - 1)
         s_j = self.s_nodes[j]
+        P_j = self.P[j]
+        if self.forcing != 1.0:
+            P_j = P_j.copy()
+            P_j[:-1, -1] *= self.forcing
         if s - s_j <= 1e-12 * self.s_nodes[-1]:
-            return self.P[j]
+            return P_j
         m = self.model
         ds = s - s_j
         A = m.augmented(np.array(_gauss_points(s_j, ds)))
         step = np.empty((2, *A.shape[1:]))
         build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
                     self.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
-        return step[1] @ self.P[j]
+        return step[1] @ P_j
 
     def hermite_transition(self, s: float) -> np.ndarray:
         """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
@@ -307,6 +318,7 @@ class DiscreteCycle:
         C, t = self.C[j[0]], float(theta[0])
         out = np.zeros((na, na))
         out[:-1] = C[:, :na] + t * (C[:, na : 2 * na] + t * (C[:, 2 * na : 3 * na] + t * C[:, 3 * na :]))
+        out[:-1, -1] *= self.forcing
         out[-1, -1] = 1.0
         return out
 
@@ -348,8 +360,8 @@ class DiscreteCycle:
             z = self.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
             return self.margins(j, theta, z, pair)
         out = np.empty(s.size)
-        cycle_margins(s, self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C, Z0,
-                      *self._margin_args, pair, out)  # fmt: skip
+        cycle_margins(s, self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
+                      self._forced(Z0), *self._margin_args, pair, out)  # fmt: skip
         return out
 
     def crossing(self, Z0: np.ndarray, t_c0: float, lo: float, hi: float, m_lo: float, m_hi: float, on: bool,
@@ -360,8 +372,8 @@ class DiscreteCycle:
         t_c, lam = self.model.mesh_period, self.s_nodes[-1]
         if self.C is not None:
             return find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, self.s_nodes,
-                                 self._cell_first, self.uniform_step / lam, self.C, Z0, *self._margin_args,
-                                 pair)  # fmt: skip
+                                 self._cell_first, self.uniform_step / lam, self.C, self._forced(Z0),
+                                 *self._margin_args, pair)  # fmt: skip
         while hi - lo > resolution:
             T = np.linspace(lo, hi, 33)
             m = self.cycle_margins(Z0, np.clip((T - t_c0) / t_c, 0.0, 1.0) * lam, pair)
