@@ -446,6 +446,21 @@ def _interp(x, xp, fp):  # pragma: no cover - compiled
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _pair_terms(u, k, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p, a_g, D, zeta2,
+                J_e):  # pragma: no cover - compiled
+    """One pair's terms at roll distance u from A with stiffness k (``LTVModel._terms``): its damping
+    c and the friction parts mu s k rho, mu s c rho, mu s k, mu s c of the coupling columns."""
+    c = zeta2 * math.sqrt(k * J_e)
+    sign = -1.0 if u < L_AP else 1.0
+    mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+    X_p = L_XA + u
+    X_g = L_XY - X_p
+    rho = (a_p * X_p + a_g * X_g) / D
+    mus = mu * sign
+    return c, mus * k * rho, mus * c * rho, mus * k, mus * c
+
+
 @njit(cache=True, nogil=True)
 def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY,
                    a_p, a_g, D, zeta2, J_e, eK, eC):  # pragma: no cover - compiled
@@ -460,20 +475,14 @@ def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean
     for i in range(offsets.size):
         k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
         k = k * on[i]
-        c = zeta2 * math.sqrt(k * J_e)
-        u = x + offsets[i]
-        sign = -1.0 if u < L_AP else 1.0
-        mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
-        X_p = L_XA + u
-        X_g = L_XY - X_p
-        rho = (a_p * X_p + a_g * X_g) / D
-        mus = mu * sign
+        c, kg, cg, kf, cf = _pair_terms(x + offsets[i], k, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p,
+                                        a_g, D, zeta2, J_e)  # fmt: skip
         Ks += k
         Cs += c
-        KG += mus * k * rho
-        CG += mus * c * rho
-        Kf += mus * k
-        Cf += mus * c
+        KG += kg
+        CG += cg
+        Kf += kf
+        Cf += cf
     eK[0] = Ks + KG
     eC[0] = Cs + CG
     if eK.size > 1:
@@ -507,19 +516,14 @@ def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, lo
             y = min(max(u - offsets[slot], 0.0), lam * (1 - 1e-15))
             k = _interp(y, xs1, k1[slot]) if y >= s_exit else _interp(y, xs0, k0[slot])
         k = k * on[j]
-        c = zeta2 * math.sqrt(k * J_e)
-        sign = -1.0 if u < L_AP else 1.0
-        mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
-        X_p = L_XA + u
-        X_g = L_XY - X_p
-        rho = (a_p * X_p + a_g * X_g) / D
-        mus = mu * sign
+        c, kg, cg, kf, cf = _pair_terms(u, k, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p, a_g, D,
+                                        zeta2, J_e)  # fmt: skip
         Ks += k
         Cs += c
-        KG += mus * k * rho
-        CG += mus * c * rho
-        Kf += mus * k
-        Cf += mus * c
+        KG += kg
+        CG += cg
+        Kf += kf
+        Cf += cf
     for a in range(eK.size):
         e0 = 1.0 if a == 0 else 0.0
         eK[a] = Ks * gc[a] + KG * e0 + Kf * hc[a]
