@@ -191,23 +191,23 @@ def test_parameter_change_and_rejection(ros, tmp_path):
     changes = {e["block"]: OperatingCondition.from_dict(e) for e in history}
     op1, new = changes[0], dataclasses.replace(changes[0], torque=700 * LBF_IN)
     cfg = load_example("example_ii_b")
+    full = switch  # the block from which the new point is in force
     if changes[switch] != new:  # (unless the build came within the block's slack)
         assert changes[switch] == dataclasses.replace(new, stiffness_torque=op1.torque)
-        after = [k for k in changes if k > switch]
-        assert after
-        assert changes[after[0]] == new
+        full = min(k for k in changes if k > switch)
+        assert changes[full] == new
     st = Stepper(GearSystem.from_config(cfg), op1)
     offline = {}
-    for k in range(switch + 20):
+    for k in range(full + 20):
         if k in changes and k:
             st.set_operating_point(changes[k])
         offline[k] = st.advance(512)["dte"]
     by_seq = dict(zip((m.sequence for m in msgs), dte, strict=True))
-    for k in range(switch - 2, switch + 20):
+    for k in range(switch - 2, full + 20):
         assert np.allclose(by_seq[k], offline[k], rtol=1e-10, atol=1e-18), k
-    # ... and a real transient that dies out: 51200 / 2275 = 2048 / 91, so the new steady
-    # state repeats every 2048 samples.
-    x = np.concatenate([by_seq[k] for k in range(switch, switch + 20)])
+    # ... and a real transient that dies out once the new point is in force: 51200 / 2275 =
+    # 2048 / 91, so the new steady state repeats every 2048 samples.
+    x = np.concatenate([by_seq[k] for k in range(full, full + 20)])
     transient = x[:2048] - x[8192:10240]
     jump = x[8192:].mean() - np.concatenate([by_seq[k] for k in range(switch - 2, switch)]).mean()
     assert np.abs(transient[:50]).max() > 0.1 * jump
