@@ -5,6 +5,10 @@
   in this process), against the same run at a constant 3000 rpm: the wall-time ratio, without
   and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), and what each new operating point
   (every block of the run-up) costs beyond a block at a standing one;
+* torque steps in one process with the node's builder (10 ms blocks, no messaging): how many
+  blocks after the one that asks a new torque is in force (0: in that block, as an interim point
+  until its own build is in), how many until the new point's own build is, and what the block
+  that asks costs, without and with the tooth fault;
 * hardware in the loop: the node in real time with recording on, for ``--seconds``, while an
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
@@ -22,6 +26,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -38,9 +43,9 @@ from geardyn_msgs.msg import GearboxState
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float64
 
-from geardyn_ros.core import GearSystem, OperatingCondition, load_example
+from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example
 from geardyn_ros.core.config import ToothFault
-from geardyn_ros.engine import Collector, Constant, Engine, Profile, ProfileSource, RunSettings
+from geardyn_ros.engine import Collector, Constant, Engine, Profile, ProfileSource, RunSettings, SetPoints
 
 CRACK = {"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 0.001}
 CRACK_PARAMETER = '"[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]"'  # a YAML string
@@ -73,6 +78,49 @@ def offline(seconds: float, faults: tuple) -> dict:
 
 
 RT_PRIORITY = 50  # SCHED_FIFO priority of the node's stepping thread in the real-time-scheduled runs
+
+
+STEP_TORQUES = (100.0, 60.0, 80.0, 45.0, 100.0, 70.0)  # [N m] from 56.5 N m, each to a point not built yet
+
+
+def steps_in_process(faults: tuple) -> dict:
+    """Torque steps with the builder the node uses (see the module docstring)."""
+    from geardyn_ros.engine.prebuild import ProcessBuilder
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config, tooth_faults=faults)
+    settings = RunSettings()
+    setpoints = SetPoints(base, block_seconds=settings.block_seconds)
+    builder = ProcessBuilder(system.config)
+    late, built, ask_ms = [], [], []
+    warm = Stepper(system, base)  # the kernels of a contact change loaded first, as the node does
+    warm.advance(settings.block_samples)
+    warm.warm()
+    try:
+        engine = Engine(system, settings, setpoints, builder=builder)
+        for _ in range(30):
+            engine.step()
+        for torque in STEP_TORQUES:
+            setpoints.set(dataclasses.replace(base, torque=torque))
+            t = time.perf_counter()
+            rb = engine.step()
+            ask_ms.append((time.perf_counter() - t) * 1e3)
+            n, first = 0, None
+            while True:
+                if first is None and rb.op.torque == torque:
+                    first = n
+                if rb.op == dataclasses.replace(base, torque=torque):
+                    break
+                time.sleep(settings.block_seconds)  # (the builder works meanwhile, as in real time)
+                rb, n = engine.step(), n + 1
+            late.append(first)
+            built.append(n)
+            time.sleep(0.2)
+            for _ in range(5):
+                engine.step()
+    finally:
+        builder.close()
+    return {"torque_late_blocks": late, "built_late_blocks": built, "asking_block_ms": ask_ms}
 
 
 def _fifo_permitted() -> bool:
@@ -177,6 +225,7 @@ def main() -> None:
     crack = (ToothFault.model_validate(CRACK),)
     res = {"offline": {} if args.hil_only else {"healthy": offline(args.runup_seconds, ()),
                                                  "cracked": offline(args.runup_seconds, crack)}}  # fmt: skip
+    res["steps"] = {"healthy": steps_in_process(()), "cracked": steps_in_process(crack)}
     extra = tuple(args.param)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
@@ -206,6 +255,12 @@ def main() -> None:
     for name, r in res["offline"].items():
         print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f} "
               f"(a new operating point costs {r['new_point_ms']:.1f} ms, its exact build included)")
+    to = ", ".join(map(str, STEP_TORQUES))
+    print(f"torque steps in one process with the builder, 10 ms blocks, to {to} N m:")
+    for name, r in res["steps"].items():
+        print(f"  {name}: the torque in force {r['torque_late_blocks']} blocks after the block that asks, "
+              f"the new point's own build {r['built_late_blocks']}; the block that asks "
+              f"{', '.join(f'{x:.1f}' for x in r['asking_block_ms'])} ms")  # fmt: skip
     print(f"HIL, {args.seconds:g} s of sine set-points at 100 Hz, recording (targets: 0 misses, p99 < 2 ms, "
           "step < 15 ms):")  # fmt: skip
     rows = [(name, r) for name, r in res["hil"].items()]
