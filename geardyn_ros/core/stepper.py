@@ -758,7 +758,7 @@ class Stepper:
         change, or there is no load to scale from."""
         base = self._interim_base.get(point, point)
         # a step: a stream of set-points that moves a little every block is followed by the builds
-        # (an interim costs its copies of the arrays, about 1 ms a block)
+        # (each interim is one more switch of point, with its models and monodromies per fault key)
         if abs(op.torque - point.torque) <= NEARBY * abs(point.torque) or base.stiffness_torque is not None:
             return None
         load = self.system.mesh_torque(base)
@@ -795,7 +795,6 @@ class Stepper:
             keep = {cur, self._interim_base.get(cur), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
                 del self._cache[k]
-
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
@@ -837,7 +836,7 @@ class Stepper:
             self._interim_base_for(op)
         prev = getattr(self, "_op", None)
         if prev is not None and prev != op and prev.stiffness_torque is not None:
-            for k in [k for k in self._cache if k[0] == prev]:  # an interim's copies go when it does
+            for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
                 del self._cache[k]
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
