@@ -12,6 +12,7 @@ import pytest
 
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
 from geardyn_ros.core.config import ToothFault
+from geardyn_ros.core.stepper import NEARBY
 from geardyn_ros.engine import Engine, RunSettings, Schedule, SetPoints
 from geardyn_ros.engine.prebuild import ProcessBuilder
 
@@ -31,7 +32,7 @@ def _run_with_builder(system, base, targets, settings):
             # a build cannot be ready in the block that asks for it: the point in force holds, with a
             # new torque at once (the interim point: the stiffness and friction of the load in force)
             held = blocks[-2].op
-            if target.torque != held.torque:
+            if abs(target.torque - held.torque) > NEARBY * held.torque:  # (a step: a small move waits too)
                 held = dataclasses.replace(held, torque=target.torque, stiffness_torque=system.mesh_torque(held))
             assert blocks[-1].op == held
             deadline = time.monotonic() + 60.0
