@@ -268,3 +268,54 @@ def test_a_build_done_before_its_callback_is_registered_does_not_deadlock():
     finally:
         builder._pools[0].submit = real
         builder.close()
+
+
+def test_a_failed_build_is_raised_to_the_stepping_thread():
+    """A build that raises in the worker (here a contact state of the wrong shape) is not lost: the
+    next ``newest`` raises it, and so does every later request."""
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config)
+    builder = ProcessBuilder(system.config, workers=1)
+    try:
+        builder.request(dataclasses.replace(base, torque=1.1 * base.torque), [((), ((True,), ()))])
+        with pytest.raises(ValueError, match="regime"):
+            builder.newest(wait=60.0)
+        with pytest.raises(ValueError, match="regime"):
+            builder.request(base, [((), None)])
+    finally:
+        builder.close()
+
+
+def test_the_stepping_thread_is_not_kept_waiting_while_a_result_is_taken_in(monkeypatch):
+    """Taking a finished build's arrays out of shared memory (megabytes with a tooth fault) runs in the
+    pool's thread without the builder's lock: the stepping thread's ``request`` and ``newest`` go
+    on meanwhile (measured: they had waited up to 7 ms for it, a late block)."""
+    import threading
+
+    from geardyn_ros.engine import prebuild
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    base = OperatingCondition.from_config(system.config)
+    builder = ProcessBuilder(system.config, workers=1)
+    copying, release = threading.Event(), threading.Event()
+    real = prebuild._from_shared
+
+    def slow_copy(name, result):
+        copying.set()
+        release.wait(30.0)
+        return real(name, result)
+
+    monkeypatch.setattr(prebuild, "_from_shared", slow_copy)
+    try:
+        builder.request(dataclasses.replace(base, torque=1.1 * base.torque), [((), None)])
+        assert copying.wait(60.0)
+        t0 = time.monotonic()
+        builder.request(dataclasses.replace(base, torque=1.2 * base.torque), [((), None)])
+        assert builder.newest() is None  # (not finished: its arrays are still being taken in)
+        assert time.monotonic() - t0 < 10.0, "request and newest waited for the copy"
+        release.set()
+        op, _ = builder.newest(wait=60.0)
+        assert op == dataclasses.replace(base, torque=1.1 * base.torque)
+    finally:
+        release.set()
+        builder.close()

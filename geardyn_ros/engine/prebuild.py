@@ -245,16 +245,19 @@ class ProcessBuilder:
             future.add_done_callback(self._finished)
 
     def _finished(self, future: Future) -> None:
+        if future.cancelled():
+            return
+        error = future.exception()
+        # the arrays out of their segment before the lock: meanwhile the stepping thread's request and
+        # newest go on (the segment goes, even if the point is dropped)
+        part = _from_shared(*future.result()) if error is None else {}
         started: list[Future] = []
         with self._lock:
-            if future.cancelled():
-                return
-            if future.exception() is not None:
+            if error is not None:
                 if self._work is not None:
-                    self._error, self._work = future.exception(), None
+                    self._error, self._work = error, None
                 self._done.notify_all()
                 return
-            part = _from_shared(*future.result())  # (the segment goes, even if the point is dropped)
             if self._work is None:
                 return
             self._parts.update(part)
