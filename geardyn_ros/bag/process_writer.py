@@ -23,17 +23,15 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import ctypes
 import fcntl
 import multiprocessing
 import os
 import signal
-import sys
 import time
-import types
 from pathlib import Path
 
 from ..background import Background
+from ..child import main_module_left_out, term_with
 from .writer import BagWriter, QosSpec, check_options
 
 __all__ = ["ProcessBagWriter"]
@@ -58,7 +56,7 @@ class ProcessBagWriter:
             fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         self._proc = ctx.Process(target=_serve, name="geardyn-bag-writer", daemon=True,
                                  args=(str(path), options, inbox, child_end, os.getpid()))  # fmt: skip
-        with _main_module_left_out():
+        with main_module_left_out():
             self._proc.start()
         inbox.close()
         child_end.close()
@@ -133,20 +131,6 @@ class ProcessBagWriter:
         return None
 
 
-@contextlib.contextmanager
-def _main_module_left_out():
-    """While a process is spawned: a spawned child first runs the parent's main script (to find
-    what its target may need from it). For ``geardyn`` that imports the whole package, scipy and
-    numba with it: 1.1–1.3 s of a short run's start-up, where the writer needs only this module.
-    Its target needs nothing from ``__main__``, so the child is shown a bare one."""
-    main = sys.modules["__main__"]
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        yield
-    finally:
-        sys.modules["__main__"] = main
-
-
 def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pragma: no cover - child
     ending = False
 
@@ -156,7 +140,7 @@ def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pr
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, end)
-    _term_with(parent)
+    term_with(parent)
     with contextlib.suppress(OSError):  # background work: the stepping thread wins the CPU
         os.nice(10)
     writer = None
@@ -195,13 +179,3 @@ def _do(writer: BagWriter, job: tuple) -> None:  # pragma: no cover - child
         writer.add_topic(*job[1:])
     elif kind == "metadata":
         writer.add_metadata(*job[1:])
-
-
-def _term_with(parent: int) -> None:  # pragma: no cover - child
-    """SIGTERM this process when ``parent`` ends (Linux's parent-death signal)."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the parent's absence is noticed by polling
-        return
-    if os.getppid() != parent:
-        os.kill(os.getpid(), signal.SIGTERM)

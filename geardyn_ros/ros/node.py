@@ -190,7 +190,7 @@ class GearboxNode(Node):
         self.publisher = RosPublisherSink(self, encoder, qos)
         bag_qos = QosSpec(reliability=p["qos_reliability"], depth=p["qos_depth"])
         self.recorder = self._make_recorder(encoder, bag_qos) if p["record"] else None
-        self.viz, self._viz_server = self._make_viz() if p["rerun"] else (None, None)
+        self.viz = self._make_viz() if p["rerun"] else None
         self.create_subscription(Float64, "cmd/speed", lambda m: self._command("pinion_speed", m.data), 10)
         self.create_subscription(Float64, "cmd/torque", lambda m: self._command("pinion_torque", m.data), 10)
         self.create_service(Trigger, "reset", self._on_reset)
@@ -374,13 +374,14 @@ class GearboxNode(Node):
         )
 
     def _make_viz(self):
-        from ..viz.rerun_sink import RerunSettings, RerunSink, ThreadedRerunSink, open_recording
+        from ..viz.rerun_process import ProcessRerunSink
+        from ..viz.rerun_sink import RerunSettings
 
         p = self.p
         settings = RerunSettings(rate=p["rerun_rate"], decimation=p["rerun_decimation"])
-        rec, server = open_recording(p["rerun"], self.system, recording_id=f"geardyn-node-{os.getpid()}")
         kind = "duration" if p["time_mode"] == "sim" else "timestamp"
-        return ThreadedRerunSink(RerunSink(self.system, rec, settings, time_kind=kind)), server
+        return ProcessRerunSink(self.system.config, p["rerun"], settings, time_kind=kind,
+                                recording_id=f"geardyn-node-{os.getpid()}")  # fmt: skip
 
     # ---- the worker ---------------------------------------------------------------------------------
     def start(self) -> None:
@@ -405,9 +406,6 @@ class GearboxNode(Node):
         if self.recorder is not None:
             self.get_logger().info(f"recording finished: {', '.join(map(str, self.recorder.paths))}")
             self.recorder = None
-        if self._viz_server is not None:
-            self._viz_server.terminate()
-            self._viz_server = None
         if self.builder is not None:
             self.builder.close()
             self.builder = None

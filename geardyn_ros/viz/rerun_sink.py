@@ -30,12 +30,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..background import Background
 from ..core import GearSystem
 from ..core.analysis import amplitude_spectrum
 from ..core.block import Block, BlockRecord
@@ -237,8 +237,11 @@ class RerunSink:
     0: simulated time, offline) or ``timestamp`` (ns since the epoch: real time)."""
 
     def __init__(self, system: GearSystem, rec: rr.RecordingStream, settings: RerunSettings | None = None,
-                 *, time_kind: str = "duration") -> None:  # fmt: skip
+                 *, time_kind: str = "duration",
+                 natural_frequencies: Callable[[BlockRecord], tuple] | None = None) -> None:  # fmt: skip
         self.system = system
+        # [Hz] marked on the spectra: the record's model's, unless told how (a record without its model)
+        self._natural = natural_frequencies or (lambda record: record.natural_frequencies)
         self.rec = rec
         self.s = settings or RerunSettings()
         self.time_kind = time_kind
@@ -394,7 +397,7 @@ class RerunSink:
         self.rec.log("spectra/mesh_harmonics", rr.LineStrips2D(
             [np.array([[k * f_m / 1e3, bottom], [k * f_m / 1e3, top]]) for k in orders],
             labels=[f"{k} f_m" for k in orders], colors=[(170, 170, 170)], radii=[0.002]))  # fmt: skip
-        nat = [fn for fn in block.record.natural_frequencies if fn <= f_max]
+        nat = [fn for fn in self._natural(block.record) if fn <= f_max]
         self.rec.log("spectra/natural_frequencies", rr.LineStrips2D(
             [np.array([[fn / 1e3, bottom], [fn / 1e3, top + 0.15]]) for fn in nat],
             labels=[f"{fn:.0f} Hz" for fn in nat], colors=[(214, 39, 40)], radii=[0.002]))  # fmt: skip
@@ -478,27 +481,3 @@ class RerunSink:
             text += f"\n- fault: {describe_fault(f)}"
         self._set_time(int(t0))
         self.rec.log("state", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
-
-
-class ThreadedRerunSink:
-    """A :class:`RerunSink` fed by a thread of its own: the node's real-time loop hands a block
-    over and goes on (spectra and drawing happen elsewhere); if the viewer cannot keep up,
-    blocks are dropped from the view (``dropped``), never delaying publication."""
-
-    def __init__(self, sink: RerunSink, max_pending: int = 200) -> None:
-        self.sink = sink
-        self._worker = Background("geardyn-rerun", max_pending=max_pending, drop_when_full=True)
-
-    @property
-    def dropped(self) -> int:
-        return self._worker.dropped
-
-    def open(self, run: RunContext) -> None:
-        pass
-
-    def write(self, rb: RunBlock) -> None:
-        self._worker.submit(lambda: self.sink.log_block(rb.block, rb.stamp_ns))
-
-    def close(self) -> None:
-        self._worker.close(timeout=30)
-        self.sink.close()

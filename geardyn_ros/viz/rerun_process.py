@@ -1,0 +1,165 @@
+"""The node's Rerun sink in a process of its own.
+
+Logging a block to Rerun (decimation, spectra, the gear drawing, the state panel, and rerun-sdk's
+own Python side) costs about 0.9 ms a 10 ms block at the defaults, in a hot loop: more than the
+physics, the sensors and the encoding together. In a thread of the node it held the interpreter
+the stepping thread needs, and a block's deadline waited for it. Here the node hands each block
+to a bounded queue; a feeder thread sends it down a pipe (its channels and record, about 200 kB
+at the defaults); and a spawned process builds the views on another core. When the views cannot
+keep up, blocks are dropped from them (``dropped``): the node never waits for a viewer.
+
+The process ignores SIGINT (the node decides when the run ends). It ends with the node however the
+node ends (the parent-death signal), first logging what it was sent and closing the recording, so
+an ``.rrd`` file is complete. It owns the web viewer of a ``serve`` target.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import multiprocessing
+import os
+import signal
+from functools import lru_cache
+
+from ..background import Background
+from ..child import main_module_left_out, term_with
+from ..core.block import Block
+from ..core.config import GearboxConfig
+from ..engine import RunBlock, RunContext
+from .rerun_sink import RerunSettings
+
+__all__ = ["ProcessRerunSink"]
+
+_START_TIMEOUT_S = 120.0  # the process imports the package and Rerun, and builds the gear system
+_CLOSE_TIMEOUT_S = 60.0  # the blocks still queued, logged, and the recording flushed
+
+
+class ProcessRerunSink:
+    """A :class:`~geardyn_ros.viz.rerun_sink.RerunSink` of ``config`` sending to ``target`` (see
+    :func:`~geardyn_ros.viz.rerun_sink.open_recording`), in a spawned process. The recording is
+    open when this returns: a target that cannot be opened raises ValueError here, with the
+    reason. ``max_pending``: blocks queued at most before new ones are dropped from the view."""
+
+    def __init__(self, config: GearboxConfig, target: str, settings: RerunSettings, *, time_kind: str,
+                 recording_id: str, max_pending: int = 200) -> None:  # fmt: skip
+        ctx = multiprocessing.get_context("spawn")  # the node's threads are never forked
+        inbox, self._outbox = ctx.Pipe(duplex=False)
+        self._replies, child_end = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_serve, name="geardyn-rerun", daemon=True,
+                                 args=(config, target, settings, time_kind, recording_id, inbox, child_end,
+                                       os.getpid()))  # fmt: skip
+        with main_module_left_out():
+            self._proc.start()
+        inbox.close()
+        child_end.close()
+        reply = self._reply(_START_TIMEOUT_S)
+        if reply is None or reply[0] != "ready":
+            self._proc.join(timeout=5.0)
+            if reply is not None and reply[0] == "invalid":
+                raise ValueError(reply[1])
+            raise RuntimeError(f"the Rerun process did not start: {reply[1] if reply else 'no reply'}")
+        self._feeder = Background("geardyn-rerun-feeder", max_pending=max_pending, drop_when_full=True)
+        self._closed = False
+
+    @property
+    def dropped(self) -> int:
+        """Blocks left out of the view because it was behind."""
+        return self._feeder.dropped
+
+    def open(self, run: RunContext) -> None:
+        pass
+
+    def write(self, rb: RunBlock) -> None:
+        if self._closed:
+            raise RuntimeError("the Rerun sink is closed")
+        if self._replies.poll():  # the process only ever speaks here to fail
+            self._closed = True
+            raise RuntimeError(f"the Rerun view failed: {self._replies.recv()[1]}")
+        block = rb.block
+        # the record without the model in force (it would take the whole gear system with it)
+        record = dataclasses.replace(block.record, ltv_model=None)
+        light = Block(t0=block.t0, sample_rate=block.sample_rate, channels=block.channels,
+                      sequence=block.sequence, record=record)  # fmt: skip
+        stamp = rb.stamp_ns
+        self._feeder.submit(lambda: self._outbox.send((light, stamp)))
+
+    def close(self) -> None:
+        """Log everything queued, close the recording and end the process. Safe to call twice."""
+        if self._closed and not self._proc.is_alive():
+            return
+        self._closed = True
+        self._feeder.submit(lambda: self._outbox.send(None))
+        self._feeder.close(timeout=_CLOSE_TIMEOUT_S)
+        self._outbox.close()
+        reply = self._reply(_CLOSE_TIMEOUT_S)
+        self._proc.join(timeout=10.0)
+        if reply is not None and reply[0] == "error":
+            raise RuntimeError(f"the Rerun view failed: {reply[1]}")
+
+    def _reply(self, timeout: float) -> tuple | None:
+        try:
+            if self._replies.poll(timeout):
+                return self._replies.recv()
+        except (EOFError, OSError):
+            pass
+        return None
+
+
+def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kind: str, recording_id: str,
+           inbox, replies, parent: int) -> None:  # pragma: no cover - child
+    ending = False
+
+    def end(*_):
+        nonlocal ending
+        ending = True
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, end)
+    term_with(parent)
+    with contextlib.suppress(OSError):  # background work: the stepping thread wins the CPU
+        os.nice(10)
+    from ..core import GearSystem
+    from .rerun_sink import RerunSink, open_recording
+
+    try:
+        system = GearSystem.from_config(config)
+        rec, server = open_recording(target, system, recording_id=recording_id)
+    except ValueError as err:
+        replies.send(("invalid", str(err)))
+        return
+    except BaseException as err:
+        replies.send(("error", f"{type(err).__name__}: {err}"))
+        return
+
+    @lru_cache(maxsize=16)
+    def natural_frequencies(op) -> tuple[float, ...]:  # (the record came without its model)
+        return system.model(op).natural_frequency_tuple
+
+    sink = RerunSink(system, rec, settings, time_kind=time_kind,
+                     natural_frequencies=lambda record: natural_frequencies(record.op))  # fmt: skip
+    replies.send(("ready",))
+    try:
+        while True:
+            if not inbox.poll(0.2):
+                if os.getppid() != parent or ending:
+                    break  # nothing more is coming
+                continue
+            try:
+                item = inbox.recv()
+            except EOFError:  # the parent closed its end: all it sent has been read
+                break
+            if item is None:
+                break
+            sink.log_block(*item)
+        sink.close()
+        replies.send(("closed",))
+    except BaseException as err:
+        with contextlib.suppress(BaseException):
+            sink.close()  # what was logged stays readable
+        with contextlib.suppress(OSError):
+            replies.send(("error", f"{type(err).__name__}: {err}"))
+    finally:
+        if server is not None:
+            server.terminate()
+
