@@ -6,7 +6,8 @@ Runs the node at its defaults for ``--seconds`` (default one hour) with ``record
 ``--split-seconds`` (default 600) and ``--rerun FILE.rrd``, and reports:
 
 * resident memory of the node process (VmRSS, sampled every second): the first minute's and the
-  last value, and the largest growth over the first-minute value (target: within 5 %);
+  last value, and the largest growth over the first-minute value (target: within 5 %); the same
+  for the node's helper processes together (the bag writer, the Rerun process, the builders);
 * deadline misses and lateness p99 / max from its last /diagnostics (target: 0 misses);
 * the bag: every part opens through its index with rosbags (an independent reader), every block
   topic's sequence numbers are gap-free across the parts, and the parts' message counts.
@@ -39,6 +40,29 @@ def _rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def _children(pid: int) -> list[int]:
+    """The live child processes of ``pid``."""
+    out = []
+    for entry in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(entry))
+        except (FileNotFoundError, ProcessLookupError, ValueError):
+            continue
+    return out
+
+
+def _children_rss_mb(pid: int) -> float:
+    total = 0.0
+    for child in _children(pid):
+        try:
+            total += _rss_mb(child)
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return total
+
+
 def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -57,6 +81,7 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
             "-p", f"record_split_duration:={split_seconds}"]  # fmt: skip
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rss: list[tuple[float, float]] = []
+    helpers: list[tuple[float, float]] = []
     t0 = time.monotonic()
     next_sample = t0
     while proc.poll() is None:
@@ -64,6 +89,7 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
         if time.monotonic() >= next_sample and diags:
             try:
                 rss.append((time.monotonic() - t0, _rss_mb(proc.pid)))
+                helpers.append((time.monotonic() - t0, _children_rss_mb(proc.pid)))
             except (FileNotFoundError, ProcessLookupError):
                 break
             next_sample += 1.0
@@ -77,6 +103,7 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
         raise RuntimeError(f"the node published no diagnostics: {err[-2000:]}")
     res = {"seconds": seconds, "split_seconds": split_seconds, "exit_status": proc.returncode}
     res |= _memory(rss, settle=min(60.0, seconds / 3))
+    res |= {f"helpers_{k}": v for k, v in _memory(helpers, settle=min(60.0, seconds / 3)).items()}
     last = diags[-1]
     res |= {"deadline_misses": int(last["deadline_misses"]),
             "lateness_p99_ms": float(last["block_latency_p99_ms"]),
@@ -142,6 +169,9 @@ def main() -> None:
               "Rerun to a file")
         print(f"  resident memory: {res['rss_settled_mb']:.1f} MB after start-up, last "
               f"{res['rss_last_mb']:.1f} MB, largest growth {100 * res['memory_growth']:.1f} % (target 5 %)")
+        print(f"  its helper processes together: {res['helpers_rss_settled_mb']:.1f} MB after start-up, "
+              f"last {res['helpers_rss_last_mb']:.1f} MB, largest growth "
+              f"{100 * res['helpers_memory_growth']:.1f} %")
         print(f"  deadline misses {res['deadline_misses']}, lateness p99 {res['lateness_p99_ms']:.2f} ms, "
               f"max {res['lateness_max_ms']:.2f} ms")
         print(f"  bag: {res['bag_parts']} parts, complete: {res['bag_complete']}, "

@@ -257,3 +257,85 @@ def test_state_and_contacts_name_the_physical_teeth_and_the_fault(tmp_path, caps
     assert faulty
     assert all(x.startswith("pinion 3 / gear ") for x in faulty)
     assert any(x.startswith("pinion 10 / gear ") and "(fault)" not in x for x in labels)
+
+
+def _all_columns(path) -> dict[str, list]:
+    """Every component column of the recording on ros_time, as Python lists (row order kept)."""
+    with _Dataset(path) as d:
+        out = {}
+        for entity in sorted(d.entities()):
+            tbl = d.ds.filter_contents(entity).reader(index="ros_time").to_arrow_table()
+            for name in tbl.column_names:
+                if name not in ("rerun_segment_id", "log_time"):
+                    out[f"{entity} {name}"] = tbl.column(name).to_pylist()
+        return out
+
+
+def test_the_nodes_rerun_process_logs_what_the_sink_logs_in_process(tmp_path):
+    """The node's Rerun sink runs in a process of its own, sent only the channels it reads and the
+    record without its model: the recording holds exactly what the sink makes in-process from
+    the same blocks — every panel, the spectra with the natural frequencies, the gear view, the
+    state — with a cracked tooth and a change of operating point in the run."""
+    import dataclasses
+
+    from geardyn_ros.core.config import ToothFault
+    from geardyn_ros.engine import Engine, RunSettings, SetPoints
+    from geardyn_ros.viz.rerun_process import ProcessRerunSink
+    from geardyn_ros.viz.rerun_sink import RerunSettings, RerunSink, open_recording
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    crack = ToothFault(kind="root_crack", gear="pinion", tooth=3, crack_depth_m=1e-3)
+    base = OperatingCondition.from_config(system.config, tooth_faults=(crack,))
+    settings = RunSettings()
+    source = SetPoints(base, block_seconds=settings.block_seconds)
+    engine = Engine(system, settings, source)
+    blocks = [engine.step() for _ in range(30)]
+    source.set(dataclasses.replace(base, torque=70.0))
+    blocks += [engine.step() for _ in range(30)]
+    assert blocks[-1].op.torque == 70.0
+    view = RerunSettings(spectrum_period=0.2)
+    rec, _ = open_recording(str(tmp_path / "here.rrd"), system, recording_id="same")
+    here = RerunSink(system, rec, view)
+    away = ProcessRerunSink(system.config, str(tmp_path / "away.rrd"), view, time_kind="duration",
+                            recording_id="same")  # fmt: skip
+    for rb in blocks:
+        here.write(rb)
+        away.write(rb)
+    here.close()
+    rec.disconnect()
+    away.close()
+    assert away.dropped == 0
+    want, got = _all_columns(tmp_path / "here.rrd"), _all_columns(tmp_path / "away.rrd")
+    assert any("natural_frequencies" in k and "labels" in k for k in want)
+    assert any(k.startswith("/gears/contacts") for k in want)
+    assert got.keys() == want.keys()
+    for k in want:
+        assert got[k] == want[k], k
+
+
+
+@pytest.mark.slow
+def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypatch):
+    """The Rerun process ends with the node however the node ends (SIGKILL: no handler runs in the
+    node): it logs what it was sent and closes the recording."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(20 + (os.getpid() * 7 + int(time.time())) % 80))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rrd = tmp_path / "killed.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "geardyn_ros", "node", "--rerun", str(rrd)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60.0
+        while not (rrd.exists() and rrd.stat().st_size > 100_000) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(2.0)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    size, deadline = -1, time.monotonic() + 30.0
+    while rrd.stat().st_size != size and time.monotonic() < deadline:  # the rest written, then closed
+        size = rrd.stat().st_size
+        time.sleep(1.0)
+    t, v = read_entity(rrd, "/signals/probes")
+    assert (t[-1] - t[0]) / 1e9 > 1.5
+    assert np.all(np.diff(t) > 0)
+    assert np.all(np.isfinite(v))

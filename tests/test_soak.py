@@ -4,10 +4,10 @@ reported by the script, not asserted here (the machines are shared); what must h
 is asserted: the node ends cleanly, every bag part is complete with the sequence numbers gap-free
 across the split, and no block data piles up in memory.
 
-Memory: without Rerun the node's resident memory is flat to the megabyte; the Rerun SDK (0.41)
-retains about 0.3 MB per second of logging whatever the sink does (measured, see
-docs/performance.md), so the bound here is one that data piling up (a block queue: 100 blocks of
-~150 kB a second) would break within seconds, not the 5 % target the benchmark reports against."""
+Memory: the node's own resident memory must stay within the 5 % target. Rerun logs in a process
+of its own, whose memory grows by about 0.5 MB a second (the Rerun SDK 0.41's native memory under
+this logging pattern, upstream rerun-io/rerun#12623; docs/performance.md): the script reports the
+helper processes' memory beside the node's, and that is not asserted."""
 
 import json
 import subprocess
@@ -32,5 +32,5 @@ def test_a_minute_of_real_time_with_split_recording_and_rerun():
     assert res["bag_parts"] >= 3
     assert not res["sequence_gaps"]
     assert res["blocks_recorded"] == 6000  # max_duration 60 s: every block, the last one too
-    assert res["memory_growth"] <= 0.15, res
+    assert res["memory_growth"] <= 0.05, res
     assert res["rrd_mb"] > 1.0

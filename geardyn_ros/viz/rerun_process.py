@@ -4,9 +4,10 @@ Logging a block to Rerun (decimation, spectra, the gear drawing, the state panel
 own Python side) costs about 0.9 ms a 10 ms block at the defaults, in a hot loop: more than the
 physics, the sensors and the encoding together. In a thread of the node it held the interpreter
 the stepping thread needs, and a block's deadline waited for it. Here the node hands each block
-to a bounded queue; a feeder thread sends it down a pipe (its channels and record, about 200 kB
-at the defaults); and a spawned process builds the views on another core. When the views cannot
-keep up, blocks are dropped from them (``dropped``): the node never waits for a viewer.
+to a bounded queue; a feeder thread sends it down a pipe (its record, and the channels the views
+read as one array's bytes, 135 kB at the defaults); and a spawned process builds the views on
+another core. When the views cannot keep up, blocks are dropped from them (``dropped``): the node
+never waits for a viewer.
 
 The process ignores SIGINT (the node decides when the run ends). It ends with the node however the
 node ends (the parent-death signal), first logging what it was sent and closing the recording, so
@@ -17,21 +18,26 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import fcntl
 import multiprocessing
 import os
+import pickle
 import signal
 from functools import lru_cache
+
+import numpy as np
 
 from ..background import Background
 from ..child import main_module_left_out, term_with
 from ..core.block import Block
 from ..core.config import GearboxConfig
 from ..engine import RunBlock, RunContext
-from .rerun_sink import RerunSettings
+from .rerun_sink import RerunSettings, channels_read
 
 __all__ = ["ProcessRerunSink"]
 
 _START_TIMEOUT_S = 120.0  # the process imports the package and Rerun, and builds the gear system
+_PIPE_BYTES = 1 << 20  # a block in one write (Linux's default limit for an unprivileged process)
 _CLOSE_TIMEOUT_S = 60.0  # the blocks still queued, logged, and the recording flushed
 
 
@@ -42,10 +48,12 @@ class ProcessRerunSink:
     reason. ``max_pending``: blocks queued at most before new ones are dropped from the view."""
 
     def __init__(self, config: GearboxConfig, target: str, settings: RerunSettings, *, time_kind: str,
-                 recording_id: str, max_pending: int = 200) -> None:  # fmt: skip
+                 recording_id: str, max_pending: int = 50) -> None:  # fmt: skip
         ctx = multiprocessing.get_context("spawn")  # the node's threads are never forked
         inbox, self._outbox = ctx.Pipe(duplex=False)
         self._replies, child_end = ctx.Pipe(duplex=False)
+        with contextlib.suppress(OSError, AttributeError):  # F_SETPIPE_SZ: Linux only
+            fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         self._proc = ctx.Process(target=_serve, name="geardyn-rerun", daemon=True,
                                  args=(config, target, settings, time_kind, recording_id, inbox, child_end,
                                        os.getpid()))  # fmt: skip
@@ -61,6 +69,8 @@ class ProcessRerunSink:
             raise RuntimeError(f"the Rerun process did not start: {reply[1] if reply else 'no reply'}")
         self._feeder = Background("geardyn-rerun-feeder", max_pending=max_pending, drop_when_full=True)
         self._closed = False
+        self._names: tuple[str, ...] = ()  # the channels of the blocks so far ...
+        self._read: tuple[str, ...] = ()  # ... and those the sink reads, sent
 
     @property
     def dropped(self) -> int:
@@ -73,23 +83,34 @@ class ProcessRerunSink:
     def write(self, rb: RunBlock) -> None:
         if self._closed:
             raise RuntimeError("the Rerun sink is closed")
+        self._feeder.submit(lambda: self._send(rb.block, rb.stamp_ns))  # (raises what the feeder met)
+
+    def _send(self, block: Block, stamp_ns: int) -> None:
+        """(feeder thread) The block's header — its times, the record without the model in force (which
+        would take the whole gear system with it), the channel names when they change — then the
+        channels the sink reads, as one array's bytes: pickling the block's own columns (views of
+        its table) cost 0.2 ms, four times this. A failure of the process is raised here, and so on
+        the next :meth:`write`."""
         if self._replies.poll():  # the process only ever speaks here to fail
-            self._closed = True
             raise RuntimeError(f"the Rerun view failed: {self._replies.recv()[1]}")
-        block = rb.block
-        # the record without the model in force (it would take the whole gear system with it)
+        names = tuple(block.channels)
+        if names != self._names:
+            self._names, self._read = names, tuple(channels_read(names))
+            header_names = self._read
+        else:
+            header_names = None
         record = dataclasses.replace(block.record, ltv_model=None)
-        light = Block(t0=block.t0, sample_rate=block.sample_rate, channels=block.channels,
-                      sequence=block.sequence, record=record)  # fmt: skip
-        stamp = rb.stamp_ns
-        self._feeder.submit(lambda: self._outbox.send((light, stamp)))
+        data = np.array([block.channels[c] for c in self._read], dtype=float)
+        header = (block.t0, block.sample_rate, block.sequence, record, stamp_ns, header_names)
+        self._outbox.send_bytes(pickle.dumps(header, protocol=pickle.HIGHEST_PROTOCOL))  # (not the pipe's own
+        self._outbox.send_bytes(data)  # pickler: it copies its dispatch table on every call)
 
     def close(self) -> None:
         """Log everything queued, close the recording and end the process. Safe to call twice."""
         if self._closed and not self._proc.is_alive():
             return
         self._closed = True
-        self._feeder.submit(lambda: self._outbox.send(None))
+        self._feeder.submit(lambda: self._outbox.send_bytes(pickle.dumps(None)))
         self._feeder.close(timeout=_CLOSE_TIMEOUT_S)
         self._outbox.close()
         reply = self._reply(_CLOSE_TIMEOUT_S)
@@ -139,6 +160,7 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
     sink = RerunSink(system, rec, settings, time_kind=time_kind,
                      natural_frequencies=lambda record: natural_frequencies(record.op))  # fmt: skip
     replies.send(("ready",))
+    names: tuple[str, ...] = ()
     try:
         while True:
             if not inbox.poll(0.2):
@@ -146,12 +168,18 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
                     break  # nothing more is coming
                 continue
             try:
-                item = inbox.recv()
+                header = pickle.loads(inbox.recv_bytes())
+                if header is None:
+                    break
+                data = inbox.recv_bytes()
             except EOFError:  # the parent closed its end: all it sent has been read
                 break
-            if item is None:
-                break
-            sink.log_block(*item)
+            t0, rate, sequence, record, stamp_ns, sent = header
+            names = sent if sent is not None else names
+            rows = np.frombuffer(data).reshape(len(names), -1)
+            block = Block(t0=t0, sample_rate=rate, channels=dict(zip(names, rows, strict=True)),
+                          sequence=sequence, record=record)  # fmt: skip
+            sink.log_block(block, stamp_ns)
         sink.close()
         replies.send(("closed",))
     except BaseException as err:

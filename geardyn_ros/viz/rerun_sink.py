@@ -45,7 +45,9 @@ from ..engine import RunBlock, RunContext
 from .gear_drawing import GearDrawing
 from .targets import DECIMATIONS, parse_target
 
-__all__ = ["DECIMATIONS", "GROUPS", "RerunSettings", "RerunSink", "blueprint", "open_recording"]
+__all__ = [
+    "DECIMATIONS", "GROUPS", "RerunSettings", "RerunSink", "blueprint", "channels_read", "open_recording",
+]
 
 TIMELINE = "ros_time"
 WINDOW = 0.25  # [s] of time series shown before the time cursor in the default layout
@@ -230,6 +232,15 @@ def _serve(host: str, port: int, rec: rr.RecordingStream, bp) -> object:
     rec.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=bp)
     print(f"geardyn: Rerun web viewer at http://{host}:{port}", file=sys.stderr)
     return proc
+
+
+def channels_read(names) -> list[str]:
+    """Of the channels ``names``, those :meth:`RerunSink.log_block` reads (in their order): the
+    panels', the spectra's, and the gear drawing's (what a process of its own is sent)."""
+    panels = {c for group in view_groups(names).values() for c in group}
+    drawing = {"mesh_phase", "mesh_cycle"}
+    return [c for c in names if c in panels or c in SPECTRUM_CHANNELS or c in drawing
+            or (c.startswith("pair") and c.endswith(("_normal_load", "_friction_force")))]  # fmt: skip
 
 
 class RerunSink:
