@@ -6,11 +6,12 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import pickle
 import signal
 import sys
 import types
 
-__all__ = ["main_module_left_out", "term_with"]
+__all__ = ["main_module_left_out", "receive", "send", "term_with"]
 
 
 @contextlib.contextmanager
@@ -36,3 +37,16 @@ def term_with(parent: int) -> None:  # pragma: no cover - child
         return
     if os.getppid() != parent:
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def send(conn, obj) -> None:
+    """``obj`` down a pipe ``conn`` (read with :func:`receive`). Not the pipe's own ``send``, whose
+    pickler copies its dispatch table on every call and writes through a BytesIO: measured, 12 µs
+    against 7 µs for a block's 90 kB of messages (hot), and about 130 against 90 µs for the Rerun
+    process's small header in the paced node, where the caches are cold."""
+    conn.send_bytes(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def receive(conn):
+    """What :func:`send` sent (EOFError once the other end is closed and all is read)."""
+    return pickle.loads(conn.recv_bytes())

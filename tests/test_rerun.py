@@ -297,7 +297,7 @@ def test_the_nodes_rerun_process_logs_what_the_sink_logs_in_process(tmp_path):
     rec, _ = open_recording(str(tmp_path / "here.rrd"), system, recording_id="same")
     here = RerunSink(system, rec, view)
     away = ProcessRerunSink(system.config, str(tmp_path / "away.rrd"), view, time_kind="duration",
-                            recording_id="same")  # fmt: skip
+                            recording_id="same", max_pending=len(blocks))  # (none dropped, however slow)
     for rb in blocks:
         here.write(rb)
         away.write(rb)

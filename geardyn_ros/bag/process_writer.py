@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 from ..background import Background
-from ..child import main_module_left_out, term_with
+from ..child import main_module_left_out, receive, send, term_with
 from .writer import BagWriter, QosSpec, check_options
 
 __all__ = ["ProcessBagWriter"]
@@ -90,7 +90,7 @@ class ProcessBagWriter:
             return
         self._closed = True
         atexit.unregister(self._close_at_exit)
-        self._feeder.submit(lambda: self._outbox.send(None))
+        self._feeder.submit(lambda: send(self._outbox, None))
         self._feeder.close()  # (a send that failed: the writer's reply says why)
         self._outbox.close()
         reply = self._reply(_CLOSE_TIMEOUT_S)
@@ -120,7 +120,7 @@ class ProcessBagWriter:
         if not self._proc.is_alive():
             self._closed = True
             raise RuntimeError(f"the bag writer of {self.path} ended (exit code {self._proc.exitcode})")
-        self._feeder.submit(lambda: self._outbox.send(job))  # waits while max_pending jobs wait
+        self._feeder.submit(lambda: send(self._outbox, job))  # waits while max_pending jobs wait
 
     def _reply(self, timeout: float) -> tuple | None:
         try:
@@ -154,7 +154,7 @@ def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pr
                 continue
             last = time.monotonic()
             try:
-                job = inbox.recv()
+                job = receive(inbox)
             except EOFError:  # the parent closed its end (it is gone): all it sent has been read
                 break
             if job is None:

@@ -21,14 +21,13 @@ import dataclasses
 import fcntl
 import multiprocessing
 import os
-import pickle
 import signal
 from functools import lru_cache
 
 import numpy as np
 
 from ..background import Background
-from ..child import main_module_left_out, term_with
+from ..child import main_module_left_out, receive, send, term_with
 from ..core.block import Block
 from ..core.config import GearboxConfig
 from ..engine import RunBlock, RunContext
@@ -102,15 +101,15 @@ class ProcessRerunSink:
         record = dataclasses.replace(block.record, ltv_model=None)
         data = np.array([block.channels[c] for c in self._read], dtype=float)
         header = (block.t0, block.sample_rate, block.sequence, record, stamp_ns, header_names)
-        self._outbox.send_bytes(pickle.dumps(header, protocol=pickle.HIGHEST_PROTOCOL))  # (not the pipe's own
-        self._outbox.send_bytes(data)  # pickler: it copies its dispatch table on every call)
+        send(self._outbox, header)
+        self._outbox.send_bytes(data)
 
     def close(self) -> None:
         """Log everything queued, close the recording and end the process. Safe to call twice."""
         if self._closed and not self._proc.is_alive():
             return
         self._closed = True
-        self._feeder.submit(lambda: self._outbox.send_bytes(pickle.dumps(None)))
+        self._feeder.submit(lambda: send(self._outbox, None))
         self._feeder.close(timeout=_CLOSE_TIMEOUT_S)
         self._outbox.close()
         reply = self._reply(_CLOSE_TIMEOUT_S)
@@ -168,7 +167,7 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
                     break  # nothing more is coming
                 continue
             try:
-                header = pickle.loads(inbox.recv_bytes())
+                header = receive(inbox)
                 if header is None:
                     break
                 data = inbox.recv_bytes()
