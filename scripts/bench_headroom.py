@@ -75,7 +75,7 @@ def _cpu_seconds(pid: int | str) -> float:
 
 
 def _children_cpu_seconds(pid: int) -> float:
-    """CPU of the live child processes of ``pid`` (the node's bag writer and builder) [s]."""
+    """CPU of the live child processes of ``pid`` (the node's bag writer, Rerun and builder processes) [s]."""
     total = 0.0
     for entry in filter(str.isdigit, os.listdir("/proc")):
         try:
@@ -257,7 +257,7 @@ def main() -> None:
     rr = res["node_record_rerun"]
     print(f"  node, recording + Rerun to a file: {rr['deadline_misses']} deadline misses, lateness p99 "
           f"{rr['lateness_p99_ms']:.2f} ms, max {rr['lateness_max_ms']:.2f} ms (targets 0, < 2 ms); CPU "
-          f"{pct(rr.get('cpu_fraction', float('nan')))}, its bag writer and builder processes "
+          f"{pct(rr.get('cpu_fraction', float('nan')))}, its bag writer, Rerun and builder processes "
           f"{pct(rr.get('children_cpu_fraction', float('nan')))}")
     print(f"  node in simulated time: real-time factor {res['node_sim_time']['rtf']:.1f}, "
           f"{r['sim_rtf_over_physics_rtf']:.2f} of the physics' (target >= 0.5)")
