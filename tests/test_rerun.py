@@ -339,3 +339,34 @@ def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypa
     assert (t[-1] - t[0]) / 1e9 > 1.5
     assert np.all(np.diff(t) > 0)
     assert np.all(np.isfinite(v))
+
+
+def test_a_rerun_process_that_dies_is_reported_and_the_sink_still_closes(tmp_path):
+    """The views' process killed (out of memory, say): a later write says so, and closing neither
+    hangs nor hides it."""
+    from geardyn_ros.engine import Engine, RunSettings
+    from geardyn_ros.viz.rerun_process import ProcessRerunSink
+    from geardyn_ros.viz.rerun_sink import RerunSettings
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    engine = Engine(system, RunSettings())
+    blocks = [engine.step() for _ in range(3)]
+    sink = ProcessRerunSink(system.config, str(tmp_path / "v.rrd"), RerunSettings(), time_kind="duration",
+                            recording_id="v")  # fmt: skip
+    sink.write(blocks[0])
+    sink._proc.kill()
+    sink._proc.join(10.0)
+
+    def write_until_it_fails():
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:  # (the feeder meets the broken pipe, then a write says so)
+            sink.write(blocks[1])
+            time.sleep(0.05)
+
+    with pytest.raises(RuntimeError, match="feeder failed"):
+        write_until_it_fails()
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError):
+        sink.close()
+    assert time.monotonic() - t0 < 30.0
+    sink.close()  # (twice: nothing more)

@@ -105,17 +105,24 @@ class ProcessRerunSink:
         self._outbox.send_bytes(data)
 
     def close(self) -> None:
-        """Log everything queued, close the recording and end the process. Safe to call twice."""
-        if self._closed and not self._proc.is_alive():
+        """Log everything queued, close the recording and end the process. Safe to call twice; a
+        failure of the views is raised once the process has ended."""
+        if self._closed:
             return
         self._closed = True
-        self._feeder.submit(lambda: send(self._outbox, None))
-        self._feeder.close(timeout=_CLOSE_TIMEOUT_S)
+        failed = None
+        try:
+            self._feeder.submit(lambda: send(self._outbox, None))
+            self._feeder.close(timeout=_CLOSE_TIMEOUT_S)
+        except RuntimeError as err:  # the feeder failed: the process ends without its last blocks
+            failed = err
         self._outbox.close()
         reply = self._reply(_CLOSE_TIMEOUT_S)
         self._proc.join(timeout=10.0)
         if reply is not None and reply[0] == "error":
             raise RuntimeError(f"the Rerun view failed: {reply[1]}")
+        if failed is not None:
+            raise failed
 
     def _reply(self, timeout: float) -> tuple | None:
         try:
