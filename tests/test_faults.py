@@ -336,3 +336,38 @@ def test_profile_error_of_one_tooth_is_a_separation(ii_b, healthy):
             "[{kind: profile_error, gear: pinion, tooth: 1, deviation_m: -1.0e-6}]",
             load_example("example_ii_b"),
         )
+
+
+def test_the_keys_of_a_schedule_without_growth_repeat_with_its_period(ii_b):
+    """Without growth a schedule's keys come from one period's table (the same key objects for the
+    same faulty cycles): equal to those located cycle by cycle, for faults on the pinion, on the
+    gear and on both, at any cycle; with growth they are located every time."""
+    from geardyn_ros.core.faults import FaultSchedule
+
+    cycles = np.concatenate([np.arange(0, 200), np.arange(10**7, 10**7 + 150), [3, 3 + 28 * 47 * 9]])
+    for faults in ((crack(1e-3),), (crack(1e-3, tooth=40, gear="gear"),), (crack(1e-3), crack(5e-4, gear="gear"))):
+        schedule = FaultSchedule(faults, ii_b, since=17)
+        assert schedule.keys(cycles) == schedule._keys(cycles)
+        a, b = schedule.keys(np.array([5])), schedule.keys(np.array([5 + schedule.period]))
+        assert a[0] is b[0]
+    growing = FaultSchedule((crack(1e-4, growth_m_per_load_cycle=1e-6, max_size_m=2e-3),), ii_b)
+    assert growing.keys(cycles) == growing._keys(cycles)
+    sized = [k for k in growing.keys(np.array([3, 3 + 28 * 50])) if k]
+    assert sized[0] != sized[1]  # (it grew)
+
+
+def test_a_pinion_and_a_gear_tooth_fault_meeting_in_one_pair(ii_b):
+    """Faults on both gears whose teeth mesh together (Example II-B is 28:28: pinion tooth 3 meets gear
+    tooth 3 every revolution): that pair's key holds both, its stiffness is below either fault's
+    alone, and the run goes on (the key's faults were once sorted as objects, which failed)."""
+    p, g = crack(1e-3), crack(1e-3, gear="gear")
+    st, block = run(ii_b, (p, g), seconds=0.05)
+    both = [k for k in st._keys(st.op) if len(k) == 2 and k[0][0] == k[1][0]]
+    assert both
+    assert np.all(np.isfinite(block["dte"]))
+    slot = both[0][0][0]
+
+    def peak(*faults):
+        return ii_b.stiffness.cycle_table(56.5, tuple((slot, f) for f in faults)).k[:, slot].max()
+
+    assert peak(p, g) < min(peak(p), peak(g)) < peak()

@@ -52,6 +52,7 @@ class FaultSchedule:
         self.system = system
         self.z_p, self.z_g, self.since = system.geometry.z_p, system.geometry.z_g, since
         self._growing = any(f.growth_m_per_load_cycle > 0 for f in self.faults)
+        self._period_keys: list[tuple] | None = None  # without growth, the keys of cycles 0 ... period-1
 
     def __bool__(self) -> bool:
         return bool(self.faults)
@@ -87,7 +88,17 @@ class FaultSchedule:
         return tuple(out)
 
     def keys(self, cycles: np.ndarray) -> list[tuple]:
-        """One key per mesh cycle: ((slot, fault), ...) of the slots that hold a faulty tooth."""
+        """One key per mesh cycle: ((slot, fault), ...) of the slots that hold a faulty tooth. Without
+        growth they repeat with ``period``: taken from one period's, the same key objects every time
+        (the stepper asks for every block's cycles)."""
+        if not self._growing:
+            if self._period_keys is None:
+                self._period_keys = self._keys(np.arange(self.period))
+            table, period = self._period_keys, len(self._period_keys)
+            return [table[c % period] for c in np.asarray(cycles, dtype=np.int64).tolist()]
+        return self._keys(cycles)
+
+    def _keys(self, cycles: np.ndarray) -> list[tuple]:
         cycles = np.asarray(cycles, dtype=np.int64)
         tp, tg = self.system.slot_teeth(cycles)
         hits = [(i, np.nonzero((tp if f.gear == "pinion" else tg) == f.tooth))
@@ -102,5 +113,5 @@ class FaultSchedule:
                 out.append(())
                 continue
             sized = self.sized(c)
-            out.append(tuple(sorted((s, sized[i]) for s, i in k)))
+            out.append(tuple((s, sized[i]) for s, i in sorted(k)))  # (by slot, then fault: a pair may hold two)
         return out

@@ -802,7 +802,11 @@ class Stepper:
         one slot per cycle)."""
         keys = self._faults.keys(cycles) if self._faults else [()] * len(cycles)
         if self._regime == self._all_drive:
-            return [self._discretise(self._op, key) for key in keys]
+            # each distinct key looked up once (hashing a key hashes its faults): the keys of a
+            # schedule without growth are the same objects cycle after cycle
+            found: dict[int, DiscreteCycle] = {}
+            return [found.get(id(key)) or found.setdefault(id(key), self._discretise(self._op, key))
+                    for key in keys]  # fmt: skip
         return [self._discretise(self._op, key, _shift(self._regime, int(c) - self._cycles_done))
                 for key, c in zip(keys, cycles, strict=True)]  # fmt: skip
 
