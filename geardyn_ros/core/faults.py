@@ -113,5 +113,6 @@ class FaultSchedule:
                 out.append(())
                 continue
             sized = self.sized(c)
-            out.append(tuple((s, sized[i]) for s, i in sorted(k)))  # (by slot, then fault: a pair may hold two)
+            # by slot, then fault (not the faults themselves, which do not order): a pair may hold two
+            out.append(tuple((s, sized[i]) for s, i in sorted(k)))
         return out

@@ -98,9 +98,12 @@ class ProcessRerunSink:
             header_names = self._read
         else:
             header_names = None
-        record = dataclasses.replace(block.record, ltv_model=None)
+        record = block.record
+        m = record.ltv_model  # (its natural frequencies are the views' own: rebuilt there, as it was)
+        model = None if m is None else (m.slot_faults, m.regime)
+        record = dataclasses.replace(record, ltv_model=None)
         data = np.array([block.channels[c] for c in self._read], dtype=float)
-        header = (block.t0, block.sample_rate, block.sequence, record, stamp_ns, header_names)
+        header = (block.t0, block.sample_rate, block.sequence, record, model, stamp_ns, header_names)
         send(self._outbox, header)
         self._outbox.send_bytes(data)
 
@@ -160,11 +163,12 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
         return
 
     @lru_cache(maxsize=16)
-    def natural_frequencies(op) -> tuple[float, ...]:  # (the record came without its model)
-        return system.model(op).natural_frequency_tuple
+    def natural_frequencies(op, model: tuple | None) -> tuple[float, ...]:  # (the records came without it)
+        return () if model is None else system.model(op, *model).natural_frequency_tuple
 
+    in_force: list[tuple | None] = [None]  # (slot faults, contact state) of the block being logged
     sink = RerunSink(system, rec, settings, time_kind=time_kind,
-                     natural_frequencies=lambda record: natural_frequencies(record.op))  # fmt: skip
+                     natural_frequencies=lambda r: natural_frequencies(r.op, in_force[0]))  # fmt: skip
     replies.send(("ready",))
     names: tuple[str, ...] = ()
     try:
@@ -180,11 +184,12 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
                 data = inbox.recv_bytes()
             except EOFError:  # the parent closed its end: all it sent has been read
                 break
-            t0, rate, sequence, record, stamp_ns, sent = header
+            t0, rate, sequence, record, model, stamp_ns, sent = header
             names = sent if sent is not None else names
             rows = np.frombuffer(data).reshape(len(names), -1)
             block = Block(t0=t0, sample_rate=rate, channels=dict(zip(names, rows, strict=True)),
                           sequence=sequence, record=record)  # fmt: skip
+            in_force[0] = model  # (and of the last, for the spectrum at the close)
             sink.log_block(block, stamp_ns)
         sink.close()
         replies.send(("closed",))
