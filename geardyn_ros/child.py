@@ -9,9 +9,12 @@ import os
 import pickle
 import signal
 import sys
+import time
 import types
 
-__all__ = ["main_module_left_out", "receive", "send", "term_with"]
+__all__ = ["TERM_GRACE_S", "Helper", "main_module_left_out", "receive", "send", "term_with"]
+
+TERM_GRACE_S = 5.0  # after a SIGTERM, a helper ends once nothing has come for this long [s]
 
 
 @contextlib.contextmanager
@@ -37,6 +40,37 @@ def term_with(parent: int) -> None:  # pragma: no cover - child
         return
     if os.getppid() != parent:
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+class Helper:  # pragma: no cover - child
+    """What a helper process does first (its target's first call), and how it knows when to end: it
+    ignores SIGINT (a Ctrl-C at the terminal reaches the whole process group, and the parent
+    decides when the run ends), notes a SIGTERM, gets SIGTERM when ``parent`` dies (however it
+    dies), and runs at nice 10 (background work: the stepping thread wins the CPU)."""
+
+    def __init__(self, parent: int) -> None:
+        self.parent = parent
+        self.terminated = False
+        self._last = time.monotonic()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, self._terminate)
+        term_with(parent)
+        with contextlib.suppress(OSError):
+            os.nice(10)
+
+    def _terminate(self, *_) -> None:
+        self.terminated = True
+
+    def heard(self) -> None:
+        """Something came from the parent."""
+        self._last = time.monotonic()
+
+    def nothing_more(self) -> bool:
+        """Whether nothing more is coming: the parent is gone, or a SIGTERM came (a service manager
+        stopping the whole group: the parent finishes first, and sends its last) and nothing has come
+        for ``TERM_GRACE_S`` since."""
+        quiet = time.monotonic() - self._last > TERM_GRACE_S
+        return os.getppid() != self.parent or (self.terminated and quiet)
 
 
 def send(conn, obj) -> None:

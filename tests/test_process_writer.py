@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 
 from geardyn_ros.bag import Bag, BagWriter, ProcessBagWriter
-from geardyn_ros.bag.process_writer import TERM_GRACE_S
+from geardyn_ros.child import TERM_GRACE_S
 
 
 def _messages(n: int) -> list[tuple[str, int, bytes]]:

@@ -14,7 +14,7 @@ ends. When its parent dies, however it dies (Linux's parent-death signal, then S
 writes what is queued and finishes the file: summary, index and the ``rosbag2`` record. A
 SIGTERM while the parent lives (a service manager stopping the whole group) lets the parent
 finish first: the writer ends with the parent's close, or once nothing has come for
-``TERM_GRACE_S``. A parent that exits without closing the writer closes it on the way out. The
+``child.TERM_GRACE_S``. A parent that exits without closing the writer closes it on the way out. The
 parent-death signal comes when the *thread* that made the writer ends: make it from one that
 lives as long as the writer (the main thread, as the node and ``simulate`` do).
 """
@@ -26,19 +26,16 @@ import contextlib
 import fcntl
 import multiprocessing
 import os
-import signal
-import time
 from pathlib import Path
 
 from ..background import Background
-from ..child import main_module_left_out, receive, send, term_with
+from ..child import Helper, main_module_left_out, receive, send
 from .writer import BagWriter, QosSpec, check_options
 
 __all__ = ["ProcessBagWriter"]
 
 _CLOSE_TIMEOUT_S = 600.0  # a long queue of blocks to compress and write (a slow disk)
 _PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged process (fs.pipe-max-size)
-TERM_GRACE_S = 5.0  # after a SIGTERM, the writer ends once nothing has come for this long [s]
 
 
 class ProcessBagWriter:
@@ -132,27 +129,16 @@ class ProcessBagWriter:
 
 
 def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pragma: no cover - child
-    ending = False
-
-    def end(*_):
-        nonlocal ending
-        ending = True
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, end)
-    term_with(parent)
-    with contextlib.suppress(OSError):  # background work: the stepping thread wins the CPU
-        os.nice(10)
+    helper = Helper(parent)
     writer = None
     try:
         writer = BagWriter(path, **options)
-        last = time.monotonic()
         while True:
             if not inbox.poll(0.2):
-                if os.getppid() != parent or (ending and time.monotonic() - last > TERM_GRACE_S):
-                    break  # nothing more is coming
+                if helper.nothing_more():
+                    break
                 continue
-            last = time.monotonic()
+            helper.heard()
             try:
                 job = receive(inbox)
             except EOFError:  # the parent closed its end (it is gone): all it sent has been read

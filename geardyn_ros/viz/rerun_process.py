@@ -9,9 +9,11 @@ read as one array's bytes, 135 kB at the defaults); and a spawned process builds
 another core. When the views cannot keep up, blocks are dropped from them (``dropped``): the node
 never waits for a viewer.
 
-The process ignores SIGINT (the node decides when the run ends). It ends with the node however the
-node ends (the parent-death signal), first logging what it was sent and closing the recording, so
-an ``.rrd`` file is complete. It owns the web viewer of a ``serve`` target.
+The process ignores SIGINT (the node decides when the run ends), and after a SIGTERM to the whole
+group it waits for the node's last blocks, as the bag writer does (``child.Helper``). It ends with
+the node however the node ends (the parent-death signal), first logging what it was sent and
+closing the recording, so an ``.rrd`` file is complete. It owns the web viewer of a ``serve``
+target.
 """
 
 from __future__ import annotations
@@ -21,13 +23,12 @@ import dataclasses
 import fcntl
 import multiprocessing
 import os
-import signal
 from functools import lru_cache
 
 import numpy as np
 
 from ..background import Background
-from ..child import main_module_left_out, receive, send, term_with
+from ..child import Helper, main_module_left_out, receive, send
 from ..core.block import Block
 from ..core.config import GearboxConfig
 from ..engine import RunBlock, RunContext
@@ -138,17 +139,7 @@ class ProcessRerunSink:
 
 def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kind: str, recording_id: str,
            inbox, replies, parent: int) -> None:  # pragma: no cover - child
-    ending = False
-
-    def end(*_):
-        nonlocal ending
-        ending = True
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, end)
-    term_with(parent)
-    with contextlib.suppress(OSError):  # background work: the stepping thread wins the CPU
-        os.nice(10)
+    helper = Helper(parent)
     from ..core import GearSystem
     from .rerun_sink import RerunSink, open_recording
 
@@ -174,9 +165,10 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
     try:
         while True:
             if not inbox.poll(0.2):
-                if os.getppid() != parent or ending:
-                    break  # nothing more is coming
+                if helper.nothing_more():
+                    break
                 continue
+            helper.heard()
             try:
                 header = receive(inbox)
                 if header is None:
