@@ -53,14 +53,17 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def _children_rss_mb(pid: int) -> float:
-    total = 0.0
+def _children_rss_mb(pid: int) -> tuple[float, int]:
+    """(resident memory of the live children of ``pid`` together [MB], how many they are)."""
+    total, n = 0.0, 0
     for child in _children(pid):
         try:
-            total += _rss_mb(child)
+            mb = _rss_mb(child)
         except (FileNotFoundError, ProcessLookupError):
             continue
-    return total
+        if mb == mb:  # (a child that has ended has none)
+            total, n = total + mb, n + 1
+    return total, n
 
 
 def soak(seconds: float, split_seconds: float, out: Path) -> dict:
@@ -82,14 +85,21 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rss: list[tuple[float, float]] = []
     helpers: list[tuple[float, float]] = []
+    count = 0  # the helper processes of the first sample
     t0 = time.monotonic()
     next_sample = t0
     while proc.poll() is None:
         ex.spin_once(timeout_sec=0.1)
         if time.monotonic() >= next_sample and diags:
             try:
-                rss.append((time.monotonic() - t0, _rss_mb(proc.pid)))
-                helpers.append((time.monotonic() - t0, _children_rss_mb(proc.pid)))
+                t, mb = time.monotonic() - t0, _rss_mb(proc.pid)
+                helpers_mb, n = _children_rss_mb(proc.pid)
+                if mb != mb:  # the node has ended (no resident memory left to read)
+                    break
+                rss.append((t, mb))
+                count = count or n
+                if n == count:  # (not while the helpers start or end)
+                    helpers.append((t, helpers_mb))
             except (FileNotFoundError, ProcessLookupError):
                 break
             next_sample += 1.0
