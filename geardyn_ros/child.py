@@ -1,10 +1,12 @@
 """What the package's spawned helper processes (the bag writer, the Rerun sink) share: how they are
-started, and how they end with the process that started them."""
+started and fed, and how they end with the process that started them."""
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
+import multiprocessing
 import os
 import pickle
 import signal
@@ -12,13 +14,42 @@ import sys
 import time
 import types
 
-__all__ = ["TERM_GRACE_S", "Helper", "main_module_left_out", "receive", "send", "term_with"]
+__all__ = ["TERM_GRACE_S", "Helper", "receive", "reply", "send", "spawn", "term_with"]
 
 TERM_GRACE_S = 5.0  # after a SIGTERM, a helper ends once nothing has come for this long [s]
+PIPE_BYTES = 1 << 20  # the pipe to a helper: Linux's default limit for an unprivileged process
+
+
+def spawn(target, name: str, *args):
+    """A helper process running ``target(*args, inbox, replies, parent pid)``, spawned (the caller's
+    threads are never forked) with a bare ``__main__``: (the process, the pipe to it, the pipe of
+    its replies). The pipe to it is widened to ``PIPE_BYTES`` where Linux allows, so a block's
+    data goes in one write."""
+    ctx = multiprocessing.get_context("spawn")
+    inbox, outbox = ctx.Pipe(duplex=False)
+    replies, child_end = ctx.Pipe(duplex=False)
+    with contextlib.suppress(OSError, AttributeError):  # F_SETPIPE_SZ: Linux only
+        fcntl.fcntl(outbox.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+    proc = ctx.Process(target=target, name=name, daemon=True, args=(*args, inbox, child_end, os.getpid()))
+    with _main_module_left_out():
+        proc.start()
+    inbox.close()
+    child_end.close()
+    return proc, outbox, replies
+
+
+def reply(conn, timeout: float) -> tuple | None:
+    """The helper's next reply on ``conn`` within ``timeout`` s, or None (none, or it has ended)."""
+    try:
+        if conn.poll(timeout):
+            return conn.recv()
+    except (EOFError, OSError):
+        pass
+    return None
 
 
 @contextlib.contextmanager
-def main_module_left_out():
+def _main_module_left_out():
     """While a process is spawned: a spawned child first runs the parent's main script (to find
     what its target may need from it). For ``geardyn`` that imports the whole package, scipy and
     numba with it: 1.1–1.3 s of a short run's start-up, where a helper may need far less. Its
@@ -64,6 +95,23 @@ class Helper:  # pragma: no cover - child
     def heard(self) -> None:
         """Something came from the parent."""
         self._last = time.monotonic()
+
+    def incoming(self, inbox):
+        """What the parent sends down ``inbox`` (:func:`send`), in order, until it sends None or
+        closes its end (all it sent read), or nothing more is coming (:meth:`nothing_more`)."""
+        while True:
+            if not inbox.poll(0.2):
+                if self.nothing_more():
+                    return
+                continue
+            self.heard()
+            try:
+                item = receive(inbox)
+            except EOFError:
+                return
+            if item is None:
+                return
+            yield item
 
     def nothing_more(self) -> bool:
         """Whether nothing more is coming: the parent is gone, or a SIGTERM came (a service manager

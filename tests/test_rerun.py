@@ -188,7 +188,7 @@ def test_bad_rerun_target_is_named(capsys):
 @pytest.mark.slow
 def test_node_logs_to_rerun(tmp_path, monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(20 + (os.getpid() * 3 + int(time.time())) % 80))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")  # (no other test's node sees this one)
     rrd = tmp_path / "node.rrd"
     proc = subprocess.run([sys.executable, "-m", "geardyn_ros", "node", "--rerun", str(rrd), "--ros-args",
                            "-p", "time_mode:=sim", "-p", "max_duration:=0.3", "-p", "rerun_decimation:=stride"],
@@ -319,7 +319,7 @@ def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypa
     """The Rerun process ends with the node however the node ends (SIGKILL: no handler runs in the
     node): it logs what it was sent and closes the recording."""
     monkeypatch.setenv("ROS_DOMAIN_ID", str(20 + (os.getpid() * 7 + int(time.time())) % 80))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")  # (no other test's node sees this one)
     rrd = tmp_path / "killed.rrd"
     proc = subprocess.Popen([sys.executable, "-m", "geardyn_ros", "node", "--rerun", str(rrd)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())  # fmt: skip

@@ -23,19 +23,15 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import fcntl
-import multiprocessing
-import os
 from pathlib import Path
 
 from ..background import Background
-from ..child import Helper, main_module_left_out, receive, send
+from ..child import Helper, reply, send, spawn
 from .writer import BagWriter, QosSpec, check_options
 
 __all__ = ["ProcessBagWriter"]
 
 _CLOSE_TIMEOUT_S = 600.0  # a long queue of blocks to compress and write (a slow disk)
-_PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged process (fs.pipe-max-size)
 
 
 class ProcessBagWriter:
@@ -46,17 +42,7 @@ class ProcessBagWriter:
 
     def __init__(self, path: str | Path, *, max_pending: int = 1000, **options) -> None:
         check_options(path, **options)
-        ctx = multiprocessing.get_context("spawn")  # the caller's threads are never forked
-        inbox, self._outbox = ctx.Pipe(duplex=False)
-        self._replies, child_end = ctx.Pipe(duplex=False)
-        with contextlib.suppress(OSError, AttributeError):  # F_SETPIPE_SZ: Linux only
-            fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
-        self._proc = ctx.Process(target=_serve, name="geardyn-bag-writer", daemon=True,
-                                 args=(str(path), options, inbox, child_end, os.getpid()))  # fmt: skip
-        with main_module_left_out():
-            self._proc.start()
-        inbox.close()
-        child_end.close()
+        self._proc, self._outbox, self._replies = spawn(_serve, "geardyn-bag-writer", str(path), options)
         self._feeder = Background("geardyn-bag-feeder", max_pending=max_pending)
         self.path = Path(path)
         self._split = bool(options.get("split_size") or options.get("split_duration"))
@@ -90,12 +76,12 @@ class ProcessBagWriter:
         self._feeder.submit(lambda: send(self._outbox, None))
         self._feeder.close()  # (a send that failed: the writer's reply says why)
         self._outbox.close()
-        reply = self._reply(_CLOSE_TIMEOUT_S)
+        last = reply(self._replies, _CLOSE_TIMEOUT_S)
         self._proc.join(timeout=10.0)
-        if reply is None:
+        if last is None:
             raise RuntimeError(f"the bag writer of {self.path} ended without finishing the file "
                                f"(exit code {self._proc.exitcode})")  # fmt: skip
-        kind, value = reply
+        kind, value = last
         if kind == "error":
             raise RuntimeError(f"writing {self.path} failed: {value}")
         self._paths = [Path(p) for p in value]
@@ -119,32 +105,13 @@ class ProcessBagWriter:
             raise RuntimeError(f"the bag writer of {self.path} ended (exit code {self._proc.exitcode})")
         self._feeder.submit(lambda: send(self._outbox, job))  # waits while max_pending jobs wait
 
-    def _reply(self, timeout: float) -> tuple | None:
-        try:
-            if self._replies.poll(timeout):
-                return self._replies.recv()
-        except (EOFError, OSError):
-            pass
-        return None
-
 
 def _serve(path: str, options: dict, inbox, replies, parent: int) -> None:  # pragma: no cover - child
     helper = Helper(parent)
     writer = None
     try:
         writer = BagWriter(path, **options)
-        while True:
-            if not inbox.poll(0.2):
-                if helper.nothing_more():
-                    break
-                continue
-            helper.heard()
-            try:
-                job = receive(inbox)
-            except EOFError:  # the parent closed its end (it is gone): all it sent has been read
-                break
-            if job is None:
-                break
+        for job in helper.incoming(inbox):
             _do(writer, job)
         writer.close()
         replies.send(("closed", [str(p) for p in writer.paths]))

@@ -20,15 +20,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
-import multiprocessing
-import os
 from functools import lru_cache
 
 import numpy as np
 
 from ..background import Background
-from ..child import Helper, main_module_left_out, receive, send
+from ..child import Helper, reply, send, spawn
 from ..core.block import Block
 from ..core.config import GearboxConfig
 from ..engine import RunBlock, RunContext
@@ -37,7 +34,6 @@ from .rerun_sink import RerunSettings, channels_read
 __all__ = ["ProcessRerunSink"]
 
 _START_TIMEOUT_S = 120.0  # the process imports the package and Rerun, and builds the gear system
-_PIPE_BYTES = 1 << 20  # a block in one write (Linux's default limit for an unprivileged process)
 _CLOSE_TIMEOUT_S = 60.0  # the blocks still queued, logged, and the recording flushed
 
 
@@ -49,24 +45,14 @@ class ProcessRerunSink:
 
     def __init__(self, config: GearboxConfig, target: str, settings: RerunSettings, *, time_kind: str,
                  recording_id: str, max_pending: int = 50) -> None:  # fmt: skip
-        ctx = multiprocessing.get_context("spawn")  # the node's threads are never forked
-        inbox, self._outbox = ctx.Pipe(duplex=False)
-        self._replies, child_end = ctx.Pipe(duplex=False)
-        with contextlib.suppress(OSError, AttributeError):  # F_SETPIPE_SZ: Linux only
-            fcntl.fcntl(self._outbox.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
-        self._proc = ctx.Process(target=_serve, name="geardyn-rerun", daemon=True,
-                                 args=(config, target, settings, time_kind, recording_id, inbox, child_end,
-                                       os.getpid()))  # fmt: skip
-        with main_module_left_out():
-            self._proc.start()
-        inbox.close()
-        child_end.close()
-        reply = self._reply(_START_TIMEOUT_S)
-        if reply is None or reply[0] != "ready":
+        self._proc, self._outbox, self._replies = spawn(_serve, "geardyn-rerun", config, target, settings,
+                                                        time_kind, recording_id)  # fmt: skip
+        first = reply(self._replies, _START_TIMEOUT_S)
+        if first is None or first[0] != "ready":
             self._proc.join(timeout=5.0)
-            if reply is not None and reply[0] == "invalid":
-                raise ValueError(reply[1])
-            raise RuntimeError(f"the Rerun process did not start: {reply[1] if reply else 'no reply'}")
+            if first is not None and first[0] == "invalid":
+                raise ValueError(first[1])
+            raise RuntimeError(f"the Rerun process did not start: {first[1] if first else 'no reply'}")
         self._feeder = Background("geardyn-rerun-feeder", max_pending=max_pending, drop_when_full=True)
         self._closed = False
         self._names: tuple[str, ...] = ()  # the channels of the blocks so far ...
@@ -121,20 +107,12 @@ class ProcessRerunSink:
         except RuntimeError as err:  # the feeder failed: the process ends without its last blocks
             failed = err
         self._outbox.close()
-        reply = self._reply(_CLOSE_TIMEOUT_S)
+        last = reply(self._replies, _CLOSE_TIMEOUT_S)
         self._proc.join(timeout=10.0)
-        if reply is not None and reply[0] == "error":
-            raise RuntimeError(f"the Rerun view failed: {reply[1]}")
+        if last is not None and last[0] == "error":
+            raise RuntimeError(f"the Rerun view failed: {last[1]}")
         if failed is not None:
             raise failed
-
-    def _reply(self, timeout: float) -> tuple | None:
-        try:
-            if self._replies.poll(timeout):
-                return self._replies.recv()
-        except (EOFError, OSError):
-            pass
-        return None
 
 
 def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kind: str, recording_id: str,
@@ -163,18 +141,10 @@ def _serve(config: GearboxConfig, target: str, settings: RerunSettings, time_kin
     replies.send(("ready",))
     names: tuple[str, ...] = ()
     try:
-        while True:
-            if not inbox.poll(0.2):
-                if helper.nothing_more():
-                    break
-                continue
-            helper.heard()
+        for header in helper.incoming(inbox):
             try:
-                header = receive(inbox)
-                if header is None:
-                    break
-                data = inbox.recv_bytes()
-            except EOFError:  # the parent closed its end: all it sent has been read
+                data = inbox.recv_bytes()  # (the header's block)
+            except EOFError:
                 break
             t0, rate, sequence, record, model, stamp_ns, sent = header
             names = sent if sent is not None else names
