@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from proc_stats import children, cpu_seconds
+
 _PUBLISHER = """
 import sys, time, rclpy
 from rclpy.qos import QoSProfile
@@ -63,24 +65,12 @@ while time.monotonic() - t0 < seconds:
 """
 
 
-def _stat(pid: int | str) -> list[str]:
-    """The fields of /proc/PID/stat after the command name (state, ppid, ...)."""
-    with open(f"/proc/{pid}/stat") as fh:
-        return fh.read().rsplit(")", 1)[1].split()
-
-
-def _cpu_seconds(pid: int | str) -> float:
-    fields = _stat(pid)
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _children_cpu_seconds(pid: int) -> float:
     """CPU of the live child processes of ``pid`` (the node's bag writer, Rerun and builder processes) [s]."""
     total = 0.0
-    for entry in filter(str.isdigit, os.listdir("/proc")):
+    for child in children(pid):
         try:
-            if int(_stat(entry)[1]) == pid:
-                total += _cpu_seconds(entry)
+            total += cpu_seconds(child)
         except (OSError, IndexError):  # gone meanwhile
             continue
     return total
@@ -90,9 +80,9 @@ def _steady_cpu(proc: subprocess.Popen, start: float, stop: float) -> float:
     """The process's CPU (fraction of one core) between ``start`` and ``stop`` s after now."""
     t_end = time.monotonic() + stop
     time.sleep(start)
-    t1, c1 = time.monotonic(), _cpu_seconds(proc.pid)
+    t1, c1 = time.monotonic(), cpu_seconds(proc.pid)
     time.sleep(max(t_end - time.monotonic(), 0.1))
-    t2, c2 = time.monotonic(), _cpu_seconds(proc.pid)
+    t2, c2 = time.monotonic(), cpu_seconds(proc.pid)
     return (c2 - c1) / (t2 - t1)
 
 
@@ -151,10 +141,10 @@ def node_run(seconds: float, *params: str, options: tuple[str, ...] = (), sim: b
     while proc.poll() is None:
         ex.spin_once(timeout_sec=0.05)
         if not sim and diags and "t1" not in cpu and time.monotonic() - diags[0][0] > 1.0:
-            cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+            cpu["t1"], cpu["c1"] = time.monotonic(), cpu_seconds(proc.pid)
             cpu["k1"] = _children_cpu_seconds(proc.pid)
         if "t1" in cpu and time.monotonic() - cpu["t1"] < seconds - 2.5:
-            cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+            cpu["t2"], cpu["c2"] = time.monotonic(), cpu_seconds(proc.pid)
             cpu["k2"] = _children_cpu_seconds(proc.pid)
     err = proc.stderr.read()
     for _ in range(20):

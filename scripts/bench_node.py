@@ -31,12 +31,7 @@ from pathlib import Path
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geardyn_msgs.msg import SignalBlock
-
-
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+from proc_stats import cpu_seconds
 
 
 def _run(node, params: list[str], on_block, timeout: float, options: tuple[str, ...] = ()):
@@ -68,10 +63,10 @@ def measure_realtime(node, blocks: list, diags: list, seconds: float, params: li
     def sample_cpu(proc):
         n = len(blocks)
         if "t1" not in cpu and n >= 100:  # 1 s in: the start-up is over
-            cpu["t1"], cpu["c1"] = time.monotonic(), _cpu_seconds(proc.pid)
+            cpu["t1"], cpu["c1"] = time.monotonic(), cpu_seconds(proc.pid)
         if "t1" in cpu and n <= int(seconds * 100) - 20 and proc.poll() is None:
             with contextlib.suppress(FileNotFoundError, ProcessLookupError):  # the steady part
-                cpu["t2"], cpu["c2"] = time.monotonic(), _cpu_seconds(proc.pid)
+                cpu["t2"], cpu["c2"] = time.monotonic(), cpu_seconds(proc.pid)
 
     _run(node, [f"max_duration:={seconds}", *params], sample_cpu, seconds + 30, options)
     values = {kv.key: kv.value for kv in diags[-1].status[0].values}

@@ -28,15 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from proc_stats import cpu_seconds
 
 from geardyn_ros.bag import Bag
 from geardyn_ros.ros.outputs import message_class
-
-
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> None:
@@ -70,10 +65,10 @@ def main() -> None:
             rclpy.spin_once(node, timeout_sec=0.01)
             n = sum(map(len, got.values()))
             if cpu0 is None and n > 0:
-                cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+                cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
             elif cpu0 is not None and n < info.message_count:
                 with contextlib.suppress(FileNotFoundError, ProcessLookupError):
-                    cpu1, t1 = _cpu_seconds(proc.pid), time.monotonic()
+                    cpu1, t1 = cpu_seconds(proc.pid), time.monotonic()
         end = time.monotonic()
         while time.monotonic() - end < 0.5:
             rclpy.spin_once(node, timeout_sec=0.01)

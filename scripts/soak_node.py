@@ -29,36 +29,17 @@ import tempfile
 import time
 from pathlib import Path
 
+from proc_stats import children, rss_mb
+
 SEQUENCED = ("probes", "bearing_forces", "mesh", "tach", "state", "truth")  # topics with a sequence field
-
-
-def _rss_mb(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def _children(pid: int) -> list[int]:
-    """The live child processes of ``pid``."""
-    out = []
-    for entry in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{entry}/stat") as fh:
-                if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(entry))
-        except (FileNotFoundError, ProcessLookupError, ValueError):
-            continue
-    return out
 
 
 def _children_rss_mb(pid: int) -> tuple[float, int]:
     """(resident memory of the live children of ``pid`` together [MB], how many they are)."""
     total, n = 0.0, 0
-    for child in _children(pid):
+    for child in children(pid):
         try:
-            mb = _rss_mb(child)
+            mb = rss_mb(child)
         except (FileNotFoundError, ProcessLookupError):
             continue
         if mb == mb:  # (a child that has ended has none)
@@ -92,7 +73,7 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
         ex.spin_once(timeout_sec=0.1)
         if time.monotonic() >= next_sample and diags:
             try:
-                t, mb = time.monotonic() - t0, _rss_mb(proc.pid)
+                t, mb = time.monotonic() - t0, rss_mb(proc.pid)
                 helpers_mb, n = _children_rss_mb(proc.pid)
                 if mb != mb:  # the node has ended (no resident memory left to read)
                     break
