@@ -13,11 +13,12 @@
   independent rclpy client (this process) sends ``cmd/torque`` as a 1 Hz sine (56.5 +- 20 N m) and
   ``cmd/speed`` as a 0.5 Hz sine (510 +- 50 rad/s) at 100 Hz: the node's deadline misses and block
   lateness p99 (its /diagnostics), then ten torque steps and the wall time from each to the first
-  /gearbox/state that reports it, median and max, and the max of the steps to a point built before
-  and to a new one (target: one block + 5 ms); without and with the tooth fault; the same again
-  with the stepping thread under SCHED_FIFO (``realtime_priority``) where this machine permits it,
-  as a rig would run it; and the same node at a standing operating point (no set-points; the steps
-  at the end only), what messaging alone costs.
+  /gearbox/state that reports it, median and max, the max of the steps to a point built before
+  and to a new one (target: one block + 5 ms), and each step's delay in two (to the due instant of
+  the block that carries it; from there to the state's arrival); without and with the tooth fault;
+  the same again with the stepping thread under the normal scheduler (``realtime_priority:=0``;
+  the default puts it under SCHED_FIFO where this machine permits it); and the same node at a
+  standing operating point (no set-points; the steps at the end only), what messaging alone costs.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--hil-only]
                                        [--param lookahead:=0 ...]
@@ -77,9 +78,6 @@ def offline(seconds: float, faults: tuple) -> dict:
             "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3}  # fmt: skip
 
 
-RT_PRIORITY = 50  # SCHED_FIFO priority of the node's stepping thread in the real-time-scheduled runs
-
-
 STEP_TORQUES = (100.0, 60.0, 80.0, 45.0, 100.0, 70.0)  # [N m] from 56.5 N m, each to a point not built yet
 
 
@@ -123,31 +121,20 @@ def steps_in_process(faults: tuple) -> dict:
     return {"torque_late_blocks": late, "built_late_blocks": built, "asking_block_ms": ask_ms}
 
 
-def _fifo_permitted() -> bool:
-    """Whether the node may run its stepping thread under SCHED_FIFO here (its own start-up check)."""
-    from geardyn_ros.core import ConfigError
-    from geardyn_ros.ros.node import _check_scheduling
-
-    try:
-        _check_scheduling(-1, RT_PRIORITY)
-    except ConfigError:
-        return False
-    return True
-
-
 STEPS = 10  # torque steps at the end of a HIL run, 0.25 s apart (at random phases of the blocks)
 
 
 def hil(node, executor, seconds: float, faults: str, moving: bool = True, params: tuple = ()) -> dict:
     diags: list[tuple[float, DiagnosticArray]] = []  # (arrival, message)
-    states: list[tuple[float, float]] = []  # (arrival, pinion torque)
+    states: list[tuple[float, float, float]] = []  # (arrival, pinion torque, the block's due instant)
+    block_s = RunSettings().block_seconds
     subs = [node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(
                 (time.monotonic(), m)), 100),
             node.create_subscription(GearboxState, "/gearbox/state", lambda m: states.append(
-                (time.monotonic(), m.pinion_torque)), 1000)]  # fmt: skip
+                (time.monotonic(), m.pinion_torque, _due(m, block_s))), 1000)]  # fmt: skip
     torque = node.create_publisher(Float64, "/gearbox/cmd/torque", 10)
     speed = node.create_publisher(Float64, "/gearbox/cmd/speed", 10)
-    steps: list[tuple[float, float]] = []  # (sent, torque)
+    steps: list[tuple[float, float, float]] = []  # (sent, torque, sent on the system clock)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "hil.mcap"
         args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--ros-args",
@@ -176,7 +163,7 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
             elif len(steps) < STEPS and t >= step_at[len(steps)]:
                 value = 100.0 if len(steps) % 2 == 0 else 60.0
                 torque.publish(Float64(data=value))
-                steps.append((time.monotonic(), value))
+                steps.append((time.monotonic(), value, time.time()))
         err = proc.stderr.read()
         for _ in range(50):
             executor.spin_once(timeout_sec=0.01)
@@ -189,10 +176,15 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
     first_step = steps[0][0] if steps else math.inf
     before = [m for a, m in diags if a < first_step]
     misses_before = int(_values(before[-1])["deadline_misses"]) if before else 0
-    delays = []
-    for sent, value in steps:  # the first state after the command that reports it
-        seen = [a for a, m in states if a >= sent and abs(m - value) < 1e-9]
-        delays.append((seen[0] - sent) * 1e3 if seen else math.inf)
+    delays, to_due, after_due = [], [], []
+    for sent, value, sent_wall in steps:  # the first state after the command that reports it
+        seen = [(a, due) for a, m, due in states if a >= sent and abs(m - value) < 1e-9]
+        delays.append((seen[0][0] - sent) * 1e3 if seen else math.inf)
+        # the delay in two: from the command to the due instant of the block that carries it (the
+        # design's part: up to a block and the pacer's lead), and from there to its arrival here
+        # (the block's lateness and the delivery)
+        to_due.append((seen[0][1] - sent_wall) * 1e3 if seen else math.inf)
+        after_due.append(delays[-1] - to_due[-1])
     return {
         "deadline_misses": int(values["deadline_misses"]),
         "deadline_misses_before_steps": misses_before,
@@ -204,9 +196,17 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         "step_to_new_point_ms_max": max(delays[:2]) if delays else None,
         "step_to_built_point_ms_max": max(delays[2:]) if len(delays) > 2 else None,
         "step_to_state_ms": delays,
+        "step_to_due_ms": to_due,
+        "step_due_to_state_ms": after_due,
         "states_received": len(states),
         "exit_status": proc.returncode,
     }
+
+
+def _due(msg: GearboxState, block_s: float) -> float:
+    """The due instant of the block a state is of, on the system clock [s]: its stamp (the block's
+    first sample, in the node's real-time ROS time) plus a block."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 + block_s
 
 
 def _values(msg: DiagnosticArray) -> dict[str, str]:
@@ -235,10 +235,11 @@ def main() -> None:
     executor.add_node(node)
     res["hil"] = {"healthy": hil(node, executor, args.seconds, "configured", params=extra),
                   "cracked": hil(node, executor, args.seconds, CRACK_PARAMETER, params=extra)}  # fmt: skip
-    if _fifo_permitted():  # what a rig would run: the stepping thread under SCHED_FIFO
-        rt = (f"realtime_priority:={RT_PRIORITY}", *extra)
-        for name, faults in (("healthy", "configured"), ("cracked", CRACK_PARAMETER)):
-            res["hil"][f"{name}, realtime_priority"] = hil(node, executor, args.seconds, faults, params=rt)
+    # the node's default puts its stepping thread under SCHED_FIFO where permitted: the same under the
+    # normal scheduler, as where it is not
+    normal = ("realtime_priority:=0", *extra)
+    for name, faults in (("healthy", "configured"), ("cracked", CRACK_PARAMETER)):
+        res["hil"][f"{name}, normal scheduler"] = hil(node, executor, args.seconds, faults, params=normal)
     # the same node, recording, at a standing operating point: what messaging alone costs
     res["standing"] = {
         "healthy": hil(node, executor, args.seconds, "configured", moving=False, params=extra),
@@ -273,7 +274,10 @@ def main() -> None:
             f"(max {r['lateness_max_ms']:.1f}), {STEPS} torque steps -> state median "
             f"{r['step_to_state_ms_median']:.1f} ms, max {r['step_to_state_ms_max']:.1f} ms "
             f"(to a point built before: max {r['step_to_built_point_ms_max']:.1f} ms; "
-            f"to a new one: max {r['step_to_new_point_ms_max']:.1f} ms)"
+            f"to a new one: max {r['step_to_new_point_ms_max']:.1f} ms); of the steps, to the due instant "
+            f"of the block that carries them: median {np.median(r['step_to_due_ms']):.1f}, max "
+            f"{max(r['step_to_due_ms']):.1f} ms; from there to the state's arrival: median "
+            f"{np.median(r['step_due_to_state_ms']):.1f}, max {max(r['step_due_to_state_ms']):.1f} ms"
         )
 
 

@@ -1,5 +1,6 @@
 """The ROS 2 node, run as its own process and observed from this one (issue 3)."""
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -7,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -456,8 +458,11 @@ def test_scheduling_parameters_are_checked_and_applied(ros, monkeypatch):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "cpu_affinity = 999" in err
-    with pytest.raises(ConfigError, match="realtime_priority = 100 is not allowed; allowed: 0 to 99"):
+    with pytest.raises(ConfigError, match=r"realtime_priority = 100 is not allowed; allowed: -1 \(in real "
+                       r"time, 50 where permitted\), 0 \(the normal scheduler\) or 1 to 99"):  # fmt: skip
         node_module._check_scheduling(-1, 100)
+    with pytest.raises(ConfigError, match="realtime_priority = -2 is not allowed"):
+        node_module._check_scheduling(-1, -2)
 
     def refused(*_):
         raise PermissionError(1, "Operation not permitted")
@@ -466,6 +471,13 @@ def test_scheduling_parameters_are_checked_and_applied(ros, monkeypatch):
         m.setattr(node_module.os, "sched_setscheduler", refused)
         with pytest.raises(ConfigError, match="realtime_priority = 10 is not permitted here"):
             node_module._check_scheduling(-1, 10)
+        # the default (-1) falls back to the normal scheduler, and says why
+        priority, said = node_module._stepping_priority(-1, realtime=True)
+        assert priority == 0
+        assert "SCHED_FIFO (realtime_priority -1 tries 50) is not permitted here" in said
+    assert node_module._stepping_priority(-1, realtime=False) == (0, "")  # simulated time: never
+    assert node_module._stepping_priority(0, realtime=True) == (0, "")
+    assert node_module._stepping_priority(7, realtime=False)[0] == 7
     try:
         node_module._check_scheduling(min(os.sched_getaffinity(0)), 10)
     except ConfigError:
@@ -474,3 +486,61 @@ def test_scheduling_parameters_are_checked_and_applied(ros, monkeypatch):
     proc = start_node(f"cpu_affinity:={cpu}", "realtime_priority:=10", "max_duration:=0.3")
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
+
+
+def _policies(pid: int) -> dict[int, tuple[int, int]]:
+    """(policy without flags, priority) of every thread of process ``pid`` and of its descendants."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            out[int(task.name)] = (os.sched_getscheduler(int(task.name)) & ~os.SCHED_RESET_ON_FORK,
+                                   os.sched_getparam(int(task.name)).sched_priority)  # fmt: skip
+        with contextlib.suppress(OSError):
+            for child in (task / "children").read_text().split():
+                out.update(_policies(int(child)))
+    return out
+
+
+def test_stepping_thread_under_sched_fifo_by_default_and_nothing_else(tmp_path, monkeypatch):
+    """At the defaults in real time the stepping thread, and no other thread of the node or of its
+    helper processes (the bag writer, the builders), runs under SCHED_FIFO, at 50, where the OS
+    permits it; what that thread starts gets the normal scheduler."""
+    import threading
+
+    from geardyn_ros.core import ConfigError
+    from geardyn_ros.ros import node as node_module
+
+    try:
+        node_module._check_scheduling(-1, node_module.AUTO_PRIORITY)
+    except ConfigError:
+        pytest.skip("SCHED_FIFO is not permitted on this machine")
+    started: list[int] = []
+
+    def stepping() -> None:
+        node_module._schedule_this_thread(-1, 10)
+        started.append(os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK)
+        t = threading.Thread(target=lambda: started.append(os.sched_getscheduler(0)))
+        t.start()
+        t.join()
+        probe = subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+                               capture_output=True, text=True, check=True)  # fmt: skip
+        started.append(int(probe.stdout))
+
+    t = threading.Thread(target=stepping)
+    t.start()
+    t.join()
+    assert started == [os.SCHED_FIFO, os.SCHED_OTHER, os.SCHED_OTHER]
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")  # no other test's node meets this one
+    proc = start_node(f"record:={tmp_path / 'run.mcap'}", "max_duration:=3.0")
+    seen: dict[int, tuple[int, int]] = {}
+    while proc.poll() is None:
+        seen.update(_policies(proc.pid))
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "stepping thread under SCHED_FIFO at priority 50" in err
+    fifo = [tid for tid, (policy, _) in seen.items() if policy == os.SCHED_FIFO]
+    assert len(fifo) == 1, seen
+    assert seen[fifo[0]][1] == node_module.AUTO_PRIORITY
+    assert len(seen) > 20  # the node's threads and its helpers' were seen

@@ -101,8 +101,10 @@ _STARTUP = {
     "prebuild": (True, "realtime: build new operating points' discretisations in a second process; "
                  "the current point holds until they are ready, so blocks stay on time"),
     "cpu_affinity": (-1, "pin the stepping thread to this CPU (-1: no pinning)"),
-    "realtime_priority": (0, "run the stepping thread under SCHED_FIFO at this priority, 1 to 99 "
-                          "(0: the normal scheduler); needs CAP_SYS_NICE or an rtprio limit"),
+    "realtime_priority": (-1, "run the stepping thread under SCHED_FIFO at this priority, 1 to 99, "
+                          "refused where the OS does not permit it (CAP_SYS_NICE or an rtprio limit); "
+                          "0: the normal scheduler; -1: in real time, 50 where permitted, else the "
+                          "normal scheduler (the log says which)"),
 }
 
 
@@ -123,6 +125,9 @@ class GearboxNode(Node):
         p = {name: self.get_parameter(name).value for name in _STARTUP}
         self._check_startup(p)
         self.p = p
+        self._priority, scheduling = _stepping_priority(p["realtime_priority"], p["time_mode"] == "realtime")
+        if scheduling:
+            self.get_logger().info(scheduling)
         self.settings = RunSettings.make(origin="node parameters", **{k: p[k] for k in _RUN_SETTINGS})
         cfg = load_config(p["config_file"]) if p["config_file"] else load_example(p["example"])
         self.system = GearSystem.from_config(cfg)
@@ -415,7 +420,7 @@ class GearboxNode(Node):
 
     def _run(self) -> None:
         sinks = self._sinks()
-        _schedule_this_thread(self.p["cpu_affinity"], self.p["realtime_priority"])
+        _schedule_this_thread(self.p["cpu_affinity"], self._priority)
         try:
             self._loop(sinks)
         except DivergenceError as err:
@@ -461,19 +466,21 @@ def _executor():
 def _check_scheduling(cpu: int, priority: int) -> None:
     """ConfigError naming the parameter if the stepping thread cannot be scheduled as asked here."""
     if not hasattr(os, "sched_setaffinity"):
-        if cpu != -1 or priority != 0:
+        if cpu != -1 or priority > 0:
             raise ConfigError("parameters cpu_affinity and realtime_priority need Linux scheduling calls, "
-                              "which this OS does not have; allowed here: -1 and 0")  # fmt: skip
+                              "which this OS does not have; allowed here: cpu_affinity -1, "
+                              "realtime_priority -1 or 0")  # fmt: skip
         return
     allowed = sorted(os.sched_getaffinity(0))
     if cpu != -1 and cpu not in allowed:
         raise ConfigError(f"parameter cpu_affinity = {cpu!r} is not allowed; allowed: -1 or one of the CPUs "
                           f"this process may use: {', '.join(map(str, allowed))}")  # fmt: skip
-    if not 0 <= priority <= 99:
-        raise ConfigError(f"parameter realtime_priority = {priority!r} is not allowed; allowed: 0 to 99")
-    if priority:
+    if not -1 <= priority <= 99:
+        raise ConfigError(f"parameter realtime_priority = {priority!r} is not allowed; allowed: -1 (in real "
+                          "time, 50 where permitted), 0 (the normal scheduler) or 1 to 99")  # fmt: skip
+    if priority > 0:
         try:  # try it on this thread, then put it back
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
         except OSError as err:
             raise ConfigError(
                 f"parameter realtime_priority = {priority!r} is not permitted here ({err.strerror}): "
@@ -483,12 +490,38 @@ def _check_scheduling(cpu: int, priority: int) -> None:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+AUTO_PRIORITY = 50  # realtime_priority -1: ros2_control's controller manager tries SCHED_FIFO 50 the same way
+
+
+def _stepping_priority(priority: int, realtime: bool) -> tuple[int, str]:
+    """The stepping thread's SCHED_FIFO priority (0: the normal scheduler) for the parameter's value
+    (as checked), and what the log says of it. -1: in real time, AUTO_PRIORITY where the OS permits
+    it (a controller in the loop holds its deadlines on a shared machine only so), else the normal
+    scheduler; in simulated time, the normal scheduler (a run as fast as it goes would hold a core)."""
+    if priority != -1:
+        return priority, f"stepping thread under SCHED_FIFO at priority {priority}" if priority else ""
+    if not realtime:
+        return 0, ""
+    said = f"stepping thread under SCHED_FIFO at priority {AUTO_PRIORITY} (realtime_priority: -1)"
+    try:
+        _check_scheduling(-1, AUTO_PRIORITY)
+    except ConfigError:
+        return 0, (f"stepping thread under the normal scheduler: SCHED_FIFO (realtime_priority -1 tries "
+                   f"{AUTO_PRIORITY}) is not permitted here; it needs CAP_SYS_NICE or an rtprio limit "
+                   f"(ulimit -r) of at least {AUTO_PRIORITY}, see docs/node.md; realtime_priority:=0 "
+                   "chooses the normal scheduler without this note")  # fmt: skip
+    return AUTO_PRIORITY, said
+
+
 def _schedule_this_thread(cpu: int, priority: int) -> None:
-    """Pin the calling thread to ``cpu`` and run it under SCHED_FIFO at ``priority`` (as checked)."""
+    """Pin the calling thread to ``cpu`` and run it under SCHED_FIFO at ``priority`` (as checked).
+    Threads and processes it starts (a split recording's writer) get the normal scheduler: Linux
+    would otherwise hand them the policy, and a writer at the stepping thread's priority competes
+    with it for its core."""
     if cpu != -1:
         os.sched_setaffinity(0, {cpu})  # 0: the calling thread
     if priority:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
 
 
 def _configured_if_negative(value: float) -> float | None:
