@@ -126,8 +126,8 @@ class GearboxNode(Node):
         self._check_startup(p)
         self.p = p
         self._priority, scheduling = _stepping_priority(p["realtime_priority"], p["time_mode"] == "realtime")
-        if scheduling:
-            self.get_logger().info(scheduling)
+        if scheduling:  # a fallback from SCHED_FIFO is a warning, as ros2_control's is
+            (self.get_logger().info if self._priority else self.get_logger().warning)(scheduling)
         self.settings = RunSettings.make(origin="node parameters", **{k: p[k] for k in _RUN_SETTINGS})
         cfg = load_config(p["config_file"]) if p["config_file"] else load_example(p["example"])
         self.system = GearSystem.from_config(cfg)
@@ -515,9 +515,9 @@ def _stepping_priority(priority: int, realtime: bool) -> tuple[int, str]:
 
 def _schedule_this_thread(cpu: int, priority: int) -> None:
     """Pin the calling thread to ``cpu`` and run it under SCHED_FIFO at ``priority`` (as checked).
-    Threads and processes it starts (a split recording's writer) get the normal scheduler: Linux
-    would otherwise hand them the policy, and a writer at the stepping thread's priority competes
-    with it for its core."""
+    Threads and processes it starts get the normal scheduler: Linux would otherwise hand them the
+    policy, and a helper at the stepping thread's priority would compete with it for its core (the
+    helpers start from the main thread today; this keeps any that a sink starts later in its place)."""
     if cpu != -1:
         os.sched_setaffinity(0, {cpu})  # 0: the calling thread
     if priority:
