@@ -8,7 +8,8 @@ Runs the node at its defaults for ``--seconds`` (default one hour) with ``record
 * resident memory of the node process (VmRSS, sampled every second): the first minute's and the
   last value, and the largest growth over the first-minute value (target: within 5 %); the same
   for the node's helper processes together (the bag writer, the Rerun process, the builders);
-* deadline misses and lateness p99 / max from its last /diagnostics (target: 0 misses);
+* deadline misses and lateness p99 / max from its last /diagnostics (target: 0 misses), and when the
+  misses came (to the status period, 1 s);
 * the bag: every part opens through its index with rosbags (an independent reader), every block
   topic's sequence numbers are gap-free across the parts, and the parts' message counts.
 
@@ -55,9 +56,9 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     bag, rrd = out / "soak.mcap", out / "soak.rrd"
     rclpy.init()
     node = rclpy.create_node("soak_client")
-    diags: list[dict] = []
+    diags: list[tuple[float, dict]] = []  # (arrival, values)
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(
-        {kv.key: kv.value for kv in m.status[0].values}), 10)  # fmt: skip
+        (time.monotonic(), {kv.key: kv.value for kv in m.status[0].values})), 10)  # fmt: skip
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     args = [sys.executable, "-m", "geardyn_ros", "node", "--record", str(bag), "--rerun", str(rrd),
@@ -95,15 +96,27 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     res = {"seconds": seconds, "split_seconds": split_seconds, "exit_status": proc.returncode}
     res |= _memory(rss, settle=min(60.0, seconds / 3))
     res |= {f"helpers_{k}": v for k, v in _memory(helpers, settle=min(60.0, seconds / 3)).items()}
-    last = diags[-1]
+    last = diags[-1][1]
     res |= {"deadline_misses": int(last["deadline_misses"]),
             "lateness_p99_ms": float(last["block_latency_p99_ms"]),
-            "lateness_max_ms": float(last["block_latency_max_ms"])}  # fmt: skip
+            "lateness_max_ms": float(last["block_latency_max_ms"]),
+            "miss_times_s": _miss_times(diags)}  # fmt: skip
     res |= _check_bag(sorted(out.glob("soak_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])))
     res["rrd_mb"] = rrd.stat().st_size / 1e6 if rrd.exists() else 0.0
     res["ok"] = bool(res["exit_status"] == 0 and res["memory_growth"] <= 0.05 and res["deadline_misses"] == 0
                      and res["bag_complete"] and not res["sequence_gaps"])  # fmt: skip
     return res
+
+
+def _miss_times(diags: list[tuple[float, dict]]) -> list[float]:
+    """When the deadline misses came: the arrival of each status that counts more than the one before,
+    in seconds after the first (one entry per miss; to the status period, 1 s)."""
+    t0, out, before = diags[0][0], [], 0
+    for arrival, values in diags:
+        misses = int(values["deadline_misses"])
+        out += [round(arrival - t0, 1)] * (misses - before)
+        before = misses
+    return out
 
 
 def _memory(rss: list[tuple[float, float]], settle: float) -> dict:
@@ -165,6 +178,10 @@ def main() -> None:
               f"{100 * res['helpers_memory_growth']:.1f} %")
         print(f"  deadline misses {res['deadline_misses']}, lateness p99 {res['lateness_p99_ms']:.2f} ms, "
               f"max {res['lateness_max_ms']:.2f} ms")
+        if res["miss_times_s"]:
+            times = ", ".join(f"{t:g}" for t in res["miss_times_s"])
+            print(f"  the misses came at {times} s after the first /diagnostics (the recording splits "
+                  f"every {args.split_seconds:g} s)")
         print(f"  bag: {res['bag_parts']} parts, complete: {res['bag_complete']}, "
               f"{res['blocks_recorded']} blocks, sequence gaps: {res['sequence_gaps'] or 'none'}")
         print(f"  {'OK' if res['ok'] else 'FAILED'}")

@@ -34,3 +34,4 @@ def test_a_minute_of_real_time_with_split_recording_and_rerun():
     assert res["blocks_recorded"] == 6000  # max_duration 60 s: every block, the last one too
     assert res["memory_growth"] <= 0.05, res
     assert res["rrd_mb"] > 1.0
+    assert len(res["miss_times_s"]) == res["deadline_misses"]  # when each miss came (the count is not asserted)
