@@ -3,8 +3,10 @@
 
 * offline: a run-up of Example II-B from 1000 to 5000 rpm over ``--runup-seconds`` (engine only,
   in this process), against the same run at a constant 3000 rpm: the wall-time ratio, without
-  and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), and what each new operating point
-  (every block of the run-up) costs beyond a block at a standing one;
+  and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), with the default build threads and
+  without, and what each new operating point (every block of the run-up) costs beyond a block at a
+  standing one; and the same as whole ``geardyn simulate`` commands (start-up included, as a user
+  waits for them);
 * torque steps in one process with the node's builder (10 ms blocks, no messaging): how many
   blocks after the one that asks a new torque is in force (0: in that block, as an interim point
   until its own build is in), how many until the new point's own build is, and what the block
@@ -46,7 +48,16 @@ from std_msgs.msg import Float64
 
 from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, load_example
 from geardyn_ros.core.config import ToothFault
-from geardyn_ros.engine import Collector, Constant, Engine, Profile, ProfileSource, RunSettings, SetPoints
+from geardyn_ros.engine import (
+    Collector,
+    Constant,
+    Engine,
+    Profile,
+    ProfileSource,
+    RunSettings,
+    SetPoints,
+    default_build_threads,
+)
 
 CRACK = {"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 0.001}
 CRACK_PARAMETER = '"[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]"'  # a YAML string
@@ -59,23 +70,45 @@ def offline(seconds: float, faults: tuple) -> dict:
     samples = round(seconds * settings.sample_rate)
     rpm = math.pi / 30
     runup = Profile.ramp(1000 * rpm, 5000 * rpm, seconds, base.torque)
-    sources = {
-        "constant": Constant(
-            OperatingCondition.from_config(system.config, speed=3000 * rpm, tooth_faults=faults)
-        ),
-        "run_up": ProfileSource(runup, base, block_seconds=settings.block_seconds),
-    }
-    Engine(system, settings, sources["constant"]).run([Collector(keep=1)], samples=2 * settings.block_samples)
+    constant = Constant(OperatingCondition.from_config(system.config, speed=3000 * rpm, tooth_faults=faults))
+    threads = default_build_threads()
+    profile = ProfileSource(runup, base, block_seconds=settings.block_seconds)
+    runs = {"constant": (constant, 0), "run_up_serial": (profile, 0), "run_up": (profile, threads)}
+    Engine(system, settings, constant).run([Collector(keep=1)], samples=2 * settings.block_samples)
     wall = {}  # (after a warm-up: compiled kernels loaded)
-    for name, source in sources.items():
-        engine = Engine(system, settings, source)
+    for name, (source, n) in runs.items():
+        engine = Engine(system, settings, source, build_threads=n)
         t0 = time.perf_counter()
         engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
         wall[name] = time.perf_counter() - t0
     blocks = samples // settings.block_samples  # each block of the run-up is a new operating point
     return {"constant_wall_s": wall["constant"], "run_up_wall_s": wall["run_up"],
+            "run_up_serial_wall_s": wall["run_up_serial"], "build_threads": threads,
             "ratio": wall["run_up"] / wall["constant"],
-            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3}  # fmt: skip
+            "ratio_serial": wall["run_up_serial"] / wall["constant"],
+            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3,
+            "commands": commands(seconds, faults)}  # fmt: skip
+
+
+def commands(seconds: float, faults: tuple) -> dict:
+    """The user's view: wall times of whole ``geardyn simulate`` commands (start-up, the model, the
+    run, the summary) of the run-up (build threads as by default, and none) and of the constant run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = load_example("example_ii_b")
+        errors = cfg.gear_errors.model_copy(update={"tooth_faults": faults})
+        path = Path(tmp) / "gearbox.yaml"
+        path.write_text(json.dumps(cfg.model_copy(update={"gear_errors": errors}).model_dump(mode="json")))
+        geardyn = [sys.executable, "-m", "geardyn_ros", "simulate", "--config", str(path), "--duration",
+                   f"{seconds:g}"]  # fmt: skip
+        runs = {"constant": ["--speed-rpm", "3000"], "run_up": ["--run-up", f"1000:5000:{seconds:g}"],
+                "run_up_serial": ["--run-up", f"1000:5000:{seconds:g}", "--build-threads", "0"]}  # fmt: skip
+        wall = {}
+        for name, extra in runs.items():
+            t0 = time.perf_counter()
+            subprocess.run([*geardyn, *extra], check=True, stdout=subprocess.DEVNULL)
+            wall[name] = time.perf_counter() - t0
+    return {**{f"{k}_wall_s": v for k, v in wall.items()}, "ratio": wall["run_up"] / wall["constant"],
+            "ratio_serial": wall["run_up_serial"] / wall["constant"]}  # fmt: skip
 
 
 STEP_TORQUES = (100.0, 60.0, 80.0, 45.0, 100.0, 70.0)  # [N m] from 56.5 N m, each to a point not built yet
@@ -254,8 +287,14 @@ def main() -> None:
         print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant "
               "(target <= 1.25):")  # fmt: skip
     for name, r in res["offline"].items():
-        print(f"  {name}: {r['run_up_wall_s']:.2f} s vs {r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f} "
-              f"(a new operating point costs {r['new_point_ms']:.1f} ms, its exact build included)")
+        c = r["commands"]
+        print(f"  {name}, engine: {r['run_up_wall_s']:.2f} s with {r['build_threads']} build threads "
+              f"({r['run_up_serial_wall_s']:.2f} s without) vs {r['constant_wall_s']:.2f} s, ratio "
+              f"{r['ratio']:.2f} ({r['ratio_serial']:.2f}); a new operating point costs "
+              f"{r['new_point_ms']:.1f} ms, its exact build included")
+        print(f"  {name}, whole `geardyn simulate` commands: {c['run_up_wall_s']:.2f} s "
+              f"({c['run_up_serial_wall_s']:.2f} s without build threads) vs {c['constant_wall_s']:.2f} s, "
+              f"ratio {c['ratio']:.2f} ({c['ratio_serial']:.2f})")
     to = ", ".join(map(str, STEP_TORQUES))
     print(f"torque steps in one process with the builder, 10 ms blocks, to {to} N m:")
     for name, r in res["steps"].items():

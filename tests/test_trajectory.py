@@ -11,7 +11,8 @@ from bagtools import decoded
 
 from geardyn_ros.cli import main
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
-from geardyn_ros.core.stepper import check_operating_point
+from geardyn_ros.core.config import ToothFault
+from geardyn_ros.core.stepper import Stepper, check_operating_point
 from geardyn_ros.engine import Collector, Engine, Profile, ProfileError, ProfileSource, RunSettings
 
 
@@ -382,3 +383,67 @@ def test_trajectories_against_an_independent_reference(ii_b, case, cracked):
         assert before.record.op != after.record.op
         err = _switch_errors(ii_b, before, after, half=64)
         assert err.max() < 1e-4, (k, err)
+
+
+def _run_with_threads(system, profile, seconds, threads, faults=()):
+    s = RunSettings()
+    keep = Collector()
+    op = OperatingCondition.from_config(system.config, tooth_faults=faults)
+    engine = Engine(system, s, ProfileSource(profile, op, block_seconds=s.block_seconds), build_threads=threads)
+    engine.run([keep], samples=round(seconds * s.sample_rate))
+    return keep.result(), engine.stepper
+
+
+@pytest.mark.parametrize("case", ["healthy", "cracked", "contact_loss"])
+def test_build_threads_give_the_same_run_bit_for_bit(ii_b, case):
+    """Points built ahead in threads (and by the stepping thread while it would wait) are the points
+    built in line: a run-up's every channel and record is the same to the last bit, with a cracked
+    tooth (its fault keys estimated ahead from the mesh periods) and through contact losses (the
+    contact states, built in line, on top of discretisations built in threads)."""
+    if case == "contact_loss":
+        system = GearSystem.from_config(load_example("example_ii_a"))
+        profile, faults = Profile.ramp(rpm(9000), rpm(9600), 0.2, 11.3), ()
+    else:
+        system = ii_b
+        faults = () if case == "healthy" else (ToothFault(kind="root_crack", gear="pinion", tooth=3,
+                                                          crack_depth_m=0.001),)  # fmt: skip
+        profile = Profile.ramp(rpm(1000), rpm(5000), 0.25, 56.49)
+    serial, st0 = _run_with_threads(system, profile, 0.25, 0, faults)
+    ahead, st2 = _run_with_threads(system, profile, 0.25, 2, faults)
+    assert serial.channels.keys() == ahead.channels.keys()
+    for name, v in serial.channels.items():
+        assert np.array_equal(v, ahead.channels[name], equal_nan=True), name
+    assert serial.record == ahead.record
+    assert st0.contact_events == st2.contact_events
+    if case == "contact_loss":
+        assert st2.contact_events > 0
+    # every announced build was taken, or dropped once its point was left (the fault keys of the
+    # cycle margin a block did not meet); the last point's stay until the next announcement
+    assert all(k[0] == st2.op for k in st2._futures)
+
+
+def test_prefetch_drops_what_is_no_longer_ahead(ii_b):
+    st = Stepper(ii_b, OperatingCondition.from_config(ii_b.config), build_threads=1)
+    a = dataclasses.replace(st.op, speed=1.1 * st.op.speed)
+    b = dataclasses.replace(st.op, speed=1.2 * st.op.speed)
+    st.prefetch([st.op, a, a], 0.01)  # (the point in force is not built again)
+    assert set(st._futures) == {(a, ())}
+    st.prefetch([b], 0.01)
+    assert set(st._futures) == {(b, ())}
+    st.set_operating_point(b)
+    st.advance(512)
+    assert not st._futures
+    assert (b, ()) in st._cache
+    assert Stepper(ii_b, st.op)._pool is None  # no threads unless asked for
+
+
+@pytest.mark.parametrize("bad", [-1, 65, 1.5])
+def test_build_threads_out_of_range_are_refused(ii_b, bad):
+    with pytest.raises(ValueError, match=r"build_threads = .* allowed: an integer from 0 to 64"):
+        Stepper(ii_b, OperatingCondition.from_config(ii_b.config), build_threads=bad)
+
+
+def test_simulate_refuses_a_bad_build_threads(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--build-threads", "-2"])
+    assert "--build-threads: -2 is not allowed; allowed: 0 to 64" in capsys.readouterr().err

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core import CHANNELS, GearSystem, OperatingCondition, channel_summary, parse_config
 from ..core.config import parse_bearing_faults
+from ..core.stepper import MAX_BUILD_THREADS
 from ..core.units import rad_per_s_from_rpm, rpm_from_rad_per_s
 from ..engine import (
     DECIMATED_RATE_HZ,
@@ -31,7 +32,9 @@ from ..engine import (
     RunSettings,
     Schedule,
     block_count,
+    default_build_threads,
 )
+from ..engine.engine import DEFAULT_BUILD_THREADS_MAX
 from .base import (
     CliError,
     Command,
@@ -85,6 +88,12 @@ def arguments(ps) -> None:
     ps.add_argument(
         "--decimated-rate", type=positive(float), default=DECIMATED_RATE_HZ,
         help="JointState/Wrench rate [Hz]",
+    )
+    ps.add_argument(
+        "--build-threads", type=_build_threads, metavar="N",
+        help="threads that build the discretisations of the operating points ahead while the run steps "
+             "(a run-up, a profile; the data do not depend on it) [default: the CPUs beyond one, at most "
+             f"{DEFAULT_BUILD_THREADS_MAX}; here {default_build_threads()}]",
     )
     ps.add_argument("--tach-pulses-per-rev", type=positive(int), default=1, help="tachometer pulses per rev")
     ps.add_argument("--tach-duty", type=positive(float), default=0.1, help="TTL high fraction of a pulse")
@@ -148,6 +157,16 @@ def _profile(args, system: GearSystem, op: OperatingCondition) -> Profile | None
         profile = Profile.ramp(w0, w1, seconds, op.torque, kind=kind)
     profile.check(system, op)
     return profile
+
+
+def _build_threads(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= n <= MAX_BUILD_THREADS:
+        raise argparse.ArgumentTypeError(f"{n} is not allowed; allowed: 0 to {MAX_BUILD_THREADS}")
+    return n
 
 
 def run(args) -> dict:
@@ -231,7 +250,8 @@ def _run(args, system: GearSystem, settings: RunSettings, source: OperatingPoint
     viz = rerun_sink(args, system)
     if viz is not None:
         sinks.append(viz)
-    engine = Engine(system, settings, source)
+    threads = default_build_threads() if args.build_threads is None else args.build_threads
+    engine = Engine(system, settings, source, build_threads=threads)
     with progress_bar(
         samples / settings.sample_rate, system.geometry.mesh_frequency(source.initial.speed)
     ) as progress:

@@ -24,6 +24,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Protocol
@@ -61,6 +63,7 @@ RECENT_BLOCKS = 20  # contact states used within this many blocks are built with
 MAX_RECENT = 12  # ... at most this many of them
 MAX_LATER = 24  # contact states built for the point in force while the builder is idle
 NEARBY = 0.05  # those of RECENT_BLOCKS go with a new point only this close (fraction of speed and torque)
+MAX_BUILD_THREADS = 64
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
@@ -447,11 +450,17 @@ class Stepper:
     discretisations are those of the point in force with the forcing scaled (the forcing enters
     the exact discretisation linearly), no build; the stiffness's own dependence on the load
     follows with the new point's build.
+
+    Without a builder, ``build_threads`` threads (0: none) build the discretisations of the points
+    announced with :meth:`prefetch` while the stepper steps, and the stepper builds one of them
+    itself whenever it would wait for another (the compiled part of a build releases the
+    interpreter): a run whose point moves every block, a run-up offline, builds its points in
+    parallel. The discretisations are those built without them, bit for bit.
     """
 
     def __init__(self, system: GearSystem, op: OperatingCondition, *, sample_rate: float = 51200.0,
                  t0: float = 0.0, initial: str = "steady", min_points: int = 256,
-                 builder: DiscretisationBuilder | None = None) -> None:  # fmt: skip
+                 builder: DiscretisationBuilder | None = None, build_threads: int = 0) -> None:  # fmt: skip
         lo, hi = SAMPLE_RATE_RANGE_HZ
         if not (math.isfinite(sample_rate) and lo <= sample_rate <= hi):
             raise ValueError(f"sample_rate = {sample_rate!r} Hz is outside {lo:g} Hz to {hi:g} Hz")
@@ -459,6 +468,11 @@ class Stepper:
         self.sample_rate = float(sample_rate)
         self.min_points = min_points
         self.builder = builder
+        if not (isinstance(build_threads, int) and 0 <= build_threads <= MAX_BUILD_THREADS):
+            raise ValueError(f"build_threads = {build_threads!r} is not allowed; allowed: an integer from 0 "
+                             f"to {MAX_BUILD_THREADS}")  # fmt: skip
+        self._pool = ThreadPoolExecutor(build_threads, "geardyn-build") if build_threads else None
+        self._futures: dict[tuple, Future] = {}  # (op, fault key) -> its build, announced by prefetch
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
@@ -577,6 +591,54 @@ class Stepper:
         if self.builder is not None:
             self._request(op)
 
+    def prefetch(self, ops: Sequence[OperatingCondition], block_seconds: float) -> None:
+        """The operating points of the next blocks (``ops[i]``: the ``i``-th block from the next one,
+        each ``block_seconds`` long): the build threads start on the discretisations they will need,
+        every pair in drive contact, each with the fault keys of the mesh cycles its block will meet
+        (estimated from the mesh periods, with a cycle's margin either side); builds announced before
+        and not among these are dropped. Without build threads (or with a builder), nothing."""
+        if self._pool is None or self.builder is not None:
+            return
+        wanted: dict[tuple, None] = {}
+        cycle = self._cycles_done + (self.time - self._t_cs) / self._t_c  # [cycles] at the next block
+        for op in ops:
+            if op == self._op:
+                continue
+            t_c = self.system.geometry.mesh_period(op.speed)
+            end = cycle + block_seconds / t_c
+            if tooth_faults(self.system.config.gear_errors, op) == self._faults.faults and self._faults:
+                keys = self._faults.keys(np.arange(math.floor(cycle) - 1, math.ceil(end) + 1))
+            else:
+                keys = self._keys(op)
+            wanted.update(((op, key), None) for key in keys)
+            cycle = end
+        for k in [k for k in self._futures if k not in wanted]:
+            self._futures.pop(k).cancel()
+        for op, key in wanted:
+            if (op, key) not in self._cache and (op, key) not in self._futures:
+                self._futures[(op, key)] = self._pool.submit(self._build, op, key)
+
+    def _build(self, op: OperatingCondition, key: tuple = (), regime: Regime | None = None) -> DiscreteCycle:
+        return DiscreteCycle.build(self.system.model(op, key, regime), min_points=self.min_points)
+
+    def _built(self, op: OperatingCondition, key: tuple) -> DiscreteCycle | None:
+        """The prefetched discretisation of (op, key), or None if it was not announced. A build not
+        started yet is done here; while one is running, this thread builds those not started yet
+        (in their order), so that it does not sit idle."""
+        future = self._futures.pop((op, key), None)
+        if future is None:
+            return None
+        if future.cancel():
+            return self._build(op, key)
+        while not future.done():
+            other = next(((k, f) for k, f in self._futures.items() if f.cancel()), None)
+            if other is None:
+                break
+            (o, k), _ = other
+            del self._futures[(o, k)]
+            self._store(o, k, self._build(o, k))
+        return future.result()
+
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
         """The next ``n_samples`` samples. With a builder, the block may wait up to ``wait`` seconds
         for a pending operating point's discretisations (``waited`` says how long it did)."""
@@ -668,11 +730,14 @@ class Stepper:
         disc = self._cache.get((op, key) if regime is None else (op, key, regime))
         if disc is None:
             base = self._interim_base.get(op)
-            model = self.system.model(op, key, regime)
-            if base is not None and not model.coasting:  # (the coast flanks' backlash term is not the load's)
-                disc = self._discretise(base, key, regime).scaled(model)
-            else:
-                disc = DiscreteCycle.build(model, min_points=self.min_points)
+            disc = self._built(op, key) if regime is None and self._futures else None
+            if disc is None:
+                model = self.system.model(op, key, regime)
+                # (the coast flanks' backlash term is not the load's)
+                if base is not None and not model.coasting:
+                    disc = self._discretise(base, key, regime).scaled(model)
+                else:
+                    disc = DiscreteCycle.build(model, min_points=self.min_points)
             self._store(op, key, disc, regime)
         return disc
 
@@ -839,6 +904,8 @@ class Stepper:
         if op.stiffness_torque is not None and op not in self._interim_base:
             self._interim_base_for(op)
         prev = getattr(self, "_op", None)
+        for k in [k for k in self._futures if k[0] == prev and prev != op]:  # fault keys it did not meet
+            self._futures.pop(k).cancel()
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
                 del self._cache[k]

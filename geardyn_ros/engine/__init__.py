@@ -25,6 +25,7 @@ from .engine import (
     Sink,
     StatusSink,
     block_count,
+    default_build_threads,
 )
 from .profile import Profile, ProfileError, ProfileSource
 from .settings import DECIMATED_RATE_HZ, RunSettings, SettingsError
@@ -56,6 +57,7 @@ __all__ = [
     "Sink",
     "StatusSink",
     "block_count",
+    "default_build_threads",
     "simulate",
     "speed_sweep",
 ]

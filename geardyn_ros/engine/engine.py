@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -28,7 +29,7 @@ from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
 
 __all__ = ["BATCH_SECONDS", "Engine", "Pacer", "RunBlock", "RunContext", "RunStatus", "Sink", "StatusSink",
-           "block_count"]  # fmt: skip
+           "block_count", "default_build_threads"]  # fmt: skip
 
 
 BATCH_SECONDS = 0.1  # [s of run time] an unpaced run's blocks computed in one pass (the physics' gain
@@ -190,13 +191,29 @@ class Pacer:
             self.misses += 1
 
 
+DEFAULT_BUILD_THREADS_MAX = 3  # beyond this the interpreter's lock (the builds' Python part) holds them back
+
+
+def default_build_threads() -> int:
+    """Build threads for an unpaced run of one process (``Engine``'s ``build_threads``): one per CPU
+    this process may run on beyond the one that steps, at most DEFAULT_BUILD_THREADS_MAX."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cpus = os.cpu_count() or 1
+    return max(0, min(cpus - 1, DEFAULT_BUILD_THREADS_MAX))
+
+
 class Engine:
     """One run, block by block. ``time_origin_ns``: the ROS time of the first sample (wall-clock
-    time for a real-time node, 0 for simulated time)."""
+    time for a real-time node, 0 for simulated time). ``builder``: the discretisations of new
+    operating points built in other processes (real time). ``build_threads``: threads that build
+    those of the points a batch of blocks will use while the engine steps (an unpaced run whose
+    point moves, a run-up offline; the data are the same without them)."""
 
     def __init__(self, system: GearSystem, settings: RunSettings, source: OperatingPointSource | None = None,
-                 *, time_origin_ns: int = 0,
-                 builder: DiscretisationBuilder | None = None) -> None:  # fmt: skip
+                 *, time_origin_ns: int = 0, builder: DiscretisationBuilder | None = None,
+                 build_threads: int = 0) -> None:  # fmt: skip
         if source is None:
             source = Constant(OperatingCondition.from_config(system.config, kind=settings.model))
         if source.initial.kind != settings.model:
@@ -207,7 +224,7 @@ class Engine:
         self.source = source
         self.op = source.initial
         self.stepper = Stepper(system, self.op, sample_rate=settings.sample_rate, initial=settings.initial,
-                               builder=builder)  # fmt: skip
+                               builder=builder, build_threads=build_threads)  # fmt: skip
         self.bearings = BearingStage(system, settings.sample_rate, seed=settings.seed)
         self.sensors = SensorSuite(system.config.sensors, settings.sample_rate, seed=settings.seed,
                                    tach_pulses_per_rev=settings.tach_pulses_per_rev,
@@ -291,6 +308,8 @@ class Engine:
         for i in range(count):
             op = self.source.at(self.index + i, (self._samples + i * n) / self.settings.sample_rate, op)
             ops.append(op)
+        if count > 1:
+            self.stepper.prefetch(ops, n / self.settings.sample_rate)
         out: list[RunBlock] = []
         i = 0
         while i < count:

@@ -54,7 +54,16 @@ from ..core import (
 from ..core.bearing_stage import BearingStage
 from ..core.config import parse_bearing_faults, parse_tooth_faults
 from ..core.stepper import check_operating_point
-from ..engine import DECIMATED_RATE_HZ, Engine, Pacer, Profile, RunSettings, SetPoints, block_count
+from ..engine import (
+    DECIMATED_RATE_HZ,
+    Engine,
+    Pacer,
+    Profile,
+    RunSettings,
+    SetPoints,
+    block_count,
+    default_build_threads,
+)
 from ..engine.prebuild import ProcessBuilder
 from ..viz.targets import DECIMATIONS, TARGETS, parse_target
 from .outputs import OutputSettings, RosEncoder
@@ -178,7 +187,10 @@ class GearboxNode(Node):
         warm.warm()  # and those of a contact change
         sim = p["time_mode"] == "sim"
         self.builder = ProcessBuilder(cfg) if p["prebuild"] and not sim else None
-        self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder)
+        # in simulated time, as fast as it goes, the points of a moving profile are built ahead in threads
+        threads = default_build_threads() if sim and p["rate_factor"] == 0 else 0
+        self.engine = Engine(self.system, self.settings, self.setpoints, builder=self.builder,
+                             build_threads=threads)  # fmt: skip
         self.engine.sensors.warm(block)
         if bearing_faults is not None:
             self.engine.set_bearing_faults(bearing_faults)
