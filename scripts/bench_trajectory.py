@@ -20,7 +20,9 @@
   the block that carries it; from there to the state's arrival); without and with the tooth fault;
   the same again with the stepping thread under the normal scheduler (``realtime_priority:=0``;
   the default puts it under SCHED_FIFO where this machine permits it); and the same node at a
-  standing operating point (no set-points; the steps at the end only), what messaging alone costs.
+  standing operating point (no set-points; the steps at the end only), what messaging alone costs;
+  beside each HIL case, the host's own wake-up latency (``host_latency.py``, a probe process per
+  CPU), and how many of the misses came in a second in which a probe woke 5 ms late or more.
 
     python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--hil-only]
                                        [--param lookahead:=0 ...]
@@ -39,6 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import host_latency
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -174,6 +177,7 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
                 "-p", f"max_duration:={seconds + 0.5 + 0.25 * STEPS + 1.0}", "-p", "wait_for_subscribers:=1",
                 "-p", f"tooth_faults:={faults}"] + [a for p in params for a in ("-p", p)]  # fmt: skip
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        probes = host_latency.start(seconds + 0.25 * STEPS + 30.0)
         t0 = None
         next_send = 0.0
         # the steps' instants: 0.25 s apart, each at a random phase of the node's 10 ms blocks (this
@@ -200,6 +204,9 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         err = proc.stderr.read()
         for _ in range(50):
             executor.spin_once(timeout_sec=0.01)
+        for p in probes:
+            p.terminate()
+        _, lines = host_latency.read(probes)
     for s in subs:
         node.destroy_subscription(s)
     if not diags:
@@ -209,6 +216,9 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
     first_step = steps[0][0] if steps else math.inf
     before = [m for a, m in diags if a < first_step]
     misses_before = int(_values(before[-1])["deadline_misses"]) if before else 0
+    misses = host_latency.miss_arrivals([(a, int(_values(m)["deadline_misses"])) for a, m in diags])
+    worst = [host_latency.worst_near(lines, a) for a in misses]
+    host = host_latency.summary(lines)
     delays, to_due, after_due = [], [], []
     for sent, value, sent_wall in steps:  # the first state after the command that reports it
         seen = [(a, due) for a, m, due in states if a >= sent and abs(m - value) < 1e-9]
@@ -223,6 +233,12 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         "deadline_misses_before_steps": misses_before,
         "lateness_p99_ms": float(values["block_latency_p99_ms"]),
         "lateness_max_ms": float(values["block_latency_max_ms"]),
+        # the host's own wake-up latency (host_latency.py): each miss's worst probe lateness in its
+        # status period, the misses the probes saw a stall in, and the seconds with a stall
+        "miss_host_ms": worst,
+        "misses_in_host_stalls": sum(w >= host["stall_ms"] for w in worst),
+        "host_stall_seconds": host["stall_seconds"],
+        "host_max_ms": host["max_ms"],
         "step_to_state_ms_median": float(np.median(delays)) if delays else None,
         "step_to_state_ms_max": max(delays) if delays else None,
         # the steps alternate between two torques: the first two go to points not built yet
@@ -316,7 +332,9 @@ def main() -> None:
             f"to a new one: max {r['step_to_new_point_ms_max']:.1f} ms); of the steps, to the due instant "
             f"of the block that carries them: median {np.median(r['step_to_due_ms']):.1f}, max "
             f"{max(r['step_to_due_ms']):.1f} ms; from there to the state's arrival: median "
-            f"{np.median(r['step_due_to_state_ms']):.1f}, max {max(r['step_due_to_state_ms']):.1f} ms"
+            f"{np.median(r['step_due_to_state_ms']):.1f}, max {max(r['step_due_to_state_ms']):.1f} ms; "
+            f"the host (a probe per CPU): {r['misses_in_host_stalls']} of the misses in a stall of 5 ms or "
+            f"more, {r['host_stall_seconds']} seconds with one, worst {r['host_max_ms']:.1f} ms"
         )
 
 

@@ -11,11 +11,15 @@ Runs the node at its defaults for ``--seconds`` (default one hour) with ``record
 * deadline misses and lateness p99 / max from its last /diagnostics (target: 0 misses), and when the
   misses came (to the status period, 1 s);
 * the bag: every part opens through its index with rosbags (an independent reader), every block
-  topic's sequence numbers are gap-free across the parts, and the parts' message counts.
+  topic's sequence numbers are gap-free across the parts, and the parts' message counts;
+* the host's own wake-up latency over the run (``host_latency.py``: a probe process per CPU under
+  SCHED_FIFO 90 where permitted, waking every millisecond), and for each deadline miss the worst
+  lateness a probe saw in its status period: a miss the probes saw too is a stall of the host, which
+  delays a process that does nothing as much as it delays the node (``--no-probe``: without them).
 
 Exit status 1 if a check fails (memory, misses, an incomplete bag or a gap).
 
-    python scripts/soak_node.py [--seconds 3600] [--split-seconds 600] [--json]
+    python scripts/soak_node.py [--seconds 3600] [--split-seconds 600] [--no-probe] [--json]
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import host_latency
 from proc_stats import children, rss_mb
 
 SEQUENCED = ("probes", "bearing_forces", "mesh", "tach", "state", "truth")  # topics with a sequence field
@@ -48,7 +53,7 @@ def _children_rss_mb(pid: int) -> tuple[float, int]:
     return total, n
 
 
-def soak(seconds: float, split_seconds: float, out: Path) -> dict:
+def soak(seconds: float, split_seconds: float, out: Path, *, probe: bool = True) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -65,6 +70,7 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
             "--ros-args", "-p", f"max_duration:={seconds}",
             "-p", f"record_split_duration:={split_seconds}"]  # fmt: skip
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    probes = host_latency.start(seconds + 30.0) if probe else []  # (the node's start-up: a few seconds)
     rss: list[tuple[float, float]] = []
     helpers: list[tuple[float, float]] = []
     count = 0  # the helper processes of the first sample
@@ -87,6 +93,9 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
             next_sample += 1.0
     err = proc.stderr.read()
     proc.wait()
+    for p in probes:
+        p.terminate()
+    heads, lines = host_latency.read(probes)
     for _ in range(20):
         ex.spin_once(timeout_sec=0.02)
     node.destroy_node()
@@ -100,7 +109,11 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     res |= {"deadline_misses": int(last["deadline_misses"]),
             "lateness_p99_ms": float(last["block_latency_p99_ms"]),
             "lateness_max_ms": float(last["block_latency_max_ms"]),
-            "miss_times_s": _miss_times(diags)}  # fmt: skip
+            # when the misses came, after the first status (to the status period, 1 s)
+            "miss_times_s": [round(a - diags[0][0], 1) for a in _miss_arrivals(diags)]}  # fmt: skip
+    if probe:
+        res["host"] = {"probes": heads, **host_latency.summary(lines)}
+        res["miss_host_ms"] = [host_latency.worst_near(lines, a) for a in _miss_arrivals(diags)]
     res |= _check_bag(sorted(out.glob("soak_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])))
     res["rrd_mb"] = rrd.stat().st_size / 1e6 if rrd.exists() else 0.0
     res["ok"] = bool(res["exit_status"] == 0 and res["memory_growth"] <= 0.05 and res["deadline_misses"] == 0
@@ -108,15 +121,8 @@ def soak(seconds: float, split_seconds: float, out: Path) -> dict:
     return res
 
 
-def _miss_times(diags: list[tuple[float, dict]]) -> list[float]:
-    """When the deadline misses came: the arrival of each status that counts more than the one before,
-    in seconds after the first (one entry per miss; to the status period, 1 s)."""
-    t0, out, before = diags[0][0], [], 0
-    for arrival, values in diags:
-        misses = int(values["deadline_misses"])
-        out += [round(arrival - t0, 1)] * (misses - before)
-        before = misses
-    return out
+def _miss_arrivals(diags: list[tuple[float, dict]]) -> list[float]:
+    return host_latency.miss_arrivals([(a, int(v["deadline_misses"])) for a, v in diags])
 
 
 def _memory(rss: list[tuple[float, float]], settle: float) -> dict:
@@ -160,12 +166,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3600.0)
     ap.add_argument("--split-seconds", type=float, default=600.0)
+    ap.add_argument("--no-probe", action="store_true", help="without the host latency probes")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(30 + os.getpid() % 60))
     with tempfile.TemporaryDirectory(prefix="geardyn-soak-") as tmp:
-        res = soak(args.seconds, args.split_seconds, Path(tmp))
+        res = soak(args.seconds, args.split_seconds, Path(tmp), probe=not args.no_probe)
     if args.json:
         print(json.dumps(res))
     else:
@@ -182,6 +189,16 @@ def main() -> None:
             times = ", ".join(f"{t:g}" for t in res["miss_times_s"])
             print(f"  the misses came at {times} s after the first /diagnostics (the recording splits "
                   f"every {args.split_seconds:g} s)")
+        host = res.get("host")
+        if host:
+            policies = ", ".join(f"CPU {h['cpu']} {h['policy']}" for h in host["probes"])
+            print(f"  the host's wake-up latency ({policies}, every 1 ms): the largest of each second median "
+                  f"{host['per_second_max_ms_median']:.2f} ms, p99 {host['per_second_max_ms_p99']:.2f} ms, "
+                  f"max {host['max_ms']:.2f} ms; {host['stall_seconds']} seconds with a stall of "
+                  f"{host['stall_ms']:g} ms or more")
+            if res["miss_host_ms"]:
+                worst = ", ".join(f"{m:.1f}" for m in res["miss_host_ms"])
+                print(f"  the worst probe lateness in each miss's status period: {worst} ms")
         print(f"  bag: {res['bag_parts']} parts, complete: {res['bag_complete']}, "
               f"{res['blocks_recorded']} blocks, sequence gaps: {res['sequence_gaps'] or 'none'}")
         print(f"  {'OK' if res['ok'] else 'FAILED'}")

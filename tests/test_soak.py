@@ -10,6 +10,7 @@ this logging pattern, upstream rerun-io/rerun#12623; docs/performance.md): the s
 helper processes' memory beside the node's, and that is not asserted."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -35,3 +36,9 @@ def test_a_minute_of_real_time_with_split_recording_and_rerun():
     assert res["memory_growth"] <= 0.05, res
     assert res["rrd_mb"] > 1.0
     assert len(res["miss_times_s"]) == res["deadline_misses"]  # when each miss came (the count is not asserted)
+    # the host's own wake-up latency beside it: a probe line a second on every CPU, and for each miss
+    # the worst lateness the probes saw in its status period
+    host = res["host"]
+    assert {h["cpu"] for h in host["probes"]} == set(os.sched_getaffinity(0))
+    assert host["seconds_probed"] >= 55 * len(host["probes"])
+    assert len(res["miss_host_ms"]) == res["deadline_misses"]
