@@ -21,6 +21,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -56,19 +57,26 @@ def probe(cpu: int, seconds: float, period: float, priority: int) -> None:
 
 
 def start(seconds: float, *, period: float = 1e-3, priority: int = 90) -> list[subprocess.Popen]:
-    """A probe process on each CPU this process may use; read their stdout with :func:`read`."""
+    """A probe process on each CPU this process may use, writing to a file of its own (a pipe
+    nobody reads for an hour would fill and stop it); their lines with :func:`read`."""
     args = [sys.executable, os.path.abspath(__file__), "--probe", "--seconds", f"{seconds:g}",
             "--period-ms", f"{period * 1e3:g}", "--priority", str(priority)]  # fmt: skip
-    return [subprocess.Popen([*args, "--cpu", str(cpu)], stdout=subprocess.PIPE, text=True)
-            for cpu in sorted(os.sched_getaffinity(0))]  # fmt: skip
+    procs = []
+    for cpu in sorted(os.sched_getaffinity(0)):
+        out = tempfile.TemporaryFile("w+")  # noqa: SIM115 (closed by read)
+        procs.append(subprocess.Popen([*args, "--cpu", str(cpu)], stdout=out, text=True))
+        procs[-1].out = out
+    return procs
 
 
 def read(procs: list[subprocess.Popen]) -> tuple[list[dict], list[dict]]:
     """(each probe's header: CPU and policy, every per-second line of all probes), once they end."""
     heads, lines = [], []
     for p in procs:
-        out, _ = p.communicate()
-        rows = [json.loads(line) for line in out.splitlines() if line.strip()]
+        p.wait()
+        p.out.seek(0)
+        rows = [json.loads(line) for line in p.out.read().splitlines() if line.strip()]
+        p.out.close()
         heads += rows[:1]
         lines += rows[1:]
     return heads, sorted(lines, key=lambda r: r["t"])

@@ -12,7 +12,7 @@ from bagtools import decoded
 from geardyn_ros.cli import main
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
 from geardyn_ros.core.config import ToothFault
-from geardyn_ros.core.stepper import Stepper, check_operating_point
+from geardyn_ros.core.stepper import DiscreteCycle, Stepper, check_operating_point
 from geardyn_ros.engine import Collector, Engine, Profile, ProfileError, ProfileSource, RunSettings
 
 
@@ -395,11 +395,15 @@ def _run_with_threads(system, profile, seconds, threads, faults=()):
 
 
 @pytest.mark.parametrize("case", ["healthy", "cracked", "contact_loss"])
-def test_build_threads_give_the_same_run_bit_for_bit(ii_b, case):
+def test_build_threads_give_the_same_run_bit_for_bit(ii_b, case, monkeypatch):
     """Points built ahead in threads (and by the stepping thread while it would wait) are the points
     built in line: a run-up's every channel and record is the same to the last bit, with a cracked
-    tooth (its fault keys estimated ahead from the mesh periods) and through contact losses (the
-    contact states, built in line, on top of discretisations built in threads)."""
+    tooth (its fault keys estimated ahead from the mesh periods: little more is built than in line)
+    and through contact losses (the contact states, built in line, on top of discretisations built
+    in threads)."""
+    builds = []
+    build = DiscreteCycle.build.__func__
+    monkeypatch.setattr(DiscreteCycle, "build", classmethod(lambda cls, *a, **k: builds.append(1) or build(cls, *a, **k)))
     if case == "contact_loss":
         system = GearSystem.from_config(load_example("example_ii_a"))
         profile, faults = Profile.ramp(rpm(9000), rpm(9600), 0.2, 11.3), ()
@@ -409,7 +413,9 @@ def test_build_threads_give_the_same_run_bit_for_bit(ii_b, case):
                                                           crack_depth_m=0.001),)  # fmt: skip
         profile = Profile.ramp(rpm(1000), rpm(5000), 0.25, 56.49)
     serial, st0 = _run_with_threads(system, profile, 0.25, 0, faults)
+    in_line = len(builds)
     ahead, st2 = _run_with_threads(system, profile, 0.25, 2, faults)
+    assert len(builds) - in_line <= 1.2 * in_line
     assert serial.channels.keys() == ahead.channels.keys()
     for name, v in serial.channels.items():
         assert np.array_equal(v, ahead.channels[name], equal_nan=True), name

@@ -602,16 +602,15 @@ class Stepper:
         wanted: dict[tuple, None] = {}
         cycle = self._cycles_done + (self.time - self._t_cs) / self._t_c  # [cycles] at the next block
         for op in ops:
+            start, cycle = cycle, cycle + block_seconds / self.system.geometry.mesh_period(op.speed)
             if op == self._op:
                 continue
-            t_c = self.system.geometry.mesh_period(op.speed)
-            end = cycle + block_seconds / t_c
             if tooth_faults(self.system.config.gear_errors, op) == self._faults.faults and self._faults:
-                keys = self._faults.keys(np.arange(math.floor(cycle) - 1, math.ceil(end) + 1))
+                first = max(math.floor(start) - 1, self._cycles_done)
+                keys = self._faults.keys(np.arange(first, math.ceil(cycle) + 1))
             else:
                 keys = self._keys(op)
             wanted.update(((op, key), None) for key in keys)
-            cycle = end
         for k in [k for k in self._futures if k not in wanted]:
             self._futures.pop(k).cancel()
         for op, key in wanted:
