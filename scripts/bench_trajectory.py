@@ -204,8 +204,7 @@ def hil(node, executor, seconds: float, faults: str, moving: bool = True, params
         err = proc.stderr.read()
         for _ in range(50):
             executor.spin_once(timeout_sec=0.01)
-        for p in probes:
-            p.terminate()
+        host_latency.stop(probes)
         _, lines = host_latency.read(probes)
     for s in subs:
         node.destroy_subscription(s)

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import IO
 
 import numpy as np
 
@@ -56,27 +57,32 @@ def probe(cpu: int, seconds: float, period: float, priority: int) -> None:
             worst, n, report = 0.0, 0, report + 1.0
 
 
-def start(seconds: float, *, period: float = 1e-3, priority: int = 90) -> list[subprocess.Popen]:
-    """A probe process on each CPU this process may use, writing to a file of its own (a pipe
-    nobody reads for an hour would fill and stop it); their lines with :func:`read`."""
+def start(seconds: float, *, period: float = 1e-3, priority: int = 90) -> list[tuple[subprocess.Popen, IO]]:
+    """A probe process on each CPU this process may use, each writing to a file of its own (a pipe
+    nobody reads for an hour would fill and stop it): [(process, file)], for :func:`read`."""
     args = [sys.executable, os.path.abspath(__file__), "--probe", "--seconds", f"{seconds:g}",
             "--period-ms", f"{period * 1e3:g}", "--priority", str(priority)]  # fmt: skip
-    procs = []
+    probes = []
     for cpu in sorted(os.sched_getaffinity(0)):
         out = tempfile.TemporaryFile("w+")  # noqa: SIM115 (closed by read)
-        procs.append(subprocess.Popen([*args, "--cpu", str(cpu)], stdout=out, text=True))
-        procs[-1].out = out
-    return procs
+        probes.append((subprocess.Popen([*args, "--cpu", str(cpu)], stdout=out, text=True), out))
+    return probes
 
 
-def read(procs: list[subprocess.Popen]) -> tuple[list[dict], list[dict]]:
+def stop(probes: list[tuple[subprocess.Popen, IO]]) -> None:
+    """End the probes before their time."""
+    for proc, _ in probes:
+        proc.terminate()
+
+
+def read(probes: list[tuple[subprocess.Popen, IO]]) -> tuple[list[dict], list[dict]]:
     """(each probe's header: CPU and policy, every per-second line of all probes), once they end."""
     heads, lines = [], []
-    for p in procs:
-        p.wait()
-        p.out.seek(0)
-        rows = [json.loads(line) for line in p.out.read().splitlines() if line.strip()]
-        p.out.close()
+    for proc, out in probes:
+        proc.wait()
+        out.seek(0)
+        rows = [json.loads(line) for line in out.read().splitlines() if line.strip()]
+        out.close()
         heads += rows[:1]
         lines += rows[1:]
     return heads, sorted(lines, key=lambda r: r["t"])

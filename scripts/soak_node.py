@@ -93,8 +93,7 @@ def soak(seconds: float, split_seconds: float, out: Path, *, probe: bool = True)
             next_sample += 1.0
     err = proc.stderr.read()
     proc.wait()
-    for p in probes:
-        p.terminate()
+    host_latency.stop(probes)
     heads, lines = host_latency.read(probes)
     for _ in range(20):
         ex.spin_once(timeout_sec=0.02)
