@@ -105,23 +105,20 @@ def soak(seconds: float, split_seconds: float, out: Path, *, probe: bool = True)
     res |= _memory(rss, settle=min(60.0, seconds / 3))
     res |= {f"helpers_{k}": v for k, v in _memory(helpers, settle=min(60.0, seconds / 3)).items()}
     last = diags[-1][1]
+    misses = host_latency.miss_arrivals([(a, int(v["deadline_misses"])) for a, v in diags])
     res |= {"deadline_misses": int(last["deadline_misses"]),
             "lateness_p99_ms": float(last["block_latency_p99_ms"]),
             "lateness_max_ms": float(last["block_latency_max_ms"]),
             # when the misses came, after the first status (to the status period, 1 s)
-            "miss_times_s": [round(a - diags[0][0], 1) for a in _miss_arrivals(diags)]}  # fmt: skip
+            "miss_times_s": [round(a - diags[0][0], 1) for a in misses]}  # fmt: skip
     if probe:
         res["host"] = {"probes": heads, **host_latency.summary(lines)}
-        res["miss_host_ms"] = [host_latency.worst_near(lines, a) for a in _miss_arrivals(diags)]
+        res["miss_host_ms"] = [host_latency.worst_near(lines, a) for a in misses]
     res |= _check_bag(sorted(out.glob("soak_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])))
     res["rrd_mb"] = rrd.stat().st_size / 1e6 if rrd.exists() else 0.0
     res["ok"] = bool(res["exit_status"] == 0 and res["memory_growth"] <= 0.05 and res["deadline_misses"] == 0
                      and res["bag_complete"] and not res["sequence_gaps"])  # fmt: skip
     return res
-
-
-def _miss_arrivals(diags: list[tuple[float, dict]]) -> list[float]:
-    return host_latency.miss_arrivals([(a, int(v["deadline_misses"])) for a, v in diags])
 
 
 def _memory(rss: list[tuple[float, float]], settle: float) -> dict:

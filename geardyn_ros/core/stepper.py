@@ -903,8 +903,9 @@ class Stepper:
         if op.stiffness_torque is not None and op not in self._interim_base:
             self._interim_base_for(op)
         prev = getattr(self, "_op", None)
-        for k in [k for k in self._futures if k[0] == prev and prev != op]:  # fault keys it did not meet
-            self._futures.pop(k).cancel()
+        if prev != op:  # the builds announced for the point left: fault keys it did not meet
+            for k in [k for k in self._futures if k[0] == prev]:
+                self._futures.pop(k).cancel()
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
                 del self._cache[k]
