@@ -325,9 +325,11 @@ def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypa
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())  # fmt: skip
     try:
         deadline = time.monotonic() + 60.0
-        while not (rrd.exists() and rrd.stat().st_size > 100_000) and time.monotonic() < deadline:
+        # (the views' static part is under 0.2 MB: past 1 MB the node has been stepping a while, however
+        # slow its start on a loaded host)
+        while not (rrd.exists() and rrd.stat().st_size > 1_000_000) and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(2.0)
+        time.sleep(3.0)
     finally:
         proc.kill()
         proc.wait(timeout=10)
