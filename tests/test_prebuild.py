@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import math
 import time
 
@@ -151,16 +152,20 @@ def test_near_a_contact_loss_the_builder_brings_the_contact_states_too(monkeypat
         assert built == []
 
 
-def test_an_idle_builder_makes_the_one_pair_separations_of_the_point_in_force():
+def test_an_idle_builder_makes_the_separations_of_the_point_in_force():
     """At a standing point the builder has time: it builds, one by one, the contact states a
-    transient would meet first (each drive pair let go alone), and the stepper caches them."""
+    transient would meet first (the drive pairs let go, each alone, then two at once and so on),
+    and the stepper caches them."""
     with _engine_with_builder() as (engine, setpoints, base):
         engine.step()
         target = dataclasses.replace(base, torque=1.1 * base.torque)
         setpoints.set(target)
         assert engine.step(wait=60.0).op == target
         drive, coast = engine.stepper._all_drive
-        wanted = {(target, (), ((*drive[:i], False, *drive[i + 1:]), coast)) for i in range(len(drive))}
+        slots = range(len(drive))
+        wanted = {(target, (), (tuple(i not in gone for i in slots), coast))
+                  for n in slots for gone in itertools.combinations(slots, n + 1)}  # fmt: skip
+        assert len(wanted) == 2 ** len(drive) - 1
         deadline = time.monotonic() + 60.0
         while not wanted <= engine.stepper._cache.keys() and time.monotonic() < deadline:
             time.sleep(0.01)

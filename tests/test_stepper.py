@@ -2,6 +2,8 @@
 
 import dataclasses
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -206,6 +208,37 @@ def test_warming_the_contact_kernels_leaves_the_run_as_it_is():
     plain, warmed = Stepper(system, op), Stepper(system, op)
     warmed.warm()
     np.testing.assert_array_equal(plain.advance(512)["dte"], warmed.advance(512)["dte"])
+
+
+_FIRST_CHANGES = """
+import dataclasses, math
+from geardyn_ros.core import GearSystem, OperatingCondition, Stepper, _kernels, load_example
+system = GearSystem.from_config(load_example("example_ii_a"))
+held = OperatingCondition.from_config(system.config, speed=9400 * math.pi / 30, torque=100.0)
+warm = Stepper(system, held)  # as the node warms up: a block, a new point's block, then warm()
+warm.advance(512)
+warm.set_operating_point(dataclasses.replace(held, speed=1.01 * held.speed))
+warm.advance(512)
+assert warm.contact_events == 0
+warm.warm()
+def signatures():
+    return {n: set(map(str, f.signatures)) for n in dir(_kernels) if hasattr(f := getattr(_kernels, n), "signatures")}
+before = signatures()
+separating = Stepper(system, dataclasses.replace(held, torque=11.3))
+separating.advance(2048)
+assert separating.contact_events > 100, separating.contact_events
+after = signatures()
+print({n: sorted(after[n] - before[n]) for n in after if after[n] != before[n]})
+"""
+
+
+def test_warming_loads_every_kernel_the_first_contact_changes_use():
+    """In a fresh process (the kernels' signatures are per process): after ``warm`` a run whose
+    pairs separate and strike in every mesh cycle loads no compiled kernel of its own (each load,
+    from numba's cache, cost the block of the first change 8-10 ms in real time)."""
+    out = subprocess.run([sys.executable, "-c", _FIRST_CHANGES], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "{}"
 
 
 @pytest.mark.parametrize("case", ["healthy", "root crack", "separating"])

@@ -22,6 +22,7 @@ phase continuous, so run-ups and load steps give real transients.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -61,7 +62,7 @@ SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings
 Variant = tuple[tuple, "Regime | None"]  # (fault key, contact state; None: every pair in drive contact)
 RECENT_BLOCKS = 20  # contact states used within this many blocks are built with a new point
 MAX_RECENT = 12  # ... at most this many of them
-MAX_LATER = 24  # contact states built for the point in force while the builder is idle
+MAX_LATER = 40  # contact states built for the point in force while the builder is idle
 NEARBY = 0.05  # those of RECENT_BLOCKS go with a new point only this close (fraction of speed and torque)
 MAX_BUILD_THREADS = 64
 
@@ -563,6 +564,8 @@ class Stepper:
         change in real time does not load them (about 8 ms)."""
         d = self._current_disc()
         self._margins(d, self._z_cs, np.array([0.5 * self._lam]), 0)
+        j, theta = d.locate(np.array([0.5 * self._lam]))
+        d.margins(j, theta, np.ascontiguousarray(self._z_cs[None, :]), 0)  # (the other pairs at a change)
         t = self._t_c
         d.crossing(np.ascontiguousarray(self._z_cs), 0.0, 0.0, 2e-7 * t, 1.0, 1.0, True, 1e-7 * t, 0)
 
@@ -773,15 +776,19 @@ class Stepper:
 
     def _later(self, op: OperatingCondition, variants: list[Variant]) -> list[Variant]:
         """The contact states worth having at ``op`` before they are met, for the builder's idle time:
-        each one-pair separation from full drive contact (where a transient first lets go: a step
-        of the load meets them in its first cycles), then those used in the run, with each fault
-        key, less what ``variants`` has."""
+        the separations from full drive contact (where a transient first lets go: a step of the
+        load meets them in its first cycles), each pair alone first, then two at once and so on,
+        then those used in the run, with each fault key, less what ``variants`` has. (Measured:
+        Example II-B's first step down from 100 to 60 N m let two of its three pairs go at once, a
+        build of 6 ms in the block that asked.)"""
         if self.system.contact_law(op) != "nonlinear":
             return []
         drive, coast = self._all_drive
-        single = [((*drive[:i], False, *drive[i + 1:]), coast) for i in range(len(drive))]
+        slots = range(len(drive))
+        separations = [(tuple(i not in gone for i in slots), coast)
+                       for n in range(1, len(drive) + 1) for gone in itertools.combinations(slots, n)]  # fmt: skip
         have = set(variants)
-        out = [(key, r) for r in dict.fromkeys((*single, *self._seen)) for key in self._keys(op)]
+        out = [(key, r) for r in dict.fromkeys((*separations, *self._seen)) for key in self._keys(op)]
         return [v for v in out if v not in have][:MAX_LATER]
 
     def _request(self, op: OperatingCondition) -> None:
