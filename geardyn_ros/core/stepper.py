@@ -785,8 +785,8 @@ class Stepper:
             return []
         drive, coast = self._all_drive
         slots = range(len(drive))
-        separations = [(tuple(i not in gone for i in slots), coast)
-                       for n in range(1, len(drive) + 1) for gone in itertools.combinations(slots, n)]  # fmt: skip
+        gone = itertools.chain.from_iterable(itertools.combinations(slots, n) for n in range(1, len(drive) + 1))
+        separations = [(tuple(i not in g for i in slots), coast) for g in gone]
         have = set(variants)
         out = [(key, r) for r in dict.fromkeys((*separations, *self._seen)) for key in self._keys(op)]
         return [v for v in out if v not in have][:MAX_LATER]
