@@ -785,7 +785,7 @@ class Stepper:
             return []
         drive, coast = self._all_drive
         slots = range(len(drive))
-        gone = itertools.chain.from_iterable(itertools.combinations(slots, n) for n in range(1, len(drive) + 1))
+        gone = [g for n in range(1, len(slots) + 1) for g in itertools.combinations(slots, n)]
         separations = [(tuple(i not in g for i in slots), coast) for g in gone]
         have = set(variants)
         out = [(key, r) for r in dict.fromkeys((*separations, *self._seen)) for key in self._keys(op)]
