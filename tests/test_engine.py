@@ -391,6 +391,58 @@ def test_blocks_computed_ahead_are_those_computed_just_in_time(ii_b, monkeypatch
             np.testing.assert_allclose(edges[shaft][k], t, rtol=0, atol=1e-12)
 
 
+def test_a_torque_step_after_a_block_was_computed_is_in_that_block_if_it_has_not_gone_out(ii_b):
+    """A paced run at a standing point: a torque step that comes after the block due next was
+    computed just in time, before it went out, is computed again into it; a set-point within
+    stepper.NEARBY of the torque in force goes, as before, into the block after. The blocks are
+    those of a run with the same set-points from those blocks on."""
+    import threading
+
+    from geardyn_ros.core.stepper import NEARBY
+    from geardyn_ros.engine import Pacer, SetPoints
+
+    class Slow(Pacer):
+        """Blocks computed well before they go out, whatever the host's speed."""
+
+        @property
+        def lead(self):
+            return 0.4 * self.t_block / self.rate
+
+    settings = RunSettings(block_duration=0.01)
+    op0 = OperatingCondition.from_config(ii_b.config)
+    source = SetPoints(op0, block_seconds=settings.block_seconds)
+    engine = Engine(ii_b, settings, source)
+    pending = {5: 1.5, 15: 1.5 * (1 + 0.5 * NEARBY)}  # staged block -> torque factor
+
+    class Stepping(Collector):
+        def stage(self, blocks):
+            factor = pending.pop(blocks[-1].index, None)
+            if factor is not None:
+                op = dataclasses.replace(op0, torque=factor * op0.torque)
+                source.set(op)
+                engine.prepare(op)
+
+    keep = Stepping()
+    engine.run([keep], samples=25 * settings.block_samples, pacer=Slow(settings.block_seconds, rate=0.25,
+                                                                        stop=threading.Event()))  # fmt: skip
+    blocks = list(keep.blocks)
+    assert [b.sequence for b in blocks] == list(range(25))
+    torques = [b.record.op.torque for b in blocks]
+    assert torques[4] == torques[0] == op0.torque
+    assert torques[5] == 1.5 * op0.torque  # the step: in the block that was computed before it
+    assert torques[15] == torques[5]
+    assert torques[16] == 1.5 * (1 + 0.5 * NEARBY) * op0.torque  # a small one: in the block after
+    history = [{"block": k, **b.record.op.as_dict()} for k, b in enumerate(blocks)
+               if k == 0 or b.record.op != blocks[k - 1].record.op]  # fmt: skip
+    ref = Engine(ii_b, settings, Schedule(op0, history=history))
+    for k, b in enumerate(blocks):
+        a = ref.step()
+        assert a.block.record == b.record, k
+        for name, v in a.block.channels.items():
+            np.testing.assert_allclose(b[name], v, rtol=0, atol=1e-9 * max(np.abs(v).max(), 1e-300),
+                                       err_msg=f"{name}, block {k}")  # fmt: skip
+
+
 @pytest.mark.parametrize("lookahead", [None, 0.0, 0.05], ids=["unpaced", "just-in-time", "ahead"])
 def test_a_run_away_state_is_reported_unhealthy_raised_and_the_sinks_closed(ii_b, status_sink, lookahead):
     """Whichever way the blocks are computed (unpaced passes, paced one by one, or ahead), a state

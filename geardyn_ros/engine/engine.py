@@ -24,7 +24,7 @@ import numpy as np
 
 from ..core import Block, DivergenceError, GearSystem, OperatingCondition, SensorSuite, Stepper
 from ..core.bearing_stage import BearingStage
-from ..core.stepper import DiscretisationBuilder
+from ..core.stepper import NEARBY, DiscretisationBuilder
 from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
 
@@ -165,6 +165,10 @@ class Pacer:
     def committed(self, k: int) -> bool:
         """Block ``k`` would be computed by now just in time."""
         return time.monotonic() >= self.due(k) - self.lead
+
+    def in_time_for(self, k: int) -> bool:
+        """Block ``k``, computed again now, would still go out on time by the recent work."""
+        return self.due(k) - time.monotonic() >= 1.5 * max(self.work_s, default=1e-3)
 
     def wait(self, k: int, wake: threading.Event | None = None) -> bool:
         """Sleep until block ``k`` is due; True if ``wake`` was set first (and is cleared)."""
@@ -425,18 +429,21 @@ class Engine:
                stop: threading.Event) -> None:  # fmt: skip
         """One block just in time, or, while the operating point stands still, blocks computed ahead
         (``_compute_ahead``); a change drops the blocks computed ahead that were not due to be
-        computed yet, and goes back to the state before them."""
+        computed yet, and goes back to the state before them. A torque step from a standing point
+        drops the block computed just in time too, if it has not gone out yet: it is computed again,
+        at once, with the new torque (``_drop_ahead``)."""
         ahead: deque[tuple[RunBlock, tuple | None]] = deque()  # computed, not written: (block, state before)
         self.changed.clear()
         while not stop.is_set() and (samples is None or self._samples < samples or ahead):
             if not ahead:
                 count, n = self._next_count(1, samples)
                 wait = pacer.wait_compute(self.index - start)
+                before = self.state() if self.standing() else None
                 t_work = time.monotonic()
                 with deliver.reporting_divergence():
                     blocks = deliver.computed(self.steps(count, n, wait=wait))
                 pacer.worked(time.monotonic() - t_work - self.stepper.waited)
-                ahead.append((blocks[0], None))
+                ahead.append((blocks[0], before))
             rb = ahead[0][0]
             if pacer.wait(rb.index - start, wake=self.changed):
                 self._drop_ahead(ahead, pacer, start)
@@ -484,13 +491,26 @@ class Engine:
 
     def _drop_ahead(self, ahead: deque, pacer: Pacer, start: int) -> None:
         """After a change: drop the blocks computed ahead that just in time would not be computed
-        yet, back to the state before the first of them."""
+        yet, back to the state before the first of them. After a torque step (more than NEARBY of
+        the torque in force: the block that asks takes it at once, ``Stepper``'s interim point), the
+        next block to go out is dropped too, though computed, if it can be computed again in time:
+        a step that comes after a block was computed is in that block, not the one after (the worst
+        case from a step to the state that carries it: a block's duration and about 1.5 times a
+        block's work, not a block and the pacer's lead)."""
+        target = getattr(self.source, "target", None)
+        step = (bool(ahead) and target is not None and self._torque_step(ahead[0][0].op, target)
+                and pacer.in_time_for(ahead[0][0].index - start))  # fmt: skip
         for i, (rb, state) in enumerate(ahead):
-            if state is not None and not pacer.committed(rb.index - start):
+            if state is not None and (step or not pacer.committed(rb.index - start)):
                 self.restore(state)
                 while len(ahead) > i:
                     ahead.pop()
                 return
+
+    @staticmethod
+    def _torque_step(op: OperatingCondition, target: OperatingCondition) -> bool:
+        """Whether ``target``'s torque is a step from ``op``'s (beyond NEARBY of it)."""
+        return abs(target.torque - op.torque) > NEARBY * abs(op.torque)
 
     def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool,
                 stamp_ns: int | None = None) -> None:  # fmt: skip

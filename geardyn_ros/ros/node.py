@@ -94,7 +94,7 @@ _STARTUP = {
     "time_mode": ("realtime", "realtime (wall clock) or sim (publish /clock)"),
     "rate_factor": (0.0, "sim mode: simulated s per wall s (0: as fast as possible)"),
     "max_duration": (0.0, "stop after this much simulated time [s] (0: run until shut down)"),
-    "lookahead": (0.1, "paced: while the operating point stands, compute this much time of blocks "
+    "lookahead": (0.0, "paced: while the operating point stands, compute this much time of blocks "
                   "ahead [s], recomputed from a change on (0: every block just in time)"),
     "seed": (0, "seed of the sensors' noise (same seed, same data)"),
     "wait_for_subscribers": (0, "start once the node's topics have this many subscriptions in total"),
