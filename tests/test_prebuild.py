@@ -7,6 +7,7 @@ import dataclasses
 import itertools
 import math
 import time
+from multiprocessing import shared_memory
 
 import numpy as np
 import pytest
@@ -98,15 +99,14 @@ def test_a_block_may_wait_for_the_build_in_progress():
 
 
 def test_the_arrays_come_back_through_shared_memory_and_the_segment_goes():
-    from multiprocessing import shared_memory
-
     from geardyn_ros.engine.prebuild import _from_shared, _to_shared
 
     big = np.arange(40_000, dtype=float).reshape(200, 200)
     small = np.ones(3)
     result = {((), None): {"P": big.copy(), "kS": small.copy(), "uniform_step": 256}}
-    name, packed = _to_shared(result)
+    name, pooled, packed = _to_shared(result)
     assert name is not None
+    assert not pooled
     assert not isinstance(packed[((), None)]["P"], np.ndarray)
     back = _from_shared(name, packed)[((), None)]
     np.testing.assert_array_equal(back["P"], big)
@@ -114,6 +114,35 @@ def test_the_arrays_come_back_through_shared_memory_and_the_segment_goes():
     assert back["uniform_step"] == 256
     with pytest.raises(FileNotFoundError):
         shared_memory.SharedMemory(name=name)
+
+
+def test_a_result_goes_through_the_nodes_own_segment_when_it_fits_and_that_segment_stays():
+    """A worker writes its result into the segment the job names (mapped once, reused: no pages to
+    fault in per result), and a result too large for it into a new one, which then goes."""
+    from geardyn_ros.engine.prebuild import _from_shared, _to_shared
+
+    big = np.arange(40_000, dtype=float).reshape(200, 200)
+    own = shared_memory.SharedMemory(create=True, size=big.nbytes)
+    try:
+        for rows in (200, 201):
+            arrays = np.arange(rows * 200, dtype=float).reshape(rows, 200)
+            name, pooled, packed = _to_shared({((), None): {"P": arrays.copy()}}, into=own.name)
+            assert pooled == (rows == 200)
+            assert (name == own.name) == pooled
+            back = _from_shared(name, packed, own if pooled else None)[((), None)]
+            np.testing.assert_array_equal(back["P"], arrays)
+            assert back["P"].base is None  # a copy: the segment is reused
+        assert shared_memory.SharedMemory(name=own.name).size >= big.nbytes  # still there
+        with pytest.raises(FileNotFoundError):
+            shared_memory.SharedMemory(name=name)  # the new one, gone
+    finally:
+        from geardyn_ros.engine import prebuild
+
+        attached = prebuild._ATTACHED.pop(own.name, None)
+        if attached is not None:
+            attached.close()
+        own.close()
+        own.unlink()
 
 
 def _counting_builds(monkeypatch):
@@ -231,8 +260,13 @@ def test_two_workers_share_a_points_variants_and_hand_them_back_in_the_order_ask
         try:
             builder.request(target, variants)
             op, arrays = builder.newest(wait=120.0)
+            segments = dict(builder._segments)
+            assert sorted(builder._free) == sorted(segments)  # each job's segment back, for the next
         finally:
             builder.close()
+        for name in segments:  # and gone with the builder
+            with pytest.raises(FileNotFoundError):
+                shared_memory.SharedMemory(name=name)
         assert op == target
         assert list(arrays) == variants
         assert all("tables" in a for a in arrays.values())
@@ -255,9 +289,9 @@ def test_a_build_done_before_its_callback_is_registered_does_not_deadlock():
     target = dataclasses.replace(base, torque=1.1 * base.torque)
     builder = ProcessBuilder(system.config, workers=1)
 
-    def done_at_once(fn, op, variants):
+    def done_at_once(fn, op, variants, segment):
         future = Future()
-        future.set_result((None, {v: {"P": np.zeros(1)} for v in variants}))  # (no shared segment)
+        future.set_result((None, False, {v: {"P": np.zeros(1)} for v in variants}))  # (no shared segment)
         return future
 
     real = builder._pools[0].submit
@@ -305,10 +339,10 @@ def test_the_stepping_thread_is_not_kept_waiting_while_a_result_is_taken_in(monk
     copying, release = threading.Event(), threading.Event()
     real = prebuild._from_shared
 
-    def slow_copy(name, result):
+    def slow_copy(*args):
         copying.set()
         release.wait(30.0)
-        return real(name, result)
+        return real(*args)
 
     monkeypatch.setattr(prebuild, "_from_shared", slow_copy)
     try:

@@ -39,6 +39,8 @@ __all__ = ["ProcessBuilder"]
 _SYSTEM: GearSystem | None = None
 _MIN_POINTS = 256
 _SHARED_BYTES = 1 << 14  # arrays from this size on go through shared memory
+_SEGMENT_BYTES = 1 << 23  # a worker's own segment, for results up to this size (a point: 1.2 MB a key)
+_ATTACHED: dict[str, shared_memory.SharedMemory] = {}  # (worker) the node's segments, mapped once
 QUIET_S = 0.05  # a request this long after the one before is a step: its ``later`` variants are built
 
 
@@ -68,10 +70,11 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def _build(op: OperatingCondition, variants: tuple[Variant, ...]) -> dict:
-    """The arrays of ``op``'s discretisation for each (fault key, contact state) variant; each fault
-    key's drive-contact variant also carries the stiffness tables and the friction state its model
-    read (the stepping process need not repeat them)."""
+def _build(op: OperatingCondition, variants: tuple[Variant, ...], into: str | None = None) -> tuple:
+    """The arrays of ``op``'s discretisation for each (fault key, contact state) variant, through
+    shared memory (:func:`_to_shared`; ``into``: the segment of the node's to use); each fault key's
+    drive-contact variant also carries the stiffness tables and the friction state its model read
+    (the stepping process need not repeat them)."""
     out = {}
     for key, regime in variants:
         model = _SYSTEM.model(op, key, regime)
@@ -82,32 +85,48 @@ def _build(op: OperatingCondition, variants: tuple[Variant, ...]) -> dict:
                 tables[()] = _SYSTEM.stiffness.cycle_table(model.torque)
             arrays.update(tables=tables, friction=(model.torque, model.friction))
         out[(key, regime)] = arrays
-    return _to_shared(out)
+    return _to_shared(out, into)
 
 
-def _to_shared(result: dict) -> tuple[str | None, dict]:
-    """(segment name, result): the result's large arrays copied into one new shared-memory segment,
-    each replaced by its place there, ``(offset, shape, dtype)``. The receiver unlinks the segment
-    (:func:`_from_shared`)."""
+def _to_shared(result: dict, into: str | None = None) -> tuple[str | None, bool, dict]:
+    """(segment name, whether it is ``into``, result): the result's large arrays copied into one
+    shared-memory segment, each replaced by its place there, ``(offset, shape, dtype)``. The segment
+    is ``into`` (one of the node's, mapped here once and reused) if they fit in it, else a new one,
+    which the receiver unlinks (:func:`_from_shared`). A new segment's pages are faulted in on both
+    sides for every result: about 1 ms of the node's CPU a result, against 0.05 ms to copy out of
+    pages mapped before."""
     big = [(v, name, a) for v, arrays in result.items() for name, a in arrays.items()
            if isinstance(a, np.ndarray) and a.nbytes >= _SHARED_BYTES]  # fmt: skip
     if not big:
-        return None, result
+        return None, False, result
     places, size = [], 0
     for _, _, a in big:
         places.append(size)
         size += -(-a.nbytes // 64) * 64  # 64-byte aligned
-    segment = shared_memory.SharedMemory(create=True, size=size)
+    segment = _attached(into) if into is not None else None
+    pooled = segment is not None and size <= segment.size
+    if not pooled:
+        segment = shared_memory.SharedMemory(create=True, size=size)
     try:
         for (v, name, a), offset in zip(big, places, strict=True):
             np.ndarray(a.shape, a.dtype, buffer=segment.buf, offset=offset)[...] = a
             result[v][name] = _Shared(offset, a.shape, a.dtype.str)
     except BaseException:
-        segment.close()
-        segment.unlink()
+        if not pooled:
+            segment.close()
+            segment.unlink()
         raise
-    segment.close()
-    return segment.name, result
+    if not pooled:
+        segment.close()
+    return segment.name, pooled, result
+
+
+def _attached(name: str) -> shared_memory.SharedMemory:
+    """(worker) The node's segment ``name``, mapped once."""
+    segment = _ATTACHED.get(name)
+    if segment is None:
+        segment = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
+    return segment
 
 
 class _Shared(NamedTuple):
@@ -118,11 +137,14 @@ class _Shared(NamedTuple):
     dtype: str
 
 
-def _from_shared(name: str | None, result: dict) -> dict:
-    """The result with its arrays copied out of the segment ``name``, which is then unlinked."""
+def _from_shared(name: str | None, result: dict, segment: shared_memory.SharedMemory | None = None) -> dict:
+    """The result with its arrays copied out of the segment ``name``: ``segment``, one of the
+    node's own (kept), or else a new one, which is then unlinked."""
     if name is None:
         return result
-    segment = shared_memory.SharedMemory(name=name)
+    own = segment is None
+    if own:
+        segment = shared_memory.SharedMemory(name=name)
     try:
         for arrays in result.values():
             for key, value in arrays.items():
@@ -130,8 +152,9 @@ def _from_shared(name: str | None, result: dict) -> dict:
                     offset, shape, dtype = value
                     arrays[key] = np.ndarray(shape, dtype, buffer=segment.buf, offset=offset).copy()
     finally:
-        segment.close()
-        segment.unlink()
+        if own:
+            segment.close()
+            segment.unlink()
     return result
 
 
@@ -170,6 +193,11 @@ class ProcessBuilder:
         self._ready: tuple[OperatingCondition, dict] | None = None  # the newest finished
         self._started: OperatingCondition | None = None
         self._error: BaseException | None = None
+        # a segment per worker for its results, mapped once on both sides (a job takes a free one)
+        self._segments = {s.name: s for s in (shared_memory.SharedMemory(create=True, size=_SEGMENT_BYTES)
+                                              for _ in range(workers))}  # fmt: skip
+        self._free = list(self._segments)
+        self._segment_of: dict[Future, str | None] = {}
         for warm in [pool.submit(_warm) for pool in self._pools]:
             warm.result()  # the worker has imported and built its system
 
@@ -231,11 +259,19 @@ class ProcessBuilder:
         n = len(self._pools)
         jobs = [variants[i::n] for i in range(n) if variants[i::n]]  # shared out, one job a worker
         self._work, self._variants, self._parts, self._left = op, variants, {}, len(jobs)
-        try:
-            return [pool.submit(_build, op, job) for pool, job in zip(self._pools, jobs, strict=False)]
-        except RuntimeError:  # shut down
-            self._work = None
-            return []
+        futures = []
+        for pool, job in zip(self._pools, jobs, strict=False):
+            segment = self._free.pop() if self._free else None
+            try:
+                future = pool.submit(_build, op, job, segment)
+            except RuntimeError:  # shut down
+                self._free.extend(self._segment_of.pop(f) for f in futures)
+                self._free.extend([segment] if segment is not None else [])
+                self._work = None
+                return []
+            self._segment_of[future] = segment
+            futures.append(future)
+        return futures
 
     def _watch(self, futures: list[Future]) -> None:
         """Call ``_finished`` when each is done. Not under the lock: a future already done (its
@@ -245,12 +281,18 @@ class ProcessBuilder:
             future.add_done_callback(self._finished)
 
     def _finished(self, future: Future) -> None:
+        segment = self._segment_of.pop(future, None)
         if future.cancelled():
+            self._release(segment)
             return
         error = future.exception()
         # the arrays out of their segment before the lock: meanwhile the stepping thread's request and
-        # newest go on (the segment goes, even if the point is dropped)
-        part = _from_shared(*future.result()) if error is None else {}
+        # newest go on (a new segment goes, even if the point is dropped)
+        part = {}
+        if error is None:
+            name, pooled, result = future.result()
+            part = _from_shared(name, result, self._segments[name] if pooled else None)
+        self._release(segment)
         started: list[Future] = []
         with self._lock:
             if error is not None:
@@ -275,6 +317,16 @@ class ProcessBuilder:
             self._done.notify_all()
         self._watch(started)
 
+    def _release(self, segment: str | None) -> None:
+        """A job's segment free again (its arrays copied out)."""
+        if segment is not None:
+            with self._lock:
+                self._free.append(segment)
+
     def close(self) -> None:
         for pool in self._pools:
             pool.shutdown(wait=True, cancel_futures=True)  # joined: nothing left for the exit hooks
+        segments, self._segments = self._segments, {}
+        for segment in segments.values():
+            segment.close()
+            segment.unlink()
