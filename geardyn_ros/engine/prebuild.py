@@ -265,8 +265,8 @@ class ProcessBuilder:
             try:
                 future = pool.submit(_build, op, job, segment)
             except RuntimeError:  # shut down
-                self._free.extend(self._segment_of.pop(f) for f in futures)
-                self._free.extend([segment] if segment is not None else [])
+                if segment is not None:
+                    self._free.append(segment)
                 self._work = None
                 return []
             self._segment_of[future] = segment
