@@ -402,6 +402,12 @@ class DiscreteCycle:
         return out
 
 
+def torque_step(op: OperatingCondition, to: OperatingCondition) -> bool:
+    """Whether ``to``'s torque is a step from ``op``'s, beyond NEARBY of it: one that a paced run
+    takes at once, as an interim point (:class:`Stepper`)."""
+    return abs(to.torque - op.torque) > NEARBY * abs(op.torque)
+
+
 def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = None) -> np.ndarray:
     """Augmented state at the start of a period (transition ``monodromy``) of the periodic
     response. With gear errors (oscillator states w, turning by R_c per period) it is the forced
@@ -830,7 +836,7 @@ class Stepper:
         base = self._interim_base.get(point, point)
         # a step: a stream of set-points that moves a little every block is followed by the builds
         # (each interim is one more switch of point, with its models and monodromies per fault key)
-        if abs(op.torque - point.torque) <= NEARBY * abs(point.torque) or base.stiffness_torque is not None:
+        if not torque_step(point, op) or base.stiffness_torque is not None:
             return None
         load = self.system.mesh_torque(base)
         interim = dataclasses.replace(point, torque=op.torque, stiffness_torque=load)

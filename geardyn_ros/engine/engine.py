@@ -24,7 +24,7 @@ import numpy as np
 
 from ..core import Block, DivergenceError, GearSystem, OperatingCondition, SensorSuite, Stepper
 from ..core.bearing_stage import BearingStage
-from ..core.stepper import NEARBY, DiscretisationBuilder
+from ..core.stepper import DiscretisationBuilder, torque_step
 from .settings import RunSettings
 from .sources import Constant, OperatingPointSource
 
@@ -498,7 +498,7 @@ class Engine:
         case from a step to the state that carries it: a block's duration and about 1.5 times a
         block's work, not a block and the pacer's lead)."""
         target = getattr(self.source, "target", None)
-        step = (bool(ahead) and target is not None and self._torque_step(ahead[0][0].op, target)
+        step = (bool(ahead) and target is not None and torque_step(ahead[0][0].op, target)
                 and pacer.in_time_for(ahead[0][0].index - start))  # fmt: skip
         for i, (rb, state) in enumerate(ahead):
             if state is not None and (step or not pacer.committed(rb.index - start)):
@@ -506,11 +506,6 @@ class Engine:
                 while len(ahead) > i:
                     ahead.pop()
                 return
-
-    @staticmethod
-    def _torque_step(op: OperatingCondition, target: OperatingCondition) -> bool:
-        """Whether ``target``'s torque is a step from ``op``'s (beyond NEARBY of it)."""
-        return abs(target.torque - op.torque) > NEARBY * abs(op.torque)
 
     def _status(self, sinks, pacer: Pacer | None, *, healthy: bool, message: str, realtime: bool,
                 stamp_ns: int | None = None) -> None:  # fmt: skip
