@@ -146,17 +146,20 @@ class Pacer:
         return self.wall0 + (k + 1) * self.t_block / self.rate
 
     @property
+    def expected_work(self) -> float:
+        """The work a block is allowed for: 1.5 times the longest of the recent blocks' [s]."""
+        return 1.5 * max(self.work_s, default=1e-3)
+
+    @property
     def lead(self) -> float:
         """How long before its due instant a block is computed [s]."""
-        work = max(self.work_s, default=1e-3)
-        return min(max(1.5 * work + 1e-3, 1.5e-3), 0.4 * self.t_block / self.rate)
+        return min(max(self.expected_work + 1e-3, 1.5e-3), 0.4 * self.t_block / self.rate)
 
     def wait_compute(self, k: int) -> float:
         """Sleep until block ``k`` is to be computed; returns how long its computation may wait
         for a discretisation being built, beyond its expected work [s]."""
         self._sleep_until(self.due(k) - self.lead)
-        work = max(self.work_s, default=1e-3)
-        return max(self.due(k) - time.monotonic() - 1.5 * work - 0.5e-3, 0.0)
+        return max(self.due(k) - time.monotonic() - self.expected_work - 0.5e-3, 0.0)
 
     def worked(self, seconds: float) -> None:
         """Note the work of a block (computing and preparing it) [s]."""
@@ -168,7 +171,7 @@ class Pacer:
 
     def in_time_for(self, k: int) -> bool:
         """Block ``k``, computed again now, would still go out on time by the recent work."""
-        return self.due(k) - time.monotonic() >= 1.5 * max(self.work_s, default=1e-3)
+        return self.due(k) - time.monotonic() >= self.expected_work
 
     def wait(self, k: int, wake: threading.Event | None = None) -> bool:
         """Sleep until block ``k`` is due; True if ``wake`` was set first (and is cleared)."""
