@@ -205,8 +205,13 @@ def test_replay_options_select_remap_offset_clock_and_stamps(ros, short_bag):
     stamps = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states])
     assert abs(stamps[0] - now) < 20.0  # shifted to now
     np.testing.assert_allclose(np.diff(stamps), 0.01, atol=1e-6)  # spacing kept
-    sent = np.array([ts for _, ts in got["/replayed/state"]]) * 1e-9
-    assert np.median(np.diff(sent)) == pytest.approx(0.005, abs=5e-4)  # --rate 2
+    # --rate 2: message k is due 5 ms after message k - 1. A message is never sent before it is due,
+    # but a host stall makes a run of them late and then sends them in a burst, so the test is on
+    # each send time less its due offset, about the earliest of them: small at rate 2, a spread
+    # of ~24 ms or more at rate 1 or 4.
+    sent = np.array([ts for _, ts in got["/replayed/state"]]) * 1e-6  # [ms]
+    lateness_ms = sent - 5.0 * np.arange(len(sent))
+    assert np.median(lateness_ms - lateness_ms.min()) < 8.0, np.sort(lateness_ms - lateness_ms.min())
     ticks = np.array([c.clock.sec + c.clock.nanosec * 1e-9 for c in clocks])
     assert len(ticks) >= 30
     np.testing.assert_allclose(np.diff(ticks), 0.005, atol=1e-6)  # bag time at 200 Hz

@@ -406,7 +406,7 @@ def test_a_torque_step_after_a_block_was_computed_is_in_that_block_if_it_has_not
 
         @property
         def lead(self):
-            return 0.4 * self.t_block / self.rate
+            return 0.8 * self.t_block / self.rate  # 80 ms: room for a host stall before it is due
 
     settings = RunSettings(block_duration=0.01)
     op0 = OperatingCondition.from_config(ii_b.config)
@@ -423,7 +423,7 @@ def test_a_torque_step_after_a_block_was_computed_is_in_that_block_if_it_has_not
                 engine.prepare(op)
 
     keep = Stepping()
-    engine.run([keep], samples=25 * settings.block_samples, pacer=Slow(settings.block_seconds, rate=0.25,
+    engine.run([keep], samples=25 * settings.block_samples, pacer=Slow(settings.block_seconds, rate=0.1,
                                                                         stop=threading.Event()))  # fmt: skip
     blocks = list(keep.blocks)
     assert [b.sequence for b in blocks] == list(range(25))
