@@ -59,11 +59,12 @@ class _LazyExecutor:
         self.ex.spin_once(timeout_sec=timeout_sec)
 
 
-def start_node(*params: str, stderr=subprocess.PIPE):
+def start_node(*params: str, stderr=subprocess.PIPE, new_group: bool = False):
     args = [sys.executable, "-m", "geardyn_ros", "node", "--ros-args"]
     for p in params:
         args += ["-p", p]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stderr, text=True, env=os.environ.copy())
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stderr, text=True, env=os.environ.copy(),
+                            start_new_session=new_group)  # fmt: skip
 
 
 def spin_until(executor, cond, timeout):
@@ -235,13 +236,18 @@ def test_services(ros):
         assert proc.wait(timeout=10) == 0
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_clean_shutdown_on_signals(ros, sig):
+@pytest.mark.parametrize(("sig", "to"), [(signal.SIGINT, "node"), (signal.SIGTERM, "node"), (signal.SIGINT, "group")])
+def test_clean_shutdown_on_signals(ros, sig, to):
+    """The node ends cleanly on SIGINT or SIGTERM, also on a Ctrl-C at a terminal, which reaches
+    its whole process group: its builders, too, which once each printed a KeyboardInterrupt."""
     node, ex = ros
     got = collect(node, {"/gearbox/state": GearboxState})
-    proc = start_node()
+    proc = start_node(new_group=to == "group")
     assert spin_until(ex, lambda: len(got["/gearbox/state"]) > 5, 30)
-    proc.send_signal(sig)
+    if to == "group":
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
     _out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err
     assert "Traceback" not in err

@@ -314,6 +314,37 @@ def test_the_nodes_rerun_process_logs_what_the_sink_logs_in_process(tmp_path):
 
 
 
+def test_blocks_left_out_of_the_view_leave_a_gap_and_nothing_else(tmp_path):
+    """The node drops blocks from the view when it falls behind (a loaded host): the sink logs the
+    blocks it gets, each curve with a gap where blocks were left out, the gear view resumed after
+    the gap (it once indexed the first block after it 16 blocks back, and the view failed)."""
+    from geardyn_ros.engine import Engine, RunSettings
+    from geardyn_ros.viz.rerun_sink import RerunSettings, RerunSink, open_recording
+
+    system = GearSystem.from_config(load_example("example_ii_b"))
+    engine = Engine(system, RunSettings())
+    blocks = [engine.step() for _ in range(40)]
+    kept = blocks[:10] + blocks[26:]  # blocks 10 ... 25 left out
+    rec, _ = open_recording(str(tmp_path / "gap.rrd"), system, recording_id="gap")
+    sink = RerunSink(system, rec, RerunSettings(spectrum_period=0.1, gear_rate=50.0))
+    for rb in kept:
+        sink.write(rb)
+    sink.close()
+    rec.disconnect()
+    t, v = read_entity(tmp_path / "gap.rrd", "/signals/probes")
+    assert np.all(np.isfinite(v))
+    assert np.all(np.diff(t) > 0)
+    gap = (t >= blocks[10].stamp_ns) & (t < blocks[26].stamp_ns)
+    assert not gap.any()
+    assert (t < blocks[10].stamp_ns).sum() > 0
+    assert (t >= blocks[26].stamp_ns).sum() > 0
+    with _Dataset(tmp_path / "gap.rrd") as d:
+        tbl = d.ds.filter_contents("/gears/pinion").reader(index="ros_time").to_arrow_table()
+    frames = tbl.column("ros_time").cast("int64").to_numpy()
+    assert not ((frames >= blocks[10].stamp_ns) & (frames < blocks[26].stamp_ns)).any()
+    assert (frames >= blocks[26].stamp_ns).sum() >= 5  # 50 frames a second over the last 0.14 s
+
+
 @pytest.mark.slow
 def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypatch):
     """The Rerun process ends with the node however the node ends (SIGKILL: no handler runs in the
@@ -324,12 +355,13 @@ def test_a_hard_kill_of_the_node_leaves_a_readable_rerun_file(tmp_path, monkeypa
     proc = subprocess.Popen([sys.executable, "-m", "geardyn_ros", "node", "--rerun", str(rrd)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())  # fmt: skip
     try:
-        deadline = time.monotonic() + 60.0
-        # (the views' static part is under 0.2 MB: past 1 MB the node has been stepping a while, however
-        # slow its start on a loaded host)
-        while not (rrd.exists() and rrd.stat().st_size > 1_000_000) and time.monotonic() < deadline:
+        deadline = time.monotonic() + 90.0
+        # Killed once the file holds 3 MB, however slow the node's start and steps on a loaded host:
+        # the views' static part is under 0.2 MB and a second of the node's data about 1.1 MB, so
+        # what the Rerun process has already written spans over 2 s (what the node had sent but
+        # not yet handed to it may be lost; the file only grows).
+        while not (rrd.exists() and rrd.stat().st_size > 3_000_000) and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(3.0)
     finally:
         proc.kill()
         proc.wait(timeout=10)

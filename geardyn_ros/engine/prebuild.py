@@ -46,6 +46,8 @@ QUIET_S = 0.05  # a request this long after the one before is a step: its ``late
 
 def _start(config: GearboxConfig, min_points: int, parent: int) -> None:
     global _SYSTEM, _MIN_POINTS
+    # a Ctrl-C at the terminal reaches the whole process group: the node ends its builders itself
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with(parent)
     with contextlib.suppress(OSError):  # background work: the node's stepping thread wins the CPU
         os.nice(10)

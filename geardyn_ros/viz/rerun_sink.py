@@ -267,6 +267,7 @@ class RerunSink:
         self._last: tuple[Block, int] | None = None
         self._next_frame = None
         self._next_state = None
+        self._next_t0: int | None = None  # [ns] the stamp of a block that follows the last one logged
         self.logged_samples = 0  # samples handed in (before decimation)
 
     # ---- time -----------------------------------------------------------------------------
@@ -297,6 +298,9 @@ class RerunSink:
             self._groups = view_groups(block.channels)
             self._log_static(block)
         t = int(stamp_ns) + np.round(np.arange(block.n) * (1e9 / fs)).astype(np.int64)
+        if self._next_t0 is not None and abs(int(stamp_ns) - self._next_t0) * fs > 0.5e9:
+            self._after_gap()
+        self._next_t0 = int(stamp_ns) + round(block.n * 1e9 / fs)
         self._buf_t.append(t)
         for names in self._groups.values():
             for c in names:
@@ -328,6 +332,15 @@ class RerunSink:
                 self._buf[c] = [col] if col.size else []
         self._buf_t = [t[whole:]] if whole < t.size else []
         self._pending = t.size - whole
+
+    def _after_gap(self) -> None:
+        """Blocks were left out before this one (the node drops them from a view that is behind):
+        nothing spans the gap — the samples of a decimation bucket not yet whole are let go, the
+        spectra start again from this block's samples, and the gear view resumes at this block."""
+        self.flush()
+        self._buf_t, self._buf, self._pending = [], {}, 0
+        self._spec.clear()
+        self._next_spectrum = self._next_frame = None
 
     def close(self) -> None:
         """Send what is buffered, and a last spectrum of the end of the run."""
