@@ -15,6 +15,7 @@ from geardyn_ros.cli import main
 from geardyn_ros.core import GearSystem, OperatingCondition, SensorSuite, load_example
 from geardyn_ros.core import channels as registry
 from geardyn_ros.engine import Collector, Engine, RunSettings, Schedule, SettingsError, simulate
+from geardyn_ros.engine.engine import MAX_LEAD
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +292,7 @@ def test_a_paced_run_stages_publishers_before_the_due_instant_and_writes_the_res
     assert [e for e in events if e[0] != "stage"] == [
         e for k in range(3) for e in (("due", k), ("publish", k), ("record", k))]  # fmt: skip
     assert events.index(("due", 1)) > events.index(("stage", [1]))  # prepared before it is due
-    assert 0.0 < pacer.lead <= 0.4 * settings.block_seconds / 4.0 + 1e-12
+    assert 0.0 < pacer.lead <= MAX_LEAD * settings.block_seconds / 4.0 + 1e-12
     # unpaced: computed and staged BATCH_SECONDS at a time, every block staged before it is written
     from geardyn_ros.engine import BATCH_SECONDS
 
@@ -513,3 +514,26 @@ def test_one_slow_pass_does_not_stop_the_blocks_ahead(ii_b):
     watch = Watch()
     engine.run([watch], samples=45 * settings.block_samples, pacer=pacer)
     assert watch.ahead_after_stall, "no block was computed ahead after the stall"
+
+
+def test_the_pacer_leads_by_the_longest_recent_work_and_takes_a_step_by_the_median():
+    """The lead covers the longest recent block (1.5 times it, plus 1 ms, up to MAX_LEAD of a block);
+    a step is computed again into a block already computed if a block of the median work would still
+    go out on time: one slow block in a hundred does not hold every step back by a block."""
+    import threading
+    import time
+
+    from geardyn_ros.engine import Pacer
+
+    pacer = Pacer(1.0, stop=threading.Event())  # 1 s blocks: a host's stall cannot change the answers
+    pacer.work_s.extend([0.01] * 99 + [0.2])
+    assert pacer.lead == pytest.approx(1.5 * 0.2 + 1e-3)
+    pacer.work_s.append(2.0)
+    assert pacer.lead == pytest.approx(MAX_LEAD * 1.0)
+    k = 0
+    while pacer.due(k) - time.monotonic() < 0.5:  # a block due 0.5 ... 1.5 s from now
+        k += 1
+    assert pacer.typical_work == pytest.approx(0.01)
+    assert pacer.in_time_for(k)  # by the median, not by 1.5 x the longest (3 s)
+    pacer.work_s.extend([2.0] * 100)
+    assert not pacer.in_time_for(k)

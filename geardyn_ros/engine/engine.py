@@ -106,6 +106,14 @@ class StatusSink(Sink, Protocol):
     def status(self, status: RunStatus) -> None: ...
 
 
+# The longest lead, as a fraction of a block. A block's lead is also how much later than it could a
+# set-point from a continuous stream is taken: 0.7 of a 10 ms block holds the blocks of a moving
+# operating point with a tooth fault on time (their work: a median of 2.5-3 ms, 7 ms in one block
+# of a hundred; their lateness p99 was 2.8-3.3 ms at 0.4, 0.8-1.8 ms at 0.7), and a torque step
+# still reaches the state within about a block and 5 ms (``Pacer.in_time_for``).
+MAX_LEAD = 0.7
+
+
 class Pacer:
     """Paces a run at ``rate`` simulated s per wall s: each block goes out when its data would be
     complete in real time (its due instant), and is computed as late as is safe before that, so
@@ -113,7 +121,11 @@ class Pacer:
 
     The lead (how long before its due instant a block is computed) follows the work of recent
     blocks: 1.5 times the longest of the last 100 (computing and preparing them, without the time
-    spent waiting for a discretisation) plus 1 ms, at least 1.5 ms and at most 40 % of a block.
+    spent waiting for a discretisation) plus 1 ms, at least 1.5 ms and at most ``MAX_LEAD`` of a
+    block. A torque step that comes after the block due next was computed is computed into it
+    again if a block of the median recent work would still go out on time (``in_time_for``): the
+    step's block may go out late by its work beyond the median, where the alternative is the step
+    a block later.
 
     ``lookahead`` [s of run time]: while the operating point stands still, the run computes the
     blocks of up to this much time ahead, several in one go right after publishing a block (once
@@ -151,9 +163,14 @@ class Pacer:
         return 1.5 * max(self.work_s, default=1e-3)
 
     @property
+    def typical_work(self) -> float:
+        """The median work of the recent blocks [s]."""
+        return float(np.median(self.work_s)) if self.work_s else 1e-3
+
+    @property
     def lead(self) -> float:
         """How long before its due instant a block is computed [s]."""
-        return min(max(self.expected_work + 1e-3, 1.5e-3), 0.4 * self.t_block / self.rate)
+        return min(max(self.expected_work + 1e-3, 1.5e-3), MAX_LEAD * self.t_block / self.rate)
 
     def wait_compute(self, k: int) -> float:
         """Sleep until block ``k`` is to be computed; returns how long its computation may wait
@@ -170,8 +187,8 @@ class Pacer:
         return time.monotonic() >= self.due(k) - self.lead
 
     def in_time_for(self, k: int) -> bool:
-        """Block ``k``, computed again now, would still go out on time by the recent work."""
-        return self.due(k) - time.monotonic() >= self.expected_work
+        """Block ``k``, computed again now, would still go out on time by the median recent work."""
+        return self.due(k) - time.monotonic() >= self.typical_work
 
     def wait(self, k: int, wake: threading.Event | None = None) -> bool:
         """Sleep until block ``k`` is due; True if ``wake`` was set first (and is cleared)."""
@@ -496,10 +513,10 @@ class Engine:
         """After a change: drop the blocks computed ahead that just in time would not be computed
         yet, back to the state before the first of them. After a torque step (more than NEARBY of
         the torque in force: the block that asks takes it at once, ``Stepper``'s interim point), the
-        next block to go out is dropped too, though computed, if it can be computed again in time:
-        a step that comes after a block was computed is in that block, not the one after (the worst
-        case from a step to the state that carries it: a block's duration and about 1.5 times a
-        block's work, not a block and the pacer's lead)."""
+        next block to go out is dropped too, though computed, if it can be computed again in time
+        (``Pacer.in_time_for``): a step that comes after a block was computed is in that block, not
+        the one after (the worst case from a step to the state that carries it: a block's duration
+        and its median work, not a block and the pacer's lead)."""
         target = getattr(self.source, "target", None)
         step = (bool(ahead) and target is not None and torque_step(ahead[0][0].op, target)
                 and pacer.in_time_for(ahead[0][0].index - start))  # fmt: skip
