@@ -16,7 +16,7 @@ from numba import njit
 __all__ = [
     "BASE_CHANNELS", "balance_powers", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
     "cycle_starts", "find_crossing", "hermite_states", "locate",
-    "mesh_channels", "model_augmented", "model_rhs", "pair_margin",
+    "mesh_channels", "model_augmented", "model_rhs", "pair_margin", "sample_cycle",
 ]  # fmt: skip
 
 BASE_CHANNELS = (
@@ -253,6 +253,52 @@ def coast_channels(z, j, theta, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_
             out[s, col + 1] = -1.0
         else:
             out[s, col + 1] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_s, ste0_v, ste1_s, ste1_v,
+                 s_exit, g, kS, kE, musS, musE, on, clip, c_damp, K_bear, C_bear, split_a, split_b, exc, excR,
+                 gc, backlash, kcS, kcE, onc, excc, excRc, tol, z_out, out, ste_out,
+                 hit):  # pragma: no cover  # fmt: skip
+    """Samples ``sel`` (indices into s, cyc and the outputs) of the cycles that start in the augmented
+    states Z0[cyc] on one discretisation: ``locate``, ``hermite_states`` (the forcing's multiplier
+    ``forcing`` applied to Z0's last entry), ``mesh_channels`` and ``coast_channels`` into rows
+    ``sel`` of z_out and out, and the static TE (segments (ste0_s, ste0_v) below s_exit and
+    (ste1_s, ste1_v) from it, as ``CycleTable.static_te``) into ste_out: one call per discretisation.
+    ``hit`` gets the first contradiction (sample of s, pair), as ``mesh_channels`` has it."""
+    m = sel.size
+    na = Z0.shape[1]
+    ss = np.empty(m)
+    cc = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        ss[i] = s[sel[i]]
+        cc[i] = cyc[sel[i]]
+    j = np.empty(m, dtype=np.int64)
+    th = np.empty(m)
+    locate(ss, nodes, cell_first, inv_cell, j, th)
+    Zf = Z0
+    if forcing != 1.0:
+        Zf = Z0.copy()
+        for c in range(Zf.shape[0]):
+            Zf[c, na - 1] *= forcing
+    z = np.empty((m, C.shape[1]))
+    hermite_states(C, j, th, cc, Zf, z)
+    o = np.empty((m, out.shape[1]))
+    h = np.full(2, -1, dtype=np.int64)
+    mesh_channels(z, j, th, g, kS, kE, musS, musE, on, clip, tol, c_damp, K_bear, C_bear, split_a, split_b,
+                  exc, excR, o, h)  # fmt: skip
+    coast_channels(z, j, th, gc, backlash, kS, kE, on, kcS, kcE, onc, tol, c_damp, excc, excRc, o, h)
+    for i in range(m):
+        r = sel[i]
+        for c in range(z.shape[1]):
+            z_out[r, c] = z[i, c]
+        for c in range(o.shape[1]):
+            out[r, c] = o[i, c]
+        x = ss[i]
+        ste_out[r] = _interp(x, ste1_s, ste1_v) if x >= s_exit else _interp(x, ste0_s, ste0_v)
+    if h[0] >= 0:
+        hit[0] = sel[h[0]]
+        hit[1] = h[1]
 
 
 @njit(cache=True, nogil=True)

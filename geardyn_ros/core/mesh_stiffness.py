@@ -90,6 +90,14 @@ class CycleTable:
             out += [np.ascontiguousarray(self.s[sel]), np.ascontiguousarray(self.k[sel].T)]
         return tuple(out)
 
+    @cached_property
+    def segment_ste(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s, ste) of each segment, contiguous: what compiled code interpolates (``static_te``)."""
+        out = []
+        for sel in self._segments:
+            out += [np.ascontiguousarray(self.s[sel]), np.ascontiguousarray(self.ste[sel])]
+        return tuple(out)
+
     def _interp(self, s, values: np.ndarray) -> np.ndarray:
         s = np.asarray(s, dtype=float)
         if s.ndim == 0:  # one point (reference integrators): one segment, no masks

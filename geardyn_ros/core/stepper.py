@@ -45,6 +45,7 @@ from ._kernels import (
     locate,
     mesh_channels,
     pair_margin,
+    sample_cycle,
 )
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
@@ -342,6 +343,34 @@ class DiscreteCycle:
                        m.coast_on, tol, c_damp, excc, excRc, out, hit)  # fmt: skip
         return out, (int(hit[0]), int(hit[1]))
 
+    def sample(self, sel: np.ndarray, s: np.ndarray, cyc: np.ndarray, Z0: np.ndarray, tol: float,
+               z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
+        """Samples ``sel`` (indices into the roll distances s [m], their cycles cyc and the outputs'
+        rows) of the cycles that start in the augmented states Z0[cyc]: their states into z, their
+        channels (``contact_channels``) into table and their static TE [m] into ste, in one compiled
+        call; returns (sample, pair) of the first contradiction of the contact state by more than
+        ``tol`` [N], or (-1, -1)."""
+        if self.C is None:  # samples propagated exactly (very low speed)
+            j, theta = self.locate(s[sel])
+            z[sel] = self.states(j, theta, cyc[sel], Z0)
+            table[sel], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
+            ste[sel] = self.model.table.static_te(s[sel])
+            return (int(sel[first]), pair) if first >= 0 else (-1, -1)
+        hit = np.full(2, -1, dtype=np.int64)
+        sample_cycle(sel, s, cyc, Z0, self.forcing, *self._sample_args, tol, z, table, ste, hit)
+        return int(hit[0]), int(hit[1])
+
+    @cached_property
+    def _sample_args(self) -> tuple:
+        """The arguments of ``sample_cycle`` this discretisation fixes."""
+        m = self.model
+        a, b = m.system.split
+        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
+        return (self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
+                *m.table.segment_ste, m.table.s_exit, g, self.kS, self.kE, self.musS, self.musE, m.drive_on,
+                m.contact == "nonlinear", c_damp, m.K_bear, m.C_bear, a, b, exc, excR, gc, backlash, self.kcS,
+                self.kcE, m.coast_on, excc, excRc)  # fmt: skip
+
     @cached_property
     def _columns(self) -> int:
         return len(channel_names(self.kS.shape[1]))
@@ -572,6 +601,7 @@ class Stepper:
         self._margins(d, self._z_cs, np.array([0.5 * self._lam]), 0)
         j, theta = d.locate(np.array([0.5 * self._lam]))
         d.margins(j, theta, np.ascontiguousarray(self._z_cs[None, :]), 0)  # (the other pairs at a change)
+        d.states(j, theta, np.zeros(1, dtype=np.int64), self._z_cs.reshape(1, -1).copy())  # (an impact's)
         t = self._t_c
         d.crossing(np.ascontiguousarray(self._z_cs), 0.0, 0.0, 2e-7 * t, 1.0, 1.0, True, 1e-7 * t, 0)
 
@@ -1006,34 +1036,27 @@ class Stepper:
         adv = max(math.floor((t_next - self._t_cs) / self._t_c + _TIE), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
         s = frac * self._lam
-        hit = (-1, -1)
+        z = np.empty((k.size, self._z_cs.size - 1))
+        table = np.empty((k.size, len(self._names)))
+        ste = np.empty(k.size)
+        tol = self._tol if check else math.inf
         if not self._per_cycle:
             discs = None
-            d = self._disc
-            cycle_starts(d.monodromy, self._z_cs, Z0)
-            j, theta = d.locate(s)
-            z = d.states(j, theta, cyc, Z0)
-            table, hit = d.contact_channels(j, theta, z, self._tol if check else math.inf)
-            ste = self._model.table.static_te(s)
+            cycle_starts(self._disc.monodromy, self._z_cs, Z0)
+            hit = self._disc.sample(np.arange(k.size), s, cyc, Z0, tol, z, table, ste)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
             Z0[0] = self._z_cs
             for c in range(Z0.shape[0] - 1):
                 Z0[c + 1] = discs[c].monodromy @ Z0[c]
             group = np.array([id(d) for d in discs])[cyc]
-            z = np.empty((k.size, self._z_cs.size - 1))
-            table = np.empty((k.size, len(self._names)))
-            ste = np.empty(k.size)
+            hit = (-1, -1)
             for d in {id(d): d for d in discs}.values():
                 sel = np.flatnonzero(group == id(d))
                 if sel.size:
-                    j, theta = d.locate(s[sel])
-                    z[sel] = d.states(j, theta, cyc[sel], Z0)
-                    table[sel], (first, pair) = d.contact_channels(
-                        j, theta, z[sel], self._tol if check else math.inf)
-                    ste[sel] = d.model.table.static_te(s[sel])
-                    if first >= 0 and (hit[0] < 0 or sel[first] < hit[0]):
-                        hit = (int(sel[first]), pair)
+                    first, pair = d.sample(sel, s, cyc, Z0, tol, z, table, ste)
+                    if first >= 0 and (hit[0] < 0 or first < hit[0]):
+                        hit = (first, pair)
         q = z[: hit[0] if hit[0] >= 0 else k.size, : self._model.n_dof]  # (not after a contact change)
         if not np.all(np.isfinite(q)) or (q.size and np.abs(q).max() > self._limit):
             raise DivergenceError(
