@@ -15,8 +15,8 @@ from numba import njit
 
 __all__ = [
     "BASE_CHANNELS", "balance_powers", "build_cycle", "channel_names", "coast_channels", "cycle_margins",
-    "cycle_starts", "find_crossing", "hermite_states", "locate",
-    "mesh_channels", "model_augmented", "model_rhs", "pair_margin", "sample_cycle",
+    "cycle_starts", "find_crossing", "hermite_states", "hermite_transition", "locate",
+    "mesh_channels", "model_augmented", "model_rhs", "pair_margin", "sample_cycle", "sample_phases",
 ]  # fmt: skip
 
 BASE_CHANNELS = (
@@ -80,6 +80,37 @@ def hermite_states(C, j, theta, cyc, Z0, out):  # pragma: no cover - compiled
             for c in range(4 * na):
                 acc += row[c] * v[c]
             out[s, r] = acc
+
+
+@njit(cache=True, nogil=True)
+def sample_phases(k_a, t0, rate, t_cs, t_c, lam, tie, t, cyc, frac, s):  # pragma: no cover - compiled
+    """Times t [s] of samples k_a, k_a + 1, ... (t.size of them), their mesh cycle from the one
+    starting at t_cs (of period t_c; a sample within ``tie`` cycles of a start begins that cycle),
+    their fraction of it and roll distance s [m] (lam: the base pitch)."""
+    for i in range(t.size):
+        ti = t0 + (k_a + i) / rate
+        rel = (ti - t_cs) / t_c
+        c = max(math.floor(rel + tie), 0)
+        f = min(max(rel - c, 0.0), 1.0)
+        t[i] = ti
+        cyc[i] = c
+        frac[i] = f
+        s[i] = f * lam
+
+
+@njit(cache=True, nogil=True)
+def hermite_transition(C, j, theta, forcing, out):  # pragma: no cover - compiled
+    """The augmented transition out (na, na) that the Hermite coefficients C[j] give at fraction
+    theta of interval j (``hermite_states``' matrix), the forcing column scaled by ``forcing``."""
+    nz, na = C.shape[1], out.shape[0]
+    for r in range(nz):
+        for c in range(na):
+            row = C[j, r]
+            v = row[c] + theta * (row[na + c] + theta * (row[2 * na + c] + theta * row[3 * na + c]))
+            out[r, c] = v * forcing if c == na - 1 else v
+    for c in range(na):
+        out[na - 1, c] = 0.0
+    out[na - 1, na - 1] = 1.0
 
 
 @njit(cache=True, nogil=True)

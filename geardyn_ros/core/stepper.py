@@ -42,10 +42,12 @@ from ._kernels import (
     cycle_starts,
     find_crossing,
     hermite_states,
+    hermite_transition,
     locate,
     mesh_channels,
     pair_margin,
     sample_cycle,
+    sample_phases,
 )
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
@@ -319,12 +321,8 @@ class DiscreteCycle:
         """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
         Hermite coefficients give (``states`` applies it sample by sample)."""
         j, theta = self.locate(np.array([s]))
-        na = self.P.shape[1]
-        C, t = self.C[j[0]], float(theta[0])
-        out = np.zeros((na, na))
-        out[:-1] = C[:, :na] + t * (C[:, na : 2 * na] + t * (C[:, 2 * na : 3 * na] + t * C[:, 3 * na :]))
-        out[:-1, -1] *= self.forcing
-        out[-1, -1] = 1.0
+        out = np.empty((self.P.shape[1],) * 2)
+        hermite_transition(self.C, int(j[0]), float(theta[0]), self.forcing, out)
         return out
 
     def contact_channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray,
@@ -1025,25 +1023,23 @@ class Stepper:
     def _samples(self, k_a: int, k_b: int, *, check: bool = False) -> tuple[dict[str, np.ndarray], _Span]:
         """Samples k_a ... k_b-1 from the anchor (the state is not advanced: ``_commit`` does). With
         ``check``, the first sample and pair whose contact state the samples contradict."""
-        k = np.arange(k_a, k_b)
-        t = self._t0 + k / self.sample_rate
-        rel = (t - self._t_cs) / self._t_c
+        n = k_b - k_a
+        t, cyc, frac, s = np.empty(n), np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
         # a sample within _TIE cycles of a cycle's start begins it, whichever anchor it is counted
         # from (rounding would otherwise put it at the end of the cycle before, or at its start)
-        cyc = np.maximum(np.floor(rel + _TIE).astype(np.int64), 0)
-        frac = np.clip(rel - cyc, 0.0, 1.0)
+        sample_phases(k_a, self._t0, self.sample_rate, self._t_cs, self._t_c, self._lam, _TIE,
+                      t, cyc, frac, s)  # fmt: skip
         t_next = self._t0 + k_b / self.sample_rate
         adv = max(math.floor((t_next - self._t_cs) / self._t_c + _TIE), 0)
         Z0 = np.empty((max(int(cyc[-1]), adv) + 1, self._z_cs.size))
-        s = frac * self._lam
-        z = np.empty((k.size, self._z_cs.size - 1))
-        table = np.empty((k.size, len(self._names)))
-        ste = np.empty(k.size)
+        z = np.empty((n, self._z_cs.size - 1))
+        table = np.empty((n, len(self._names)))
+        ste = np.empty(n)
         tol = self._tol if check else math.inf
         if not self._per_cycle:
             discs = None
             cycle_starts(self._disc.monodromy, self._z_cs, Z0)
-            hit = self._disc.sample(np.arange(k.size), s, cyc, Z0, tol, z, table, ste)
+            hit = self._disc.sample(np.arange(n), s, cyc, Z0, tol, z, table, ste)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
             Z0[0] = self._z_cs
@@ -1057,8 +1053,8 @@ class Stepper:
                     first, pair = d.sample(sel, s, cyc, Z0, tol, z, table, ste)
                     if first >= 0 and (hit[0] < 0 or first < hit[0]):
                         hit = (first, pair)
-        q = z[: hit[0] if hit[0] >= 0 else k.size, : self._model.n_dof]  # (not after a contact change)
-        if not np.all(np.isfinite(q)) or (q.size and np.abs(q).max() > self._limit):
+        q = z[: hit[0] if hit[0] >= 0 else n, : self._model.n_dof]  # (not after a contact change)
+        if q.size and not np.abs(q).max() <= self._limit:  # (NaN too)
             raise DivergenceError(
                 f"the state ran away at t = {t[0]:.6f}..{t[-1]:.6f} s "
                 f"(|q| max {np.abs(q).max():.3g} m, limit {self._limit:.3g} m)"
