@@ -314,7 +314,7 @@ def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_
             Zf[c, na - 1] *= forcing
     z = np.empty((m, C.shape[1]))
     hermite_states(C, j, th, cc, Zf, z)
-    o = np.empty((m, out.shape[1]))
+    o = np.empty((m, _PAIR0 + 3 * kS.shape[1]))  # (the columns of ``channel_names``; out may have more)
     h = np.full(2, -1, dtype=np.int64)
     mesh_channels(z, j, th, g, kS, kE, musS, musE, on, clip, tol, c_damp, K_bear, C_bear, split_a, split_b,
                   exc, excR, o, h)  # fmt: skip

@@ -34,6 +34,7 @@ from typing import Protocol
 import numpy as np
 
 from ._kernels import (
+    BASE_CHANNELS,
     balance_powers,
     build_cycle,
     channel_names,
@@ -76,6 +77,9 @@ MAX_BUILD_THREADS = 64
 CONTACT_TOLERANCE = 1e-3
 _MAX_CHUNK = 1 << 20  # samples checked at once while the contact state holds
 _TIE = 1e-9  # [mesh cycles] a sample this close to a cycle start is counted in the new cycle
+_PINION_ANGLE = BASE_CHANNELS.index("pinion_angle")  # (the gear's next)
+# channels the stepper adds after the kernels' columns
+_KINEMATIC = ("pinion_rotation_angle", "gear_rotation_angle", "mesh_phase", "mesh_cycle", "ste")
 
 
 def _shift(regime: Regime, cycles: int) -> Regime:
@@ -345,13 +349,13 @@ class DiscreteCycle:
                z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
         """Samples ``sel`` (indices into the roll distances s [m], their cycles cyc and the outputs'
         rows) of the cycles that start in the augmented states Z0[cyc]: their states into z, their
-        channels (``contact_channels``) into table and their static TE [m] into ste, in one compiled
-        call; returns (sample, pair) of the first contradiction of the contact state by more than
-        ``tol`` [N], or (-1, -1)."""
+        channels (``contact_channels``) into table's first columns and their static TE [m] into ste,
+        in one compiled call; returns (sample, pair) of the first contradiction of the contact state
+        by more than ``tol`` [N], or (-1, -1)."""
         if self.C is None:  # samples propagated exactly (very low speed)
             j, theta = self.locate(s[sel])
             z[sel] = self.states(j, theta, cyc[sel], Z0)
-            table[sel], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
+            table[sel, : self._columns], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
             ste[sel] = self.model.table.static_te(s[sel])
             return (int(sel[first]), pair) if first >= 0 else (-1, -1)
         hit = np.full(2, -1, dtype=np.int64)
@@ -958,7 +962,7 @@ class Stepper:
         self._lam = self.system.geometry.base_pitch
         self._t_c = disc.model.mesh_period
         self._limit = 1e3 * max(float(disc.model.table.ste.max()), 1e-9)
-        self._names = channel_names(disc.kS.shape[1])
+        self._names = (*channel_names(disc.kS.shape[1]), *_KINEMATIC)
 
     def _interim_base_for(self, op: OperatingCondition) -> None:
         """For an interim point ``op`` set from outside (a replay of a recorded run): the point whose
@@ -1015,14 +1019,16 @@ class Stepper:
         next sample). With unilateral contact, block by block while the contact state holds, else
         from one located contact change to the next."""
         if not self._nonlinear:
-            out, span = self._samples(self._k, k_stop)
+            table, span = self._samples(self._k, k_stop)
             self._commit(span)
-            return out
-        return self._emit_contact(k_stop)
+        else:
+            table = self._emit_contact(k_stop)
+        return dict(zip(self._names, table.T, strict=True))
 
-    def _samples(self, k_a: int, k_b: int, *, check: bool = False) -> tuple[dict[str, np.ndarray], _Span]:
-        """Samples k_a ... k_b-1 from the anchor (the state is not advanced: ``_commit`` does). With
-        ``check``, the first sample and pair whose contact state the samples contradict."""
+    def _samples(self, k_a: int, k_b: int, *, check: bool = False) -> tuple[np.ndarray, _Span]:
+        """Samples k_a ... k_b-1 from the anchor, (samples, channels as ``_names``), and their span (the
+        state is not advanced: ``_commit`` does). With ``check``, the span has the first sample and
+        pair whose contact state the samples contradict (the samples after it are not computed)."""
         n = k_b - k_a
         t, cyc, frac, s = np.empty(n), np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
         # a sample within _TIE cycles of a cycle's start begins it, whichever anchor it is counted
@@ -1043,31 +1049,31 @@ class Stepper:
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
             Z0[0] = self._z_cs
-            for c in range(Z0.shape[0] - 1):
-                Z0[c + 1] = discs[c].monodromy @ Z0[c]
-            group = np.array([id(d) for d in discs])[cyc]
+            runs = [0]  # the first cycle of each run of cycles on one discretisation, and the end
+            runs += [c for c in range(1, len(discs)) if discs[c] is not discs[c - 1]] + [len(discs)]
+            for a, b in itertools.pairwise(runs):
+                cycle_starts(discs[a].monodromy, Z0[a], Z0[a : b + 1] if b < len(discs) else Z0[a:b])
             hit = (-1, -1)
-            for d in {id(d): d for d in discs}.values():
-                sel = np.flatnonzero(group == id(d))
-                if sel.size:
-                    first, pair = d.sample(sel, s, cyc, Z0, tol, z, table, ste)
-                    if first >= 0 and (hit[0] < 0 or first < hit[0]):
-                        hit = (first, pair)
+            bounds = np.searchsorted(cyc, runs)
+            for a, (lo, hi) in zip(runs, itertools.pairwise(bounds.tolist()), strict=False):
+                if lo < hi:  # (samples after a contradiction are not used: none computed)
+                    hit = discs[a].sample(np.arange(lo, hi), s, cyc, Z0, tol, z, table, ste)
+                    if hit[0] >= 0:
+                        break
         q = z[: hit[0] if hit[0] >= 0 else n, : self._model.n_dof]  # (not after a contact change)
         if q.size and not np.abs(q).max() <= self._limit:  # (NaN too)
             raise DivergenceError(
                 f"the state ran away at t = {t[0]:.6f}..{t[-1]:.6f} s "
                 f"(|q| max {np.abs(q).max():.3g} m, limit {self._limit:.3g} m)"
             )
-        out = dict(zip(self._names, table.T, strict=True))
         rot = self._rot0 + self._op.speed * (t - self._t_cs)
-        ratio = self.system.geometry.gear_ratio
-        out["pinion_rotation_angle"] = rot + out["pinion_angle"]
-        out["gear_rotation_angle"] = rot / ratio + out["gear_angle"]
-        out["mesh_phase"] = frac
-        out["mesh_cycle"] = (self._cycles_done + cyc).astype(np.float64)
-        out["ste"] = ste
-        return out, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
+        kin = table[:, -len(_KINEMATIC) :]
+        kin[:, 0] = rot + table[:, _PINION_ANGLE]
+        kin[:, 1] = rot / self.system.geometry.gear_ratio + table[:, _PINION_ANGLE + 1]
+        kin[:, 2] = frac
+        kin[:, 3] = self._cycles_done + cyc
+        kin[:, 4] = ste
+        return table, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
 
     def _commit(self, span: _Span) -> None:
         """Advance to sample span.k_b: the anchor to the cycle containing it."""
@@ -1095,7 +1101,7 @@ class Stepper:
             self._model = self._disc.model
 
     # ---- unilateral contact --------------------------------------------------------------------
-    def _emit_contact(self, k_stop: int) -> dict[str, np.ndarray]:
+    def _emit_contact(self, k_stop: int) -> np.ndarray:
         """Samples self._k ... k_stop-1 under unilateral contact: each span of samples on the exact
         discretisation of the contact state in force, checked sample by sample; at the first sample
         that contradicts it (a pair in contact pulling, a separated one compressed), the change is
@@ -1107,10 +1113,10 @@ class Stepper:
         # a change may lie after the last sample emitted (and the last change), also before this block
         t_seg = max(self._last_change, self.time - 1.0 / self.sample_rate)
         while True:
-            out, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
+            table, span = self._samples(self._k, min(k_stop, self._k + self._chunk), check=True)
             first, pair = span.hit
             if first < 0:  # the contact state held through the span
-                parts.append(out)
+                parts.append(table)
                 self._commit(span)
                 if self._model is not self._models[-1][1]:  # the contact state renumbered to the new anchor
                     self._models.append((self._k, self._model))
@@ -1125,7 +1131,7 @@ class Stepper:
             )
             keep = int(np.count_nonzero(span.t < t_sw))
             if keep:
-                parts.append({name: v[:keep] for name, v in out.items()})
+                parts.append(table[:keep])
             self._change_contact(span, t_sw, c_sw, regime)
             self._spans = None  # (no states within the pass)
             self._k += keep
@@ -1142,9 +1148,7 @@ class Stepper:
                     f"the contact state changed more than {limit} times in {n} samples near t = {t_sw:.6f} s "
                     "(chattering)"
                 )
-        if len(parts) == 1:
-            return parts[0]
-        return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def _contradicted(self, span: _Span, first: int, pair: int) -> list[int]:
         """The pairs whose contact state sample ``first`` of the span contradicts beyond the tolerance
