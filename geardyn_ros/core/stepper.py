@@ -604,6 +604,7 @@ class Stepper:
         j, theta = d.locate(np.array([0.5 * self._lam]))
         d.margins(j, theta, np.ascontiguousarray(self._z_cs[None, :]), 0)  # (the other pairs at a change)
         d.states(j, theta, np.zeros(1, dtype=np.int64), self._z_cs.reshape(1, -1).copy())  # (an impact's)
+        d.transition(0.5 * self._lam)  # (the state at a change)
         t = self._t_c
         d.crossing(np.ascontiguousarray(self._z_cs), 0.0, 0.0, 2e-7 * t, 1.0, 1.0, True, 1e-7 * t, 0)
 
