@@ -516,6 +516,49 @@ def test_one_slow_pass_does_not_stop_the_blocks_ahead(ii_b):
     assert watch.ahead_after_stall, "no block was computed ahead after the stall"
 
 
+def test_a_torque_step_is_computed_at_once():
+    """A block that is a torque step (``SetPoints.stepping``: no torque ramp, no profile) is computed
+    at once, not at its due instant less the lead, and without waiting for a build: it has all the
+    time to its due instant for the work of its step, which is several times a standing block's. A
+    change that is not a step leaves the block to be computed just in time."""
+    import threading
+    import time
+
+    from geardyn_ros.engine import Pacer, Profile, SetPoints
+
+    pacer = Pacer(1.0, stop=threading.Event())  # 1 s blocks: a host's stall cannot change the answers
+    pacer.work_s.extend([0.01] * 100)  # a lead of 16 ms
+    k = 0
+    while pacer.due(k) - time.monotonic() < 0.9:  # computed just in time 0.9 ... 1.9 s from now
+        k += 1
+    wake = threading.Event()
+    assert pacer.wait_compute(k, wake, lambda: True) == 0.0
+    assert time.monotonic() < pacer.due(k) - pacer.lead  # at once
+    asked = []
+
+    def controller():  # a speed set-point, then a torque step
+        time.sleep(0.05)
+        wake.set()
+        time.sleep(0.05)
+        asked.append("step")
+        wake.set()
+
+    threading.Thread(target=controller).start()
+    assert pacer.wait_compute(k, wake, lambda: bool(asked)) == 0.0
+    assert asked
+    assert time.monotonic() < pacer.due(k) - pacer.lead  # at the step, before its time
+
+    op = OperatingCondition(speed=300.0, torque=50.0)
+    source = SetPoints(op, block_seconds=0.01)
+    source.set(dataclasses.replace(op, torque=52.0))  # within 5 %: no step
+    assert not source.stepping(op)
+    source.set(dataclasses.replace(op, torque=60.0))
+    assert source.stepping(op)
+    assert not SetPoints(op, block_seconds=0.01, torque_ramp=100.0).stepping(dataclasses.replace(op, torque=10.0))
+    source.play(Profile.ramp(300.0, 400.0, 1.0, 60.0), dataclasses.replace(op, torque=60.0))
+    assert not source.stepping(op)  # a profile's blocks come as it says
+
+
 def test_the_pacer_leads_by_the_longest_recent_work_and_takes_a_step_by_the_median():
     """The lead covers the longest recent block (1.5 times it, plus 1 ms, up to MAX_LEAD of a block);
     a step is computed again into a block already computed if a block of the median work would still

@@ -172,10 +172,20 @@ class Pacer:
         """How long before its due instant a block is computed [s]."""
         return min(max(self.expected_work + 1e-3, 1.5e-3), MAX_LEAD * self.t_block / self.rate)
 
-    def wait_compute(self, k: int) -> float:
+    def wait_compute(self, k: int, wake: threading.Event | None = None,
+                     step: Callable[[], bool] | None = None) -> float:  # fmt: skip
         """Sleep until block ``k`` is to be computed; returns how long its computation may wait
-        for a discretisation being built, beyond its expected work [s]."""
-        self._sleep_until(self.due(k) - self.lead)
+        for a discretisation being built, beyond its expected work [s]. With ``wake`` and ``step``:
+        at once if ``step()`` says the block is a torque step, now or when ``wake`` is set before
+        then (0: the step's block takes its interim point, and all the time to its due instant)."""
+        if wake is None or step is None:
+            self._sleep_until(self.due(k) - self.lead)
+        else:
+            while not step():
+                if not self._sleep_until(self.due(k) - self.lead, wake):
+                    break
+            else:
+                return 0.0
         return max(self.due(k) - time.monotonic() - self.expected_work - 0.5e-3, 0.0)
 
     def worked(self, seconds: float) -> None:
@@ -296,6 +306,12 @@ class Engine:
         standing = getattr(self.source, "standing", None)
         return (standing is not None and standing(self.op) and self.stepper.pending is None
                 and self._reset is None and self.bearings.idle)  # fmt: skip
+
+    def _stepping(self) -> bool:
+        """The source's next block is a torque step from the point in force (``SetPoints.stepping``),
+        which a paced run computes at once."""
+        stepping = getattr(self.source, "stepping", None)
+        return stepping is not None and stepping(self.op)
 
     def state(self) -> tuple:
         """The run's state before the next block, to go back to with :meth:`restore`."""
@@ -457,7 +473,7 @@ class Engine:
         while not stop.is_set() and (samples is None or self._samples < samples or ahead):
             if not ahead:
                 count, n = self._next_count(1, samples)
-                wait = pacer.wait_compute(self.index - start)
+                wait = pacer.wait_compute(self.index - start, self.changed, self._stepping)
                 before = self.state() if self.standing() else None
                 t_work = time.monotonic()
                 with deliver.reporting_divergence():

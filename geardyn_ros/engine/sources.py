@@ -11,6 +11,7 @@ import threading
 from typing import Protocol
 
 from ..core import OperatingCondition
+from ..core.stepper import torque_step
 
 __all__ = ["Constant", "OperatingPointSource", "Ramp", "Schedule", "SetPoints"]
 
@@ -123,6 +124,12 @@ class SetPoints:
         """No profile playing and ``current`` at the target: every later block gets ``current``."""
         with self._lock:
             return self._profile is None and self._target == current
+
+    def stepping(self, current: OperatingCondition) -> bool:
+        """The next block's torque is a step from ``current``'s (``stepper.torque_step``): a target
+        taken without a torque ramp, no profile playing."""
+        with self._lock:
+            return self._profile is None and self.torque_ramp <= 0 and torque_step(current, self._target)
 
     def at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
         with self._lock:
