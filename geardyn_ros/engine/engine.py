@@ -125,7 +125,9 @@ class Pacer:
     block. A torque step that comes after the block due next was computed is computed into it
     again if a block of the median recent work would still go out on time (``in_time_for``): the
     step's block may go out late by its work beyond the median, where the alternative is the step
-    a block later.
+    a block later. A block that is a torque step is computed at once, when the step comes or the
+    block before it has gone out, not its lead before it is due (``wait_compute``): the step's
+    contact changes cost it several times a standing block's work.
 
     ``lookahead`` [s of run time]: while the operating point stands still, the run computes the
     blocks of up to this much time ahead, several in one go right after publishing a block (once
