@@ -12,6 +12,7 @@ from bagtools import decoded
 from geardyn_ros.cli import main
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
 from geardyn_ros.core.config import ToothFault
+from geardyn_ros.core import stepper as stepper_module
 from geardyn_ros.core.stepper import DiscreteCycle, Stepper, check_operating_point
 from geardyn_ros.engine import Collector, Engine, Profile, ProfileError, ProfileSource, RunSettings
 
@@ -453,3 +454,17 @@ def test_simulate_refuses_a_bad_build_threads(capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "--build-threads", "-2"])
     assert "--build-threads: -2 is not allowed; allowed: 0 to 64" in capsys.readouterr().err
+
+
+def test_a_run_up_keeps_its_cache_within_its_bytes(ii_b, monkeypatch):
+    """A run-up meets a new point every block: the cache drops the oldest points once its arrays pass
+    CACHE_BYTES (here four points' worth), keeps the point in force, and counts its bytes right."""
+    st = Stepper(ii_b, OperatingCondition.from_config(ii_b.config))
+    per_point = st._current_disc().nbytes
+    monkeypatch.setattr(stepper_module, "CACHE_BYTES", 4 * per_point)
+    for i in range(1, 10):
+        st.set_operating_point(dataclasses.replace(st.op, speed=(1 + 0.01 * i) * st.op.speed))
+        st.advance(512)
+        assert st._cached_bytes == sum(d.nbytes for d in st._cache.values()) <= 4 * per_point
+        assert (st.op, ()) in st._cache
+    assert len(st._cache) >= 3  # (dropped down to three quarters, not emptied)

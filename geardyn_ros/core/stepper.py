@@ -69,6 +69,7 @@ MAX_RECENT = 12  # ... at most this many of them
 MAX_LATER = 40  # contact states built for the point in force while the builder is idle
 NEARBY = 0.05  # those of RECENT_BLOCKS go with a new point only this close (fraction of speed and torque)
 MAX_BUILD_THREADS = 64
+CACHE_BYTES = 96 << 20  # a stepper's cached discretisations (about 40 points of Example II-B at 3000 rpm)
 
 # contact changes whose force stays below this x the static mesh load are not switched: no chattering at
 # grazing, and no switch for a pair at the end of its contact that barely pulls (1e-3 instead of 1e-5
@@ -223,6 +224,14 @@ class DiscreteCycle:
             kc = np.zeros((2, ds.size, 0))
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
                    kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d, kcS=kc[0], kcE=kc[1])  # fmt: skip
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes of its own arrays: the node products and the Hermite coefficients (a scaled
+        discretisation shares them with the one it was scaled from: 0)."""
+        if self.forcing != 1.0:
+            return 0
+        return self.P.nbytes + (0 if self.C is None else self.C.nbytes)
 
     @property
     def intervals(self) -> int:
@@ -512,6 +521,7 @@ class Stepper:
         self._pool = ThreadPoolExecutor(build_threads, "geardyn-build") if build_threads else None
         self._futures: dict[tuple, Future] = {}  # (op, fault key) -> its build, announced by prefetch
         self._cache: dict[tuple, DiscreteCycle] = {}
+        self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
         self._used: dict[Variant, int] = {}  # contact-state variants by the block that last used them
@@ -897,14 +907,22 @@ class Stepper:
 
     def _store(self, op: OperatingCondition, key: tuple, disc: DiscreteCycle,
                regime: Regime | None = None) -> None:  # fmt: skip
-        """Cache a discretisation; beyond 160, the oldest of other operating points go, down to 128
-        (never the point in force: dropping it would rebuild it on the stepping path)."""
-        self._cache[(op, key) if regime is None else (op, key, regime)] = disc
-        if len(self._cache) > 160:
+        """Cache a discretisation; beyond CACHE_BYTES of arrays, the oldest of other operating points
+        go, down to three quarters of it (never the point in force: dropping it would rebuild it on
+        the stepping path). A run-up meets a new point every block and never again: a cache by
+        count (160 entries, 0.4-0.8 GB) grew the process by that much and faulted in new pages for
+        every build."""
+        entry = (op, key) if regime is None else (op, key, regime)
+        replaced = self._cache.get(entry)
+        self._cache[entry] = disc
+        self._cached_bytes += disc.nbytes - (0 if replaced is None else replaced.nbytes)
+        if self._cached_bytes > CACHE_BYTES:
             cur = getattr(self, "_op", None)
             keep = {cur, self._interim_base.get(cur), self._pending, op}
-            for k in [k for k in self._cache if k[0] not in keep][: len(self._cache) - 128]:
-                del self._cache[k]
+            for k in [k for k in self._cache if k[0] not in keep]:
+                self._cached_bytes -= self._cache.pop(k).nbytes
+                if self._cached_bytes <= 0.75 * CACHE_BYTES:
+                    break
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
@@ -954,7 +972,7 @@ class Stepper:
                 self._futures.pop(k).cancel()
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
-                del self._cache[k]
+                self._cached_bytes -= self._cache.pop(k).nbytes
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
         self._nonlinear = disc.model.contact == "nonlinear"
