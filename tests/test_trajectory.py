@@ -11,8 +11,8 @@ from bagtools import decoded
 
 from geardyn_ros.cli import main
 from geardyn_ros.core import GearSystem, OperatingCondition, load_example
-from geardyn_ros.core.config import ToothFault
 from geardyn_ros.core import stepper as stepper_module
+from geardyn_ros.core.config import ToothFault
 from geardyn_ros.core.stepper import DiscreteCycle, Stepper, check_operating_point
 from geardyn_ros.engine import Collector, Engine, Profile, ProfileError, ProfileSource, RunSettings
 
