@@ -315,7 +315,8 @@ def test_the_states_within_a_pass_are_those_of_the_blocks_one_by_one(systems, ca
                                   "coasting", "coasting_local_eccentric", "coasting_sdof"])
 def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, case):
     """``LTVModel.augmented`` (compiled) gives what the numpy form gives, to the last bit, in every
-    contact state: every discretisation is built from it. ``rhs`` (compiled too) to rounding."""
+    contact state: every discretisation is built from it; so are the pair terms it keeps at its
+    intervals' ends (``end_terms``). ``rhs`` (compiled too) to rounding."""
     from geardyn_ros.core.config import ToothFault
 
     sysm = systems["example_ii_a" if case == "ii_a" else "example_ii_b"]
@@ -344,6 +345,12 @@ def test_the_compiled_augmented_matrix_is_the_numpy_one_bit_for_bit(systems, cas
     s = np.concatenate([np.random.default_rng(1).uniform(0.0, lam, 500), m.table.s, m.breakpoints, [0.0, lam]])
     compiled, numpy_form = m.augmented(s), m._augmented(s)
     assert np.array_equal(compiled, numpy_form)
+    k, mus, kc = m.end_terms(s)  # and the terms a discretisation keeps at its intervals' ends
+    t = m.pair_terms(s, all_pairs=True)
+    assert np.array_equal(k, t["k"])
+    assert np.array_equal(mus, t["mu_s"])
+    coast = m.coast_terms(s, all_pairs=True)["k"] if m.contact == "nonlinear" else np.zeros((s.size, 0))
+    assert np.array_equal(kc, coast)
     even = 2 * (s.size // 2)  # and in the caller's shape
     assert np.array_equal(m.augmented(s[:even].reshape(2, -1)), numpy_form[:even].reshape(2, -1, *numpy_form.shape[1:]))
     # and the right-hand side the reference integrators call, at random states

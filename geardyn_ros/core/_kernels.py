@@ -529,13 +529,37 @@ def _pair_terms(u, k, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p, a_g, D,
     """One pair's terms at roll distance u from A with stiffness k (``LTVModel._terms``): its damping
     c and the friction parts mu s k rho, mu s c rho, mu s k, mu s c of the coupling columns."""
     c = zeta2 * math.sqrt(k * J_e)
-    sign = -1.0 if u < L_AP else 1.0
-    mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+    mus = _signed_mu(u, k, mu_u, mu_v, mu_mean, local, L_AP)
     X_p = L_XA + u
     X_g = L_XY - X_p
     rho = (a_p * X_p + a_g * X_g) / D
-    mus = mu * sign
     return c, mus * k * rho, mus * c * rho, mus * k, mus * c
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _signed_mu(u, k, mu_u, mu_v, mu_mean, local, L_AP):  # pragma: no cover - compiled
+    """A pair's friction coefficient mu s at roll distance u from A with stiffness k (``_terms``'s
+    ``mu_s``: the sliding direction's sign, -1 before the pitch point; 0 out of contact)."""
+    sign = -1.0 if u < L_AP else 1.0
+    mu = (_interp(u, mu_u, mu_v) if local else mu_mean) * (1.0 if k > 0 else 0.0)
+    return mu * sign
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _path_stiffness(u, xs0, k0, xs1, k1, s_exit, offsets, lam, lo, hi):  # pragma: no cover - compiled
+    """The stiffness a drive pair has at roll distance u from A (``CycleTable.along_path``; zero
+    outside the support [lo, hi])."""
+    if not lo <= u <= hi:
+        return 0.0
+    n_slots = offsets.size
+    slot = 0  # np.searchsorted(-offsets, -u, "left"): the offsets fall
+    while slot < n_slots and offsets[slot] > u:
+        slot += 1
+    slot = min(slot, n_slots - 1)
+    if u < offsets[slot]:  # the slot whose cycle window [offset, offset + lam) holds u
+        slot = min(slot + 1, n_slots - 1)
+    y = min(max(u - offsets[slot], 0.0), lam * (1 - 1e-15))
+    return _interp(y, xs1, k1[slot]) if y >= s_exit else _interp(y, xs0, k0[slot])
 
 
 @njit(cache=True, nogil=True)
@@ -573,7 +597,6 @@ def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, lo
     """The coast flanks' coupling columns at roll distance x (``LTVModel.coast_coupling``), into eK, eC
     (n_dof,): coast pair j at u = c0 + j lam - x on the path, with the stiffness a drive pair has there
     (``CycleTable.along_path``; zero outside the support [lo, hi]); the numpy form's operations."""
-    n_slots = offsets.size
     Ks = 0.0
     Cs = 0.0
     KG = 0.0
@@ -582,17 +605,7 @@ def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, lo
     Cf = 0.0
     for j in range(on.size):
         u = c0 + lam * j - x
-        k = 0.0
-        if lo <= u <= hi:
-            slot = 0  # np.searchsorted(-offsets, -u, "left"): the offsets fall
-            while slot < n_slots and offsets[slot] > u:
-                slot += 1
-            slot = min(slot, n_slots - 1)
-            if u < offsets[slot]:  # the slot whose cycle window [offset, offset + lam) holds u
-                slot = min(slot + 1, n_slots - 1)
-            y = min(max(u - offsets[slot], 0.0), lam * (1 - 1e-15))
-            k = _interp(y, xs1, k1[slot]) if y >= s_exit else _interp(y, xs0, k0[slot])
-        k = k * on[j]
+        k = _path_stiffness(u, xs0, k0, xs1, k1, s_exit, offsets, lam, lo, hi) * on[j]
         c, kg, cg, kf, cf = _pair_terms(u, k, mu_u, mu_v, mu_mean, local, L_AP, L_XA, L_XY, a_p, a_g, D,
                                         zeta2, J_e)  # fmt: skip
         Ks += k
@@ -605,6 +618,23 @@ def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, lo
         e0 = 1.0 if a == 0 else 0.0
         eK[a] = Ks * gc[a] + KG * e0 + Kf * hc[a]
         eC[a] = Cs * gc[a] + CG * e0 + Cf * hc[a]
+
+
+@njit(cache=True, nogil=True)
+def end_terms(s, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, local, L_AP, c0, lam, lo, hi, k_out,
+              mus_out, kc_out):  # pragma: no cover - compiled
+    """At roll distances s (P,): every drive pair's stiffness and signed friction coefficient, into
+    k_out, mus_out (P, slots), and every coast pair's stiffness, into kc_out (P, coast slots), in
+    contact or not (``LTVModel.pair_terms`` and ``coast_terms`` with ``all_pairs``; the same
+    operations)."""
+    for p in range(s.size):
+        x = s[p]
+        for i in range(offsets.size):
+            k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
+            k_out[p, i] = k
+            mus_out[p, i] = _signed_mu(x + offsets[i], k, mu_u, mu_v, mu_mean, local, L_AP)
+        for j in range(kc_out.shape[1]):
+            kc_out[p, j] = _path_stiffness(c0 + lam * j - x, xs0, k0, xs1, k1, s_exit, offsets, lam, lo, hi)
 
 
 @njit(cache=True, nogil=True)

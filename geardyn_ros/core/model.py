@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._kernels import model_augmented, model_rhs
+from ._kernels import end_terms, model_augmented, model_rhs
 from .config import ConfigError, GearboxConfig, GearSpec, Support, ToothFault
 from .friction import FrictionModel, FrictionState
 from .geometry import GearPairGeometry
@@ -517,6 +517,20 @@ class LTVModel:
         if not all_pairs and not all(self.regime[0]):
             k = k * self.drive_on
         return self._terms(s[..., None] + self.table.offsets, k)
+
+    def end_terms(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k, mu_s, k_coast) at roll distances s (P,): ``pair_terms(s, all_pairs=True)``'s k and
+        mu_s (P, slots) and, for the nonlinear contact, ``coast_terms(s, all_pairs=True)``'s k (P,
+        coast slots; (P, 0) for the linear model), compiled in one pass (what a discretisation keeps
+        at the ends of its intervals)."""
+        s = np.ascontiguousarray(s, dtype=float)
+        a = self._kernel_arguments
+        n_coast = self.coast_on.size if self.contact == "nonlinear" else 0
+        k, mus, kc = np.empty((s.size, a[5].size)), np.empty((s.size, a[5].size)), np.empty((s.size, n_coast))
+        lo, hi = self.system.stiffness.support
+        end_terms(s, *a[:6], *a[7:12], float(self.coast_start), self.system.geometry.base_pitch, float(lo),
+                  float(hi), k, mus, kc)  # fmt: skip
+        return k, mus, kc
 
     def coast_positions(self, s) -> np.ndarray:
         """Roll distance from A of each coast pair's path [m] at mesh phase s: (..., coast slots)."""

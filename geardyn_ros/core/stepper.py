@@ -216,12 +216,7 @@ class DiscreteCycle:
         build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, d, P, C)
         C = C if hermite else None
         ends = np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds])
-        t = model.pair_terms(ends, all_pairs=True)
-        k, mus = t["k"].reshape(2, ds.size, -1), t["mu_s"].reshape(2, ds.size, -1)
-        if model.contact == "nonlinear":
-            kc = model.coast_terms(ends, all_pairs=True)["k"].reshape(2, ds.size, -1)
-        else:
-            kc = np.zeros((2, ds.size, 0))
+        k, mus, kc = (x.reshape(2, ds.size, -1) for x in model.end_terms(ends))
         return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
                    kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d, kcS=kc[0], kcE=kc[1])  # fmt: skip
 
