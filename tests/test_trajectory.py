@@ -468,3 +468,95 @@ def test_a_run_up_keeps_its_cache_within_its_bytes(ii_b, monkeypatch):
         assert st._cached_bytes == sum(d.nbytes for d in st._cache.values()) <= 4 * per_point
         assert (st.op, ()) in st._cache
     assert len(st._cache) >= 3  # (dropped down to three quarters, not emptied)
+
+
+CRACK = ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001)
+
+
+def _balanced(disc, X):
+    d = disc.balance
+    return X * d[None, None, :] / d[None, :, None]
+
+
+@pytest.mark.parametrize("cracked", [False, True])
+def test_a_speed_family_gives_the_exact_discretisation_to_1e_6(ii_b, cracked):
+    """A run-up's point from its speed family (members at mesh periods 1.05 ** k s, cubic in the
+    mesh period) is the exact build of its model to 1e-6: node products, Hermite coefficients and
+    friction at the interval ends; the grid and the stiffness exactly. Across the run-up 1000 to
+    5000 rpm (its 1024, 512 and 256 intervals), healthy and with a cracked tooth in mesh; a handful
+    of members serves many points."""
+    from geardyn_ros.core.speed_family import SpeedFamilies
+
+    base = OperatingCondition.from_config(ii_b.config, speed=rpm(1000), acceleration=120.0)
+    key = ((1, CRACK),) if cracked else ()  # (the cracked tooth in mesh in slot 1)
+    families, previous, intervals = SpeedFamilies(ii_b), base, set()
+    coarse, run_up = np.linspace(1000, 5000, 25), 2000 + 11.4 * np.arange(1, 20)  # (a block's step at 2000 rpm)
+    for i, speed in enumerate(np.concatenate([coarse[1:], run_up])):
+        if i == coarse.size - 1:
+            before = families.built
+        op = dataclasses.replace(base, speed=rpm(speed))
+        fam, exact = families.disc(op, key, previous), DiscreteCycle.build(ii_b.model(op, key))
+        previous = op
+        assert fam is not None
+        assert np.array_equal(fam.s_nodes, exact.s_nodes)
+        assert np.array_equal(fam.kS, exact.kS)
+        assert np.array_equal(fam.kcE, exact.kcE)
+        P, Pe = _balanced(exact, fam.P), _balanced(exact, exact.P)
+        assert np.abs(P - Pe).max() < 1e-6 * np.abs(Pe).max()
+        assert np.abs(fam.C - exact.C).max() < 1e-6 * np.abs(exact.C).max()
+        assert np.abs(fam.musS - exact.musS).max() < 1e-6 * np.abs(exact.musS).max()
+        intervals.add(exact.intervals)
+    assert len(intervals) == 3
+    assert families.built - before <= 4  # (19 points)
+
+
+def test_only_a_speed_trajectory_takes_a_family(ii_b):
+    """A standing point, a step (no acceleration), and a change of anything but the speed between
+    two points keep exact builds."""
+    from geardyn_ros.core.speed_family import SpeedFamilies
+
+    families = SpeedFamilies(ii_b)
+    a = OperatingCondition.from_config(ii_b.config, speed=rpm(3000), acceleration=100.0)
+    b = dataclasses.replace(a, speed=rpm(3010))
+    assert families.disc(b, (), a) is not None
+    assert families.disc(b, (), None) is None
+    assert families.disc(dataclasses.replace(b, acceleration=0.0), (), dataclasses.replace(a, acceleration=0.0)) is None
+    assert families.disc(dataclasses.replace(b, torque=60.0), (), a) is None
+    assert families.disc(dataclasses.replace(b, oil_temp_c=70.0), (), a) is None
+    assert families.disc(dataclasses.replace(b, acceleration=101.0), (), a) is None
+
+
+@pytest.mark.parametrize("cracked", [False, True])
+def test_a_run_up_from_its_families_is_the_exact_one(ii_b, cracked, monkeypatch):
+    """A 0.3 s run-up through the engine (2000 to 3000 rpm) builds a few exact points and family
+    members, fewer than an exact point a block (and fault key), and its channels are those of the
+    run with an exact build for every block to 1e-6 of their range."""
+    from geardyn_ros.core import speed_family
+
+    faults = (CRACK,) if cracked else ()
+    op = OperatingCondition.from_config(ii_b.config, tooth_faults=faults)
+    s = RunSettings()
+    profile = Profile.ramp(rpm(2000), rpm(3000), 0.3, op.torque)
+    builds = []
+    real = DiscreteCycle.build.__func__
+    monkeypatch.setattr(DiscreteCycle, "build", classmethod(lambda cls, m, **kw: builds.append(1) or real(cls, m, **kw)))
+    members = []
+    real_member = speed_family.SpeedFamilies._build
+    monkeypatch.setattr(speed_family.SpeedFamilies, "_build", lambda self, *a: members.append(1) or real_member(self, *a))
+
+    def run():
+        keep = Collector()
+        Engine(ii_b, s, ProfileSource(profile, op, block_seconds=s.block_seconds)).run(
+            [keep], samples=round(0.3 * s.sample_rate))
+        return keep.result()
+
+    fam = run()
+    family_builds, member_builds = len(builds), len(members)
+    monkeypatch.setattr(stepper_module, "_speed_families", lambda system, min_points: None)
+    builds.clear()
+    exact = run()
+    # (measured: healthy 2 exact builds and 15 members against 30 builds; cracked 7 and 57 against 73)
+    assert family_builds + member_builds < (0.6 if not cracked else 0.95) * len(builds)
+    for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "gear_bearing_fy", "pinion_angle"):
+        a, b = fam[name], exact[name]
+        assert np.abs(a - b).max() < 1e-6 * np.ptp(b), name

@@ -416,12 +416,20 @@ def _mm(X, Y, out):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def build_cycle(A1, A2, As, Ae, dt, d, P, C):  # pragma: no cover - compiled
     """The exact discretisation of one cycle from the augmented A at the two Gauss points of every
-    interval (A1, A2) and just inside its ends (As, Ae; C is filled only if C.shape[0] > 0).
+    interval (A1, A2) and just inside its ends (As, Ae; C is filled only if C.shape[0] > 0): the
+    interval transitions (``cycle_exponentials``), then the node products and the Hermite
+    coefficients (``cycle_products``)."""
+    E = np.empty(A1.shape)
+    cycle_exponentials(A1, A2, dt, d, E)
+    cycle_products(E, As, Ae, dt, P, C)
 
-    Per interval: the fourth-order Magnus exponent, balanced by D = diag(d) (positions and velocities
-    differ by orders of magnitude), its exponential by scaling and squaring with the degree-12 Taylor
-    polynomial in Paterson-Stockmeyer form, the product P[j + 1] = Phi_j P[j] and the cubic Hermite
-    coefficients between the node transitions (laid out as in ``hermite_states``)."""
+
+@njit(cache=True, nogil=True)
+def cycle_exponentials(A1, A2, dt, d, E):  # pragma: no cover - compiled
+    """Into E (P, n, n): the transition of every interval from the augmented A at its two Gauss
+    points (A1, A2). Per interval: the fourth-order Magnus exponent, balanced by D = diag(d)
+    (positions and velocities differ by orders of magnitude), its exponential by scaling and
+    squaring with the degree-12 Taylor polynomial in Paterson-Stockmeyer form."""
     n = A1.shape[1]
     c3 = math.sqrt(3.0) / 12.0
     fact = np.empty(13)
@@ -434,16 +442,10 @@ def build_cycle(A1, A2, As, Ae, dt, d, P, C):  # pragma: no cover - compiled
     Y2 = np.empty((n, n))
     Y3 = np.empty((n, n))
     Y4 = np.empty((n, n))
-    E = np.empty((n, n))
     W = np.empty((n, n))
-    Da = np.empty((n, n))
-    Db = np.empty((n, n))
-    for r in range(n):
-        for c in range(n):
-            P[0, r, c] = 1.0 if r == c else 0.0
-    hermite = C.shape[0] > 0
     for j in range(dt.size):
         h = dt[j]
+        Ej = E[j]
         _mm(A2[j], A1[j], T1)
         _mm(A1[j], A2[j], T2)
         norm = 0.0
@@ -474,33 +476,90 @@ def build_cycle(A1, A2, As, Ae, dt, d, P, C):  # pragma: no cover - compiled
             for c in range(n):
                 T2[r, c] += fact[4] * (1.0 if r == c else 0.0) + fact[5] * Om[r, c] + fact[6] * Y2[r, c] \
                     + fact[7] * Y3[r, c]
-        _mm(Y4, T2, E)
+        _mm(Y4, T2, Ej)
         for r in range(n):
             for c in range(n):
-                E[r, c] += fact[0] * (1.0 if r == c else 0.0) + fact[1] * Om[r, c] + fact[2] * Y2[r, c] \
+                Ej[r, c] += fact[0] * (1.0 if r == c else 0.0) + fact[1] * Om[r, c] + fact[2] * Y2[r, c] \
                     + fact[3] * Y3[r, c]
         for _ in range(sq):
-            _mm(E, E, W)
+            _mm(Ej, Ej, W)
             for r in range(n):
                 for c in range(n):
-                    E[r, c] = W[r, c]
+                    Ej[r, c] = W[r, c]
         for r in range(n):
             for c in range(n):
-                E[r, c] *= d[r] / d[c]
-        _mm(E, P[j], P[j + 1])
-        if hermite:
-            _mm(As[j], P[j], Da)
-            _mm(Ae[j], P[j + 1], Db)
-            for r in range(n - 1):
+                Ej[r, c] *= d[r] / d[c]
+
+
+@njit(cache=True, nogil=True)
+def cycle_products(E, As, Ae, dt, P, C):  # pragma: no cover - compiled
+    """From the interval transitions E (P, n, n): the node products P[j + 1] = E[j] P[j] (P[0] = I)
+    and, if C.shape[0] > 0, the cubic Hermite coefficients between the node transitions (laid out as
+    in ``hermite_states``) from A just inside each interval's ends (As, Ae)."""
+    n = E.shape[1]
+    for r in range(n):
+        for c in range(n):
+            P[0, r, c] = 1.0 if r == c else 0.0
+    Da = np.empty((n, n))
+    Db = np.empty((n, n))
+    for j in range(dt.size):
+        _mm(E[j], P[j], P[j + 1])
+        if C.shape[0] > 0:
+            _hermite(As[j], Ae[j], dt[j], P[j], P[j + 1], C[j], Da, Db)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _hermite(As, Ae, h, Pa, Pb, Cj, Da, Db):  # pragma: no cover - compiled
+    """One interval's cubic Hermite coefficients between its node transitions Pa, Pb (derivatives
+    As Pa, Ae Pb; duration h)."""
+    n = Pa.shape[0]
+    _mm(As, Pa, Da)
+    _mm(Ae, Pb, Db)
+    for r in range(n - 1):
+        for c in range(n):
+            za = Pa[r, c]
+            zb = Pb[r, c]
+            da = h * Da[r, c]
+            db = h * Db[r, c]
+            Cj[r, c] = za
+            Cj[r, n + c] = da
+            Cj[r, 2 * n + c] = -3.0 * za - 2.0 * da + 3.0 * zb - db
+            Cj[r, 3 * n + c] = 2.0 * za + da - 2.0 * zb + db
+
+
+@njit(cache=True, nogil=True)
+def interpolated_products(w, E0, E1, E2, E3, As0, As1, As2, As3, Ae0, Ae1, Ae2, Ae3, N, dt, P,
+                          C):  # pragma: no cover - compiled
+    """``cycle_products`` of the transitions and end matrices weighted by w (4,) from four
+    discretisations of one node grid (a speed family's members, ``speed_family``), without the
+    weighted arrays themselves: interval by interval. The end matrices' rows other than N to n - 2
+    (the accelerations and the excitation states) are the same in every member: taken from the
+    first."""
+    n = E0.shape[1]
+    for r in range(n):
+        for c in range(n):
+            P[0, r, c] = 1.0 if r == c else 0.0
+    E = np.empty((n, n))
+    As = np.empty((n, n))
+    Ae = np.empty((n, n))
+    Da = np.empty((n, n))
+    Db = np.empty((n, n))
+    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    for j in range(dt.size):
+        for r in range(n):
+            for c in range(n):
+                E[r, c] = w0 * E0[j, r, c] + w1 * E1[j, r, c] + w2 * E2[j, r, c] + w3 * E3[j, r, c]
+        for r in range(n):
+            if N <= r < n - 1:
                 for c in range(n):
-                    za = P[j, r, c]
-                    zb = P[j + 1, r, c]
-                    da = h * Da[r, c]
-                    db = h * Db[r, c]
-                    C[j, r, c] = za
-                    C[j, r, n + c] = da
-                    C[j, r, 2 * n + c] = -3.0 * za - 2.0 * da + 3.0 * zb - db
-                    C[j, r, 3 * n + c] = 2.0 * za + da - 2.0 * zb + db
+                    As[r, c] = w0 * As0[j, r, c] + w1 * As1[j, r, c] + w2 * As2[j, r, c] + w3 * As3[j, r, c]
+                    Ae[r, c] = w0 * Ae0[j, r, c] + w1 * Ae1[j, r, c] + w2 * Ae2[j, r, c] + w3 * Ae3[j, r, c]
+            else:
+                for c in range(n):
+                    As[r, c] = As0[j, r, c]
+                    Ae[r, c] = Ae0[j, r, c]
+        _mm(E, P[j], P[j + 1])
+        _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
 
 
 @njit(cache=True, nogil=True)

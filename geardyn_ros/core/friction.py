@@ -61,18 +61,14 @@ class FrictionModel:
     def __post_init__(self) -> None:
         self.viscosity = ViscosityLaw.from_config(self.config.lubricant)
         self._states: dict[tuple, FrictionState] = {}
+        self._paths: dict[tuple, tuple] = {}
 
     def benedict_kelley(self, *, torque: float, speed: float, oil_temp_c: float,
                         points: int = 801) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """mu(u) along one pair's path: (u [m], mu, X_G), uncapped except mu >= 0."""
         g = self.geometry
-        end = self.stiffness.contact_end
-        u = np.linspace(0.0, end, points)
-        u[-1] = end * (1 - 1e-12)  # the one-sided limit inside contact at D
-        table = self.stiffness.cycle_table(torque)
-        xg = self._load_share(table, u)
+        u, xg, w_n = self._path(torque, points)
         _, _, v_s, v_e = g.surface_velocities(u, speed)
-        w_n = table.total_load / g.face_width / LBF_PER_IN  # lb/in
         nu0_cp = self.viscosity.dynamic(oil_temp_c) * 1e3
         r_avg = self.config.friction.surface_roughness_m / MICROINCH
         c_r = 44.5 / (44.5 - r_avg)
@@ -83,6 +79,25 @@ class FrictionModel:
             mu = 0.0127 * c_r * np.log10(arg)
         mu = np.where(xg > 0, np.maximum(mu, 0.0), 0.0)
         return u, mu, xg
+
+    def _path(self, torque: float, points: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """(u [m], the load share X_G, the normal load per face width [lb/in]) along one pair's path
+        at ``torque``: what the law takes from the contact analysis, the same at every speed (kept
+        for the last few loads: a run-up asks for one load at every block)."""
+        key = (torque, points)
+        path = self._paths.get(key)
+        if path is None:
+            end = self.stiffness.contact_end
+            u = np.linspace(0.0, end, points)
+            u[-1] = end * (1 - 1e-12)  # the one-sided limit inside contact at D
+            table = self.stiffness.cycle_table(torque)
+            xg = self._load_share(table, u)
+            u.flags.writeable = xg.flags.writeable = False  # (shared by every state at this load)
+            path = (u, xg, table.total_load / self.geometry.face_width / LBF_PER_IN)
+            if len(self._paths) >= 16:
+                self._paths.clear()
+            self._paths[key] = path
+        return path
 
     def mean_mu(self, *, torque: float, speed: float, oil_temp_c: float) -> float:
         """Mesh-averaged Benedict-Kelley mu over the loaded roll angles (Table 3)."""

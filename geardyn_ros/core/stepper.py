@@ -167,6 +167,56 @@ def _magnus(model: LTVModel, s_a: np.ndarray, s_b: np.ndarray, dt: np.ndarray) -
 
 
 @dataclass
+class CycleParts:
+    """What an exact discretisation of one cycle of ``model`` is built from, on M uniform intervals
+    and the model's breakpoints: the nodes (P+1,) [m], the intervals' durations dt (P,) [s], the
+    augmented A at their two Gauss points (A1, A2) and just inside their ends (As, Ae; A1 when the
+    samples are exact, ``hermite`` False), the balancing powers d, and the pair terms at the ends:
+    k, mus (2, P, slots), kc (2, P, coast slots)."""
+
+    model: LTVModel
+    M: int
+    nodes: np.ndarray
+    dt: np.ndarray
+    A1: np.ndarray
+    A2: np.ndarray
+    As: np.ndarray
+    Ae: np.ndarray
+    d: np.ndarray
+    hermite: bool
+    k: np.ndarray
+    mus: np.ndarray
+    kc: np.ndarray
+
+    @classmethod
+    def of(cls, model: LTVModel, M: int) -> CycleParts:
+        lam, t_c = model.system.geometry.base_pitch, model.mesh_period
+        uniform = np.arange(M + 1) * lam / M
+        nodes = np.unique(np.concatenate([uniform, model.breakpoints, [lam]]))
+        nodes = nodes[(nodes >= 0) & (nodes <= lam)]
+        # drop nodes closer than 1e-9 lambda to a neighbour (keep the breakpoints' grid)
+        keep = np.concatenate([[True], np.diff(nodes) > 1e-9 * lam])
+        nodes = nodes[keep]
+        nodes[-1] = lam
+        s_a, s_b = nodes[:-1], nodes[1:]
+        dt = (s_b - s_a) / lam * t_c
+        ds = s_b - s_a
+        hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
+        # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
+        # its ends: one evaluation
+        at = _gauss_points(s_a, ds)
+        if hermite:
+            at += [s_a + _EPS * ds, s_b - _EPS * ds]
+        na = model.n_state + 1
+        A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
+        ends = np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds])
+        k, mus, kc = (x.reshape(2, ds.size, -1) for x in model.end_terms(ends))
+        return cls(model=model, M=M, nodes=nodes, dt=dt, A1=A[0], A2=A[1], As=A[2 if hermite else 0],
+                   Ae=A[3 if hermite else 0], d=_balance(A[0]), hermite=hermite, k=k, mus=mus,
+                   kc=kc)  # fmt: skip
+
+
+@dataclass
 class DiscreteCycle:
     """Exact discretisation of one mesh cycle of ``model``."""
 
@@ -187,38 +237,31 @@ class DiscreteCycle:
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
-        g = model.system.geometry
-        lam, t_c = g.base_pitch, model.mesh_period
+        parts = CycleParts.of(model, cls.points(model, min_points, max_points))
+        P = np.empty((parts.nodes.size, *parts.A1.shape[1:]))
+        na = P.shape[1]
+        C = np.empty((parts.dt.size if parts.hermite else 0, na - 1, 4 * na))
+        build_cycle(parts.A1, parts.A2, parts.As, parts.Ae, parts.dt, parts.d, P, C)
+        return cls.of_parts(parts, P, C if parts.hermite else None)
+
+    @staticmethod
+    def points(model: LTVModel, min_points: int = 256, max_points: int = 4096) -> int:
+        """The uniform intervals of a cycle: a power of two from ``min_points`` on, the fewest that keep
+        rho(A) h at most 0.25 (``max_points`` at most)."""
         M = min_points
-        while max_points > M and model.spectral_radius * t_c / M > 0.25:
+        while max_points > M and model.spectral_radius * model.mesh_period / M > 0.25:
             M *= 2
-        uniform = np.arange(M + 1) * lam / M
-        nodes = np.unique(np.concatenate([uniform, model.breakpoints, [lam]]))
-        nodes = nodes[(nodes >= 0) & (nodes <= lam)]
-        # drop nodes closer than 1e-9 lambda to a neighbour (keep the breakpoints' grid)
-        keep = np.concatenate([[True], np.diff(nodes) > 1e-9 * lam])
-        nodes = nodes[keep]
-        nodes[-1] = lam
-        s_a, s_b = nodes[:-1], nodes[1:]
-        dt = (s_b - s_a) / lam * t_c
-        ds = s_b - s_a
-        hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
-        # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
-        # its ends: one evaluation
-        at = _gauss_points(s_a, ds)
-        if hermite:
-            at += [s_a + _EPS * ds, s_b - _EPS * ds]
-        na = model.n_state + 1
-        A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
-        P = np.empty((nodes.size, na, na))
-        C = np.empty((ds.size if hermite else 0, na - 1, 4 * na))
-        d = _balance(A[0])
-        build_cycle(A[0], A[1], A[2 if hermite else 0], A[3 if hermite else 0], dt, d, P, C)
-        C = C if hermite else None
-        ends = np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds])
-        k, mus, kc = (x.reshape(2, ds.size, -1) for x in model.end_terms(ends))
-        return cls(model=model, s_nodes=nodes, P=P, C=C, monodromy=P[-1], uniform_step=M,
-                   kS=k[0], kE=k[1], musS=mus[0], musE=mus[1], balance=d, kcS=kc[0], kcE=kc[1])  # fmt: skip
+        return M
+
+    @classmethod
+    def of_parts(cls, parts: CycleParts, P: np.ndarray, C: np.ndarray | None, *,
+                 model: LTVModel | None = None, forcing: float = 1.0) -> DiscreteCycle:  # fmt: skip
+        """The discretisation of ``parts`` (or of ``model``, on their node grid) with node products P
+        and Hermite coefficients C."""
+        return cls(model=parts.model if model is None else model, s_nodes=parts.nodes, P=P, C=C,
+                   monodromy=P[-1], uniform_step=parts.M, kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0],
+                   musE=parts.mus[1], balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1],
+                   forcing=forcing)  # fmt: skip
 
     @property
     def nbytes(self) -> int:
@@ -515,6 +558,11 @@ class Stepper:
                              f"to {MAX_BUILD_THREADS}")  # fmt: skip
         self._pool = ThreadPoolExecutor(build_threads, "geardyn-build") if build_threads else None
         self._futures: dict[tuple, Future] = {}  # (op, fault key) -> its build, announced by prefetch
+        self._previous: dict[OperatingCondition, OperatingCondition] = {}  # announced op -> the one before it
+        # a speed trajectory's points from families of exact discretisations (``speed_family``); not
+        # with a builder (real time: it builds each new point in another process)
+        self._families = None if builder is not None else _speed_families(system, min_points)
+        self._before: OperatingCondition | None = None  # the point in force before the current one
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)
         self._period_keys: dict[tuple, list[tuple]] = {}
@@ -648,10 +696,15 @@ class Stepper:
             return
         wanted: dict[tuple, None] = {}
         cycle = self._cycles_done + (self.time - self._t_cs) / self._t_c  # [cycles] at the next block
+        previous = self._op
+        if len(self._previous) > 4096:
+            self._previous.clear()
         for op in ops:
             start, cycle = cycle, cycle + block_seconds / self.system.geometry.mesh_period(op.speed)
+            before, previous = previous, op
             if op == self._op:
                 continue
+            self._previous.setdefault(op, before)
             if tooth_faults(self.system.config.gear_errors, op) == self._faults.faults and self._faults:
                 first = max(math.floor(start) - 1, self._cycles_done)
                 keys = self._faults.keys(np.arange(first, math.ceil(cycle) + 1))
@@ -662,10 +715,24 @@ class Stepper:
             self._futures.pop(k).cancel()
         for op, key in wanted:
             if (op, key) not in self._cache and (op, key) not in self._futures:
-                self._futures[(op, key)] = self._pool.submit(self._build, op, key)
+                self._futures[(op, key)] = self._pool.submit(self._build, op, key, self._previous[op])
 
-    def _build(self, op: OperatingCondition, key: tuple = (), regime: Regime | None = None) -> DiscreteCycle:
-        return DiscreteCycle.build(self.system.model(op, key, regime), min_points=self.min_points)
+    def _build(self, op: OperatingCondition, key: tuple = (), previous: OperatingCondition | None = None,
+               model: LTVModel | None = None) -> DiscreteCycle:  # fmt: skip
+        """The discretisation of ``op`` with every pair in drive contact: from its speed family if it
+        follows ``previous`` on a speed trajectory, else built exactly (from ``model``, if given)."""
+        if self._families is not None:
+            disc = self._families.disc(op, key, previous, model)
+            if disc is not None:
+                return disc
+        model = self.system.model(op, key) if model is None else model
+        return DiscreteCycle.build(model, min_points=self.min_points)
+
+    def _previous_of(self, op: OperatingCondition) -> OperatingCondition | None:
+        """The point in force before ``op``: for the point in force, the one before it; for the next
+        one (being switched to), the point in force."""
+        current = getattr(self, "_op", None)
+        return self._before if op == current else current
 
     def _built(self, op: OperatingCondition, key: tuple) -> DiscreteCycle | None:
         """The prefetched discretisation of (op, key), or None if it was not announced. A build not
@@ -675,14 +742,14 @@ class Stepper:
         if future is None:
             return None
         if future.cancel():
-            return self._build(op, key)
+            return self._build(op, key, self._previous_of(op))
         while not future.done():
             other = next(((k, f) for k, f in self._futures.items() if f.cancel()), None)
             if other is None:
                 break
             (o, k), _ = other
             del self._futures[(o, k)]
-            self._store(o, k, self._build(o, k))
+            self._store(o, k, self._build(o, k, self._previous.get(o)))
         return future.result()
 
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
@@ -782,6 +849,8 @@ class Stepper:
                 # (the coast flanks' backlash term is not the load's)
                 if base is not None and not model.coasting:
                     disc = self._discretise(base, key, regime).scaled(model)
+                elif regime is None:
+                    disc = self._build(op, key, self._previous_of(op), model)
                 else:
                     disc = DiscreteCycle.build(model, min_points=self.min_points)
             self._store(op, key, disc, regime)
@@ -963,6 +1032,7 @@ class Stepper:
             self._interim_base_for(op)
         prev = getattr(self, "_op", None)
         if prev != op:  # the builds announced for the point left: fault keys it did not meet
+            self._before = prev
             for k in [k for k in self._futures if k[0] == prev]:
                 self._futures.pop(k).cancel()
         if prev is not None and prev != op and prev.stiffness_torque is not None:
@@ -1074,19 +1144,20 @@ class Stepper:
                     hit = discs[a].sample(np.arange(lo, hi), s, cyc, Z0, tol, z, table, ste)
                     if hit[0] >= 0:
                         break
-        q = z[: hit[0] if hit[0] >= 0 else n, : self._model.n_dof]  # (not after a contact change)
+        m = hit[0] if hit[0] >= 0 else n  # the samples computed (none after a contact change)
+        q = z[:m, : self._model.n_dof]
         if q.size and not np.abs(q).max() <= self._limit:  # (NaN too)
             raise DivergenceError(
                 f"the state ran away at t = {t[0]:.6f}..{t[-1]:.6f} s "
                 f"(|q| max {np.abs(q).max():.3g} m, limit {self._limit:.3g} m)"
             )
-        rot = self._rot0 + self._op.speed * (t - self._t_cs)
-        kin = table[:, -len(_KINEMATIC) :]
-        kin[:, 0] = rot + table[:, _PINION_ANGLE]
-        kin[:, 1] = rot / self.system.geometry.gear_ratio + table[:, _PINION_ANGLE + 1]
-        kin[:, 2] = frac
-        kin[:, 3] = self._cycles_done + cyc
-        kin[:, 4] = ste
+        rot = self._rot0 + self._op.speed * (t[:m] - self._t_cs)
+        kin = table[:m, -len(_KINEMATIC) :]
+        kin[:, 0] = rot + table[:m, _PINION_ANGLE]
+        kin[:, 1] = rot / self.system.geometry.gear_ratio + table[:m, _PINION_ANGLE + 1]
+        kin[:, 2] = frac[:m]
+        kin[:, 3] = self._cycles_done + cyc[:m]
+        kin[:, 4] = ste[:m]
         return table, _Span(t=t, cyc=cyc, s=s, z=z, Z0=Z0, adv=adv, k_b=k_b, hit=hit, discs=discs)
 
     def _commit(self, span: _Span) -> None:
@@ -1313,3 +1384,9 @@ def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
         for slot in range(system.stiffness.slot_offsets.size):
             system.stiffness.cycle_table(op.torque, ((slot, grown),))
     return faults
+
+
+def _speed_families(system: GearSystem, min_points: int):
+    from .speed_family import SpeedFamilies  # (it builds on this module's DiscreteCycle)
+
+    return SpeedFamilies(system, min_points=min_points)

@@ -1,0 +1,161 @@
+"""The discretisations of a speed trajectory's points from a family of exact ones (run-ups).
+
+On a run-up or coast-down every block has a new pinion speed, and an exact discretisation of its
+mesh cycle costs several milliseconds: a Magnus exponential on each of 256-1024 intervals. The
+speed enters those transitions smoothly, through the intervals' durations (the mesh period t_c)
+and the friction (Benedict-Kelley depends on the sliding speeds); the node grid depends on the
+load alone. So a point between four *members*, exact discretisations on one node grid at mesh
+periods t_c = GRID_RATIO ** k seconds (integers k), takes each interval's transition, and the
+matrices at its ends, as the cubic Lagrange interpolant in t_c of the members' (a 5 % grid: 1e-8
+of the node products, against the 1e-4 the trajectory tests allow), and forms the node products
+and the Hermite coefficients from them: about a quarter of an exact build's arithmetic, and no
+model matrices, friction tables or eigenvalues to evaluate. Members are built once per family
+and grid point, as the trajectory reaches them.
+
+A point takes its discretisation from a family when its drive accelerates (``acceleration`` not 0)
+and the point before it differs from it in speed alone (:func:`family_op`): the blocks of a ramp
+or of a profile's linear segment. A standing point, a step, a change of torque, oil temperature
+or acceleration, and the contact-state variants of the nonlinear contact keep exact builds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._kernels import cycle_exponentials, interpolated_products
+from .model import GearSystem, LTVModel, OperatingCondition
+from .stepper import CycleParts, DiscreteCycle
+
+__all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
+
+GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
+FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
+
+
+def family_op(op: OperatingCondition) -> OperatingCondition:
+    """What the points of one family share: ``op`` at speed 1 rad/s, its acceleration to nine
+    significant digits (a ramp's blocks differ there by rounding; it changes the mesh torque by
+    about 1e-12 of itself)."""
+    return dataclasses.replace(op, speed=1.0, acceleration=float(f"{op.acceleration:.9g}"))
+
+
+@dataclass
+class _Member:
+    """One grid point's parts, without the Gauss-point matrices (only their transitions E)."""
+
+    parts: CycleParts
+    E: np.ndarray  # (P, n, n) the intervals' transitions
+
+    @property
+    def nbytes(self) -> int:
+        return self.E.nbytes + self.parts.As.nbytes + self.parts.Ae.nbytes
+
+
+class SpeedFamilies:
+    """The members of every family a run meets, for its points' discretisations (:meth:`disc`);
+    any thread may ask."""
+
+    def __init__(self, system: GearSystem, *, min_points: int = 256, max_points: int = 4096) -> None:
+        self.system = system
+        self.min_points = min_points
+        self.max_points = max_points
+        self._members: OrderedDict[tuple, _Member] = OrderedDict()
+        self._bytes = 0
+        self._radius: dict[tuple, float] = {}  # (family, fault key, k) -> rho(A) at the member's speed
+        self._lock = threading.Lock()
+        self._building: dict[tuple, threading.Lock] = {}
+        self.built = 0  # members built so far
+
+    def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
+             model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
+        """The discretisation of ``op`` (every pair in drive contact, the faulty teeth of ``key`` in
+        mesh; ``model``: its model, if made already) from its family, if it follows ``previous`` on a
+        speed trajectory (see the module docstring) and its members can be built; else None (an
+        exact build is the way)."""
+        if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
+            return None
+        family = family_op(op)
+        if family != family_op(previous):
+            return None
+        g = self.system.geometry
+        t_c = g.mesh_period(op.speed)
+        k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
+        try:
+            rho = self._spectral_radius(family, key, k)
+            M = self.min_points
+            while self.max_points > M and rho * t_c / M > 0.25:
+                M *= 2
+            members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
+        except ValueError:  # a member's speed outside the model's range
+            return None
+        if any(m is None for m in members) or any(not np.array_equal(m.parts.nodes, members[1].parts.nodes)
+                                                  for m in members):  # fmt: skip
+            return None
+        grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
+        w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
+                      for i in range(4)])  # fmt: skip
+        first = members[1].parts
+        lam = g.base_pitch
+        dt = np.diff(first.nodes) / lam * t_c
+        P = np.empty((first.nodes.size, *first.As.shape[1:]))
+        C = np.empty((dt.size, P.shape[1] - 1, 4 * P.shape[1]))
+        N = members[1].parts.model.n_dof  # (the rows of A that the speed changes: N to n - 1)
+        interpolated_products(w, *(m.E for m in members), *(m.parts.As for m in members),
+                              *(m.parts.Ae for m in members), N, dt, P, C)  # fmt: skip
+        mus = sum(wi * m.parts.mus for wi, m in zip(w, members, strict=True))
+        parts = dataclasses.replace(first, mus=mus)
+        model = self.system.model(op, key) if model is None else model
+        return DiscreteCycle.of_parts(parts, P, C, model=model)
+
+    def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
+        rho = self._radius.get((family, key, k))
+        if rho is None:
+            rho = self._model(family, key, k).spectral_radius
+            self._radius[(family, key, k)] = rho
+        return rho
+
+    def _model(self, family: OperatingCondition, key: tuple, k: int):
+        speed = self.system.geometry.base_pitch / (GRID_RATIO**k * self.system.geometry.r_bp)
+        return self.system.model(dataclasses.replace(family, speed=speed), key)
+
+    def _member(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
+        name = (family, key, M, k)
+        with self._lock:
+            if name in self._members:
+                self._members.move_to_end(name)
+                return self._members[name]
+            building = self._building.setdefault(name, threading.Lock())
+        with building:  # one thread builds it, the others wait for it
+            with self._lock:
+                done = name in self._members
+                member = self._members.get(name)
+            if not done:
+                member = self._build(family, key, M, k)
+                with self._lock:
+                    self._add(name, member)
+        with self._lock:
+            self._building.pop(name, None)
+        return member
+
+    def _build(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
+        parts = CycleParts.of(self._model(family, key, k), M)
+        if not parts.hermite:
+            return None
+        E = np.empty(parts.A1.shape)
+        cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
+        self.built += 1
+        return _Member(dataclasses.replace(parts, A1=parts.A1[:0], A2=parts.A2[:0]), E)
+
+    def _add(self, name: tuple, member: _Member | None) -> None:
+        """(None: a grid point whose samples would be exact, no Hermite coefficients: no family.)"""
+        self._members[name] = member
+        self._bytes += 0 if member is None else member.nbytes
+        while self._bytes > FAMILY_BYTES and len(self._members) > 4:
+            _, old = self._members.popitem(last=False)
+            self._bytes -= 0 if old is None else old.nbytes
