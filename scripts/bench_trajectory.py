@@ -6,7 +6,7 @@
   and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), with the default build threads and
   without, and what each new operating point (every block of the run-up) costs beyond a block at a
   standing one; and the same as whole ``geardyn simulate`` commands (start-up included, as a user
-  waits for them);
+  waits for them); each the median of ``--pairs`` runs of every case in turn;
 * torque steps in one process with the node's builder (10 ms blocks, no messaging): how many
   blocks after the one that asks a new torque is in force (0: in that block, as an interim point
   until its own build is in), how many until the new point's own build is, and what the block
@@ -24,8 +24,8 @@
   beside each HIL case, the host's own wake-up latency (``host_latency.py``, a probe process per
   CPU), and how many of the misses came in a second in which a probe woke 5 ms late or more.
 
-    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--hil-only]
-                                       [--param lookahead:=0 ...]
+    python scripts/bench_trajectory.py [--json] [--seconds 10] [--runup-seconds 1] [--pairs 3]
+                                       [--hil-only | --offline-only] [--param lookahead:=0 ...]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ import dataclasses
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -66,7 +67,7 @@ CRACK = {"kind": "root_crack", "gear": "pinion", "tooth": 3, "crack_depth_m": 0.
 CRACK_PARAMETER = '"[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0.001}]"'  # a YAML string
 
 
-def offline(seconds: float, faults: tuple) -> dict:
+def offline(seconds: float, faults: tuple, pairs: int = 3) -> dict:
     system = GearSystem.from_config(load_example("example_ii_b"))
     base = OperatingCondition.from_config(system.config, tooth_faults=faults)
     settings = RunSettings()
@@ -78,24 +79,27 @@ def offline(seconds: float, faults: tuple) -> dict:
     profile = ProfileSource(runup, base, block_seconds=settings.block_seconds)
     runs = {"constant": (constant, 0), "run_up_serial": (profile, 0), "run_up": (profile, threads)}
     Engine(system, settings, constant).run([Collector(keep=1)], samples=2 * settings.block_samples)
-    wall = {}  # (after a warm-up: compiled kernels loaded)
-    for name, (source, n) in runs.items():
-        engine = Engine(system, settings, source, build_threads=n)
-        t0 = time.perf_counter()
-        engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
-        wall[name] = time.perf_counter() - t0
+    walls: dict[str, list] = {name: [] for name in runs}  # (after a warm-up: compiled kernels loaded)
+    for _ in range(pairs):  # in turn: the host's speed drifts
+        for name, (source, n) in runs.items():
+            engine = Engine(system, settings, source, build_threads=n)
+            t0 = time.perf_counter()
+            engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
+            walls[name].append(time.perf_counter() - t0)
+    wall = {name: statistics.median(w) for name, w in walls.items()}
     blocks = samples // settings.block_samples  # each block of the run-up is a new operating point
     return {"constant_wall_s": wall["constant"], "run_up_wall_s": wall["run_up"],
             "run_up_serial_wall_s": wall["run_up_serial"], "build_threads": threads,
             "ratio": wall["run_up"] / wall["constant"],
             "ratio_serial": wall["run_up_serial"] / wall["constant"],
-            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3,
-            "commands": commands(seconds, faults)}  # fmt: skip
+            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3, "pairs": pairs,
+            "commands": commands(seconds, faults, pairs)}  # fmt: skip
 
 
-def commands(seconds: float, faults: tuple) -> dict:
+def commands(seconds: float, faults: tuple, pairs: int = 3) -> dict:
     """The user's view: wall times of whole ``geardyn simulate`` commands (start-up, the model, the
-    run, the summary) of the run-up (build threads as by default, and none) and of the constant run."""
+    run, the summary) of the run-up (build threads as by default, and none) and of the constant run,
+    each the median of ``pairs`` runs in turn; the ratios are the medians of the ratios pair by pair."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = load_example("example_ii_b")
         errors = cfg.gear_errors.model_copy(update={"tooth_faults": faults})
@@ -105,13 +109,17 @@ def commands(seconds: float, faults: tuple) -> dict:
                    f"{seconds:g}"]  # fmt: skip
         runs = {"constant": ["--speed-rpm", "3000"], "run_up": ["--run-up", f"1000:5000:{seconds:g}"],
                 "run_up_serial": ["--run-up", f"1000:5000:{seconds:g}", "--build-threads", "0"]}  # fmt: skip
-        wall = {}
-        for name, extra in runs.items():
-            t0 = time.perf_counter()
-            subprocess.run([*geardyn, *extra], check=True, stdout=subprocess.DEVNULL)
-            wall[name] = time.perf_counter() - t0
-    return {**{f"{k}_wall_s": v for k, v in wall.items()}, "ratio": wall["run_up"] / wall["constant"],
-            "ratio_serial": wall["run_up_serial"] / wall["constant"]}  # fmt: skip
+        walls: dict[str, list] = {name: [] for name in runs}
+        for _ in range(pairs):
+            for name, extra in runs.items():
+                t0 = time.perf_counter()
+                subprocess.run([*geardyn, *extra], check=True, stdout=subprocess.DEVNULL)
+                walls[name].append(time.perf_counter() - t0)
+    ratio = [a / b for a, b in zip(walls["run_up"], walls["constant"], strict=True)]
+    serial = [a / b for a, b in zip(walls["run_up_serial"], walls["constant"], strict=True)]
+    return {**{f"{k}_wall_s": statistics.median(v) for k, v in walls.items()},
+            "ratio": statistics.median(ratio), "ratio_serial": statistics.median(serial),
+            "ratio_range": [min(ratio), max(ratio)]}  # fmt: skip
 
 
 STEP_TORQUES = (100.0, 60.0, 80.0, 45.0, 100.0, 70.0)  # [N m] from 56.5 N m, each to a point not built yet
@@ -257,6 +265,22 @@ def _due(msg: GearboxState, block_s: float) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 + block_s
 
 
+def _print_offline(res: dict, args) -> None:
+    if res["offline"]:
+        print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant, medians of "
+              f"{args.pairs} runs in turn (target <= 1.25):")  # fmt: skip
+    for name, r in res["offline"].items():
+        c = r["commands"]
+        print(f"  {name}, engine: {r['run_up_wall_s']:.2f} s with {r['build_threads']} build threads "
+              f"({r['run_up_serial_wall_s']:.2f} s without) vs {r['constant_wall_s']:.2f} s, ratio "
+              f"{r['ratio']:.2f} ({r['ratio_serial']:.2f}); a new operating point costs "
+              f"{r['new_point_ms']:.1f} ms, its discretisation included")
+        lo, hi = c["ratio_range"]
+        print(f"  {name}, whole `geardyn simulate` commands: {c['run_up_wall_s']:.2f} s "
+              f"({c['run_up_serial_wall_s']:.2f} s without build threads) vs {c['constant_wall_s']:.2f} s, "
+              f"ratio {c['ratio']:.2f} ({lo:.2f} to {hi:.2f}; {c['ratio_serial']:.2f} without)")
+
+
 def _values(msg: DiagnosticArray) -> dict[str, str]:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
@@ -269,10 +293,18 @@ def main() -> None:
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a node parameter for every HIL run (repeatable), e.g. lookahead:=0")
     ap.add_argument("--hil-only", action="store_true", help="skip the offline run-up")
+    ap.add_argument("--offline-only", action="store_true", help="only the offline run-up")
+    ap.add_argument("--pairs", type=int, default=3, help="offline runs of each case, in turn (medians)")
     args = ap.parse_args()
     crack = (ToothFault.model_validate(CRACK),)
-    res = {"offline": {} if args.hil_only else {"healthy": offline(args.runup_seconds, ()),
-                                                 "cracked": offline(args.runup_seconds, crack)}}  # fmt: skip
+    cases = {} if args.hil_only else {"healthy": (), "cracked": crack}
+    res = {"offline": {name: offline(args.runup_seconds, f, args.pairs) for name, f in cases.items()}}
+    if args.offline_only:
+        if args.json:
+            print(json.dumps(res))
+        else:
+            _print_offline(res, args)
+        return
     res["steps"] = {"healthy": steps_in_process(()), "cracked": steps_in_process(crack)}
     extra = tuple(args.param)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -298,18 +330,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(res))
         return
-    if res["offline"]:
-        print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant "
-              "(target <= 1.25):")  # fmt: skip
-    for name, r in res["offline"].items():
-        c = r["commands"]
-        print(f"  {name}, engine: {r['run_up_wall_s']:.2f} s with {r['build_threads']} build threads "
-              f"({r['run_up_serial_wall_s']:.2f} s without) vs {r['constant_wall_s']:.2f} s, ratio "
-              f"{r['ratio']:.2f} ({r['ratio_serial']:.2f}); a new operating point costs "
-              f"{r['new_point_ms']:.1f} ms, its exact build included")
-        print(f"  {name}, whole `geardyn simulate` commands: {c['run_up_wall_s']:.2f} s "
-              f"({c['run_up_serial_wall_s']:.2f} s without build threads) vs {c['constant_wall_s']:.2f} s, "
-              f"ratio {c['ratio']:.2f} ({c['ratio_serial']:.2f})")
+    _print_offline(res, args)
     to = ", ".join(map(str, STEP_TORQUES))
     print(f"torque steps in one process with the builder, 10 ms blocks, to {to} N m:")
     for name, r in res["steps"].items():

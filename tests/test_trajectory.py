@@ -552,7 +552,7 @@ def test_a_run_up_from_its_families_is_the_exact_one(ii_b, cracked, monkeypatch)
 
     fam = run()
     family_builds, member_builds = len(builds), len(members)
-    monkeypatch.setattr(stepper_module, "_speed_families", lambda system, min_points: None)
+    monkeypatch.setattr(speed_family.SpeedFamilies, "disc", lambda self, *a: None)
     builds.clear()
     exact = run()
     # (measured: healthy 2 exact builds and 15 members against 30 builds; cracked 7 and 57 against 73)

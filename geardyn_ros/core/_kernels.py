@@ -750,7 +750,7 @@ def model_augmented(s, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mea
 
 @njit(cache=True, nogil=True)
 def balance_powers(X, d):  # pragma: no cover - compiled
-    """Into d (n,): the powers of two of ``stepper._balance`` for the batch X (batch, n, n)."""
+    """Into d (n,): the powers of two of ``discretisation._balance`` for the batch X (batch, n, n)."""
     n = X.shape[-1]
     M = np.zeros((n, n))
     for b in range(X.shape[0]):

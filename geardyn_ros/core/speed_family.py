@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import cycle_exponentials, interpolated_products
+from .discretisation import CycleParts, DiscreteCycle
 from .model import GearSystem, LTVModel, OperatingCondition
-from .stepper import CycleParts, DiscreteCycle
 
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 

@@ -16,7 +16,9 @@ node are formed once. Then
 
 Operating-point changes take effect at the next sample (a block's first): the state there is the
 node states' Hermite interpolant, and the new discretisation continues from it with the mesh
-phase continuous, so run-ups and load steps give real transients.
+phase continuous, so run-ups and load steps give real transients. The discretisation is
+``discretisation``'s; on a speed trajectory (a run-up offline) a block's point takes it from a
+family of exact ones (``speed_family``).
 """
 
 from __future__ import annotations
@@ -28,38 +30,25 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Protocol
 
 import numpy as np
 
 from ._kernels import (
     BASE_CHANNELS,
-    balance_powers,
-    build_cycle,
     channel_names,
-    coast_channels,
-    cycle_margins,
     cycle_starts,
-    find_crossing,
-    hermite_states,
-    hermite_transition,
-    locate,
-    mesh_channels,
-    pair_margin,
-    sample_cycle,
     sample_phases,
 )
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
+from .discretisation import EPS, DiscreteCycle, periodic_state
 from .faults import FaultSchedule
 from .model import GearSystem, LTVModel, OperatingCondition, Regime, gear_faults, tooth_faults
+from .speed_family import SpeedFamilies
 
 __all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_operating_point"]
 
-_G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
-_HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
-_EPS = 1e-9  # relative nudge to take one-sided limits at nodes
 SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)  # every run's output rate (the run settings' bound too)
 
 
@@ -110,399 +99,10 @@ class DivergenceError(RuntimeError):
     """The state became non-finite or ran away: no output is emitted for the block."""
 
 
-def _expm(X: np.ndarray) -> np.ndarray:
-    """Matrix exponentials of a batch (..., n, n): balanced (a diagonal similarity by powers of
-    two, the same for the whole batch: positions [m] and velocities [m/s] differ by orders of
-    magnitude), then scaling and squaring with the degree-12 Taylor polynomial (error < 1e-15
-    relative after scaling the norm below 0.5), evaluated by Paterson-Stockmeyer in X^4 (five
-    products instead of Horner's eleven); vectorised over the batch, where scipy.linalg.expm loops."""
-    if X.size:
-        return _expm_balanced(X * (d := _balance(X))[None, :] / d[:, None], d)
-    return _expm_balanced(X, np.ones(X.shape[-1]))
-
-
-def _balance(X: np.ndarray) -> np.ndarray:
-    """Powers of two d such that D^-1 X D (D = diag(d)) has its off-diagonal row and column maxima
-    alike, over a batch (the sweeps of LAPACK's gebal on the batch's largest magnitudes). Positions
-    [m] and velocities [m/s] differ by the mesh frequencies: unbalanced, the exponent's norm is
-    ~1e4 where the dynamics' is ~0.25."""
-    d = np.empty(X.shape[-1])
-    balance_powers(np.ascontiguousarray(X.reshape(-1, *X.shape[-2:])), d)
-    return d
-
-
-def _expm_balanced(X: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """D exp(X) D^-1, D = diag(d)."""
-    norm = float(np.abs(X).sum(axis=-2).max()) if X.size else 0.0
-    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    Y = X / 2.0**squarings
-    eye = np.broadcast_to(np.eye(X.shape[-1]), X.shape)
-    Y2 = Y @ Y
-    Y3 = Y2 @ Y
-    Y4 = Y2 @ Y2
-    c = [1.0 / math.factorial(k) for k in range(13)]
-
-    def part(k: int) -> np.ndarray:  # c_k I + c_k+1 Y + c_k+2 Y^2 + c_k+3 Y^3
-        return c[k] * eye + c[k + 1] * Y + c[k + 2] * Y2 + c[k + 3] * Y3
-
-    E = part(0) + Y4 @ (part(4) + Y4 @ (part(8) + c[12] * Y4))
-    for _ in range(squarings):
-        E = E @ E
-    return E * (d[:, None] / d[None, :])
-
-
-def _gauss_points(s_a: np.ndarray, ds: np.ndarray) -> list[np.ndarray]:
-    """The two Gauss-Legendre points of each interval [s_a, s_a + ds] (fourth-order Magnus)."""
-    return [s_a + (0.5 - _G) * ds, s_a + (0.5 + _G) * ds]
-
-
-def _magnus(model: LTVModel, s_a: np.ndarray, s_b: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """Transition matrices of the augmented system over [s_a, s_b] (duration dt)."""
-    ds = s_b - s_a
-    A = model.augmented(np.concatenate(_gauss_points(s_a, ds)))
-    A1, A2 = A[: s_a.size], A[s_a.size :]
-    h = dt[:, None, None]
-    omega = 0.5 * h * (A1 + A2) + (math.sqrt(3.0) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
-    return _expm(omega)
-
-
-@dataclass
-class CycleParts:
-    """What an exact discretisation of one cycle of ``model`` is built from, on M uniform intervals
-    and the model's breakpoints: the nodes (P+1,) [m], the intervals' durations dt (P,) [s], the
-    augmented A at their two Gauss points (A1, A2) and just inside their ends (As, Ae; A1 when the
-    samples are exact, ``hermite`` False), the balancing powers d, and the pair terms at the ends:
-    k, mus (2, P, slots), kc (2, P, coast slots)."""
-
-    model: LTVModel
-    M: int
-    nodes: np.ndarray
-    dt: np.ndarray
-    A1: np.ndarray
-    A2: np.ndarray
-    As: np.ndarray
-    Ae: np.ndarray
-    d: np.ndarray
-    hermite: bool
-    k: np.ndarray
-    mus: np.ndarray
-    kc: np.ndarray
-
-    @classmethod
-    def of(cls, model: LTVModel, M: int) -> CycleParts:
-        lam, t_c = model.system.geometry.base_pitch, model.mesh_period
-        uniform = np.arange(M + 1) * lam / M
-        nodes = np.unique(np.concatenate([uniform, model.breakpoints, [lam]]))
-        nodes = nodes[(nodes >= 0) & (nodes <= lam)]
-        # drop nodes closer than 1e-9 lambda to a neighbour (keep the breakpoints' grid)
-        keep = np.concatenate([[True], np.diff(nodes) > 1e-9 * lam])
-        nodes = nodes[keep]
-        nodes[-1] = lam
-        s_a, s_b = nodes[:-1], nodes[1:]
-        dt = (s_b - s_a) / lam * t_c
-        ds = s_b - s_a
-        hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
-        # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
-        # its ends: one evaluation
-        at = _gauss_points(s_a, ds)
-        if hermite:
-            at += [s_a + _EPS * ds, s_b - _EPS * ds]
-        na = model.n_state + 1
-        A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
-        ends = np.concatenate([s_a + _EPS * ds, s_b - _EPS * ds])
-        k, mus, kc = (x.reshape(2, ds.size, -1) for x in model.end_terms(ends))
-        return cls(model=model, M=M, nodes=nodes, dt=dt, A1=A[0], A2=A[1], As=A[2 if hermite else 0],
-                   Ae=A[3 if hermite else 0], d=_balance(A[0]), hermite=hermite, k=k, mus=mus,
-                   kc=kc)  # fmt: skip
-
-
-@dataclass
-class DiscreteCycle:
-    """Exact discretisation of one mesh cycle of ``model``."""
-
-    model: LTVModel
-    s_nodes: np.ndarray  # (P+1,) roll distance of the nodes [m], 0 ... lambda
-    P: np.ndarray  # (P+1, n, n) cycle start -> node, augmented
-    C: np.ndarray | None  # (P, 4, n, n) Hermite coefficients, or None (exact sampling)
-    monodromy: np.ndarray
-    uniform_step: int  # a node index stride that lands on the uniform grid
-    kS: np.ndarray  # (P, n+1) pair stiffness at the start (right limit) of each interval
-    kE: np.ndarray  # (P, n+1) ... at its end (left limit)
-    musS: np.ndarray  # (P, n+1) signed friction coefficient mu_i s_i, start and end
-    musE: np.ndarray
-    balance: np.ndarray  # (n,) the powers of two that balance the cycle's Magnus exponents
-    kcS: np.ndarray  # (P, coast slots) coast pairs' stiffness at the ends of each interval (nonlinear
-    kcE: np.ndarray  # contact; (P, 0) for the linear model). kS ... kcE: in or out of contact alike
-    forcing: float = 1.0  # what the arrays' forcing column (their last) is multiplied by (``scaled``)
-
-    @classmethod
-    def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
-        parts = CycleParts.of(model, cls.points(model, min_points, max_points))
-        P = np.empty((parts.nodes.size, *parts.A1.shape[1:]))
-        na = P.shape[1]
-        C = np.empty((parts.dt.size if parts.hermite else 0, na - 1, 4 * na))
-        build_cycle(parts.A1, parts.A2, parts.As, parts.Ae, parts.dt, parts.d, P, C)
-        return cls.of_parts(parts, P, C if parts.hermite else None)
-
-    @staticmethod
-    def points(model: LTVModel, min_points: int = 256, max_points: int = 4096) -> int:
-        """The uniform intervals of a cycle: a power of two from ``min_points`` on, the fewest that keep
-        rho(A) h at most 0.25 (``max_points`` at most)."""
-        M = min_points
-        while max_points > M and model.spectral_radius * model.mesh_period / M > 0.25:
-            M *= 2
-        return M
-
-    @classmethod
-    def of_parts(cls, parts: CycleParts, P: np.ndarray, C: np.ndarray | None, *,
-                 model: LTVModel | None = None, forcing: float = 1.0) -> DiscreteCycle:  # fmt: skip
-        """The discretisation of ``parts`` (or of ``model``, on their node grid) with node products P
-        and Hermite coefficients C."""
-        return cls(model=parts.model if model is None else model, s_nodes=parts.nodes, P=P, C=C,
-                   monodromy=P[-1], uniform_step=parts.M, kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0],
-                   musE=parts.mus[1], balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1],
-                   forcing=forcing)  # fmt: skip
-
-    @property
-    def nbytes(self) -> int:
-        """The bytes of its own arrays: the node products and the Hermite coefficients (a scaled
-        discretisation shares them with the one it was scaled from: 0)."""
-        if self.forcing != 1.0:
-            return 0
-        return self.P.nbytes + (0 if self.C is None else self.C.nbytes)
-
-    @property
-    def intervals(self) -> int:
-        return self.s_nodes.size - 1
-
-    _ARRAYS = ("s_nodes", "P", "C", "uniform_step", "kS", "kE", "musS", "musE", "balance", "kcS", "kcE")
-
-    def arrays(self) -> dict:
-        """Everything but the model (what a builder in another process hands back)."""
-        return {name: getattr(self, name) for name in self._ARRAYS}
-
-    @classmethod
-    def from_arrays(cls, model: LTVModel, arrays: dict) -> DiscreteCycle:
-        return cls(model=model, monodromy=arrays["P"][-1], **arrays)
-
-    def scaled(self, model: LTVModel) -> DiscreteCycle:
-        """This discretisation for ``model``, which differs from this one's in its forcing W alone
-        (an interim point's, ``Stepper``). The forcing is the augmented matrices' last column and
-        enters every transition, node product and Hermite coefficient linearly, through their last
-        column: the arrays are shared, and applied with the augmented state's last entry (the
-        forcing's multiplier) scaled by W'/W (``forcing``); the monodromy is a scaled copy."""
-        if not self.model.W > 0:
-            raise ValueError("a discretisation without load has no forcing to scale")
-        f = self.forcing * model.W / self.model.W
-        mono = self.P[-1].copy()
-        mono[:-1, -1] *= f
-        return dataclasses.replace(self, model=model, monodromy=mono, forcing=f)
-
-    def _forced(self, Z: np.ndarray) -> np.ndarray:
-        """Augmented states Z (..., n+1) with the forcing's multiplier applied (``forcing``)."""
-        if self.forcing == 1.0:
-            return Z
-        Z = np.array(Z, dtype=float)
-        Z[..., -1] *= self.forcing
-        return Z
-
-    def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
-        """Augmented state at the cycle start of the steady-state response."""
-        return periodic_state(self.monodromy, self.model.n_osc, w)
-
-    def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(interval index, fraction in it) of roll distances s in [0, lambda]."""
-        j = np.empty(s.size, dtype=np.int64)
-        theta = np.empty(s.size)
-        cells = self.uniform_step
-        locate(s, self.s_nodes, self._cell_first, cells / self.s_nodes[-1], j, theta)
-        return j, theta
-
-    @cached_property
-    def _cell_first(self) -> np.ndarray:
-        """For each uniform cell, the first node index at or below its start."""
-        lam = self.s_nodes[-1]
-        starts = np.arange(self.uniform_step) * lam / self.uniform_step
-        return np.maximum(np.searchsorted(self.s_nodes, starts, side="right") - 1, 0)
-
-    def states(self, j: np.ndarray, theta: np.ndarray, cyc: np.ndarray, Z0: np.ndarray) -> np.ndarray:
-        """States (S, n) in intervals j at fractions theta, from cycle-start states Z0[cyc]."""
-        n = self.monodromy.shape[0] - 1
-        Z0 = self._forced(Z0)
-        if self.C is not None:
-            out = np.empty((j.size, n))
-            hermite_states(self.C, j, theta, cyc, Z0, out)
-            return out
-        lam, t_c = self.model.system.geometry.base_pitch, self.model.mesh_period
-        z_node = np.einsum("sij,sj->si", self.P[j], Z0[cyc])
-        z_node[:, -1] = 1.0  # (the model's own Magnus step on: its forcing is the model's)
-        s_a = self.s_nodes[j]
-        s = s_a + theta * (self.s_nodes[j + 1] - s_a)
-        part = _magnus(self.model, s_a, s, (s - s_a) / lam * t_c)
-        return np.einsum("sij,sj->si", part, z_node)[:, :-1]
-
-    def transition(self, s: float) -> np.ndarray:
-        """Transition (n+1, n+1) of the augmented state from the cycle start to roll distance s: the
-        cubic Hermite one between the exact node states, the interpolant every sample takes (against
-        the references it is as accurate as a Magnus step over the rest of the interval, at a tenth of
-        the cost); where the samples are exact (very low speed, no Hermite coefficients), the node
-        product and one Magnus step over the rest of the interval (the cycle's compiled kernel)."""
-        if self.C is None:
-            return self._partial(s)
-        return self.hermite_transition(s)
-
-    def _partial(self, s: float) -> np.ndarray:
-        j = min(max(int(np.searchsorted(self.s_nodes, s, side="right")) - 1, 0), self.intervals - 1)
-        s_j = self.s_nodes[j]
-        P_j = self.P[j]
-        if self.forcing != 1.0:
-            P_j = P_j.copy()
-            P_j[:-1, -1] *= self.forcing
-        if s - s_j <= 1e-12 * self.s_nodes[-1]:
-            return P_j
-        m = self.model
-        ds = s - s_j
-        A = m.augmented(np.array(_gauss_points(s_j, ds)))
-        step = np.empty((2, *A.shape[1:]))
-        build_cycle(A[:1], A[1:], A[:1], A[:1], np.array([ds / m.system.geometry.base_pitch * m.mesh_period]),
-                    self.balance, step, np.empty((0, A.shape[1] - 1, 4 * A.shape[1])))  # fmt: skip
-        return step[1] @ P_j
-
-    def hermite_transition(self, s: float) -> np.ndarray:
-        """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
-        Hermite coefficients give (``states`` applies it sample by sample)."""
-        j, theta = self.locate(np.array([s]))
-        out = np.empty((self.P.shape[1],) * 2)
-        hermite_transition(self.C, int(j[0]), float(theta[0]), self.forcing, out)
-        return out
-
-    def contact_channels(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray,
-                         tol: float = math.inf) -> tuple[np.ndarray, tuple[int, int]]:  # fmt: skip
-        """(channels, (sample, pair) of the first contradiction of the contact state by more than
-        ``tol`` [N] or (-1, -1))."""
-        m = self.model
-        a, b = m.system.split
-        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
-        out = np.empty((j.size, self._columns))
-        hit = np.full(2, -1, dtype=np.int64)
-        nonlinear = m.contact == "nonlinear"
-        mesh_channels(z, j, theta, g, self.kS, self.kE, self.musS, self.musE, m.drive_on, nonlinear, tol,
-                      c_damp, m.K_bear, m.C_bear, a, b, exc, excR, out, hit)  # fmt: skip
-        coast_channels(z, j, theta, gc, backlash, self.kS, self.kE, m.drive_on, self.kcS, self.kcE,
-                       m.coast_on, tol, c_damp, excc, excRc, out, hit)  # fmt: skip
-        return out, (int(hit[0]), int(hit[1]))
-
-    def sample(self, sel: np.ndarray, s: np.ndarray, cyc: np.ndarray, Z0: np.ndarray, tol: float,
-               z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
-        """Samples ``sel`` (indices into the roll distances s [m], their cycles cyc and the outputs'
-        rows) of the cycles that start in the augmented states Z0[cyc]: their states into z, their
-        channels (``contact_channels``) into table's first columns and their static TE [m] into ste,
-        in one compiled call; returns (sample, pair) of the first contradiction of the contact state
-        by more than ``tol`` [N], or (-1, -1)."""
-        if self.C is None:  # samples propagated exactly (very low speed)
-            j, theta = self.locate(s[sel])
-            z[sel] = self.states(j, theta, cyc[sel], Z0)
-            table[sel, : self._columns], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
-            ste[sel] = self.model.table.static_te(s[sel])
-            return (int(sel[first]), pair) if first >= 0 else (-1, -1)
-        hit = np.full(2, -1, dtype=np.int64)
-        sample_cycle(sel, s, cyc, Z0, self.forcing, *self._sample_args, tol, z, table, ste, hit)
-        return int(hit[0]), int(hit[1])
-
-    @cached_property
-    def _sample_args(self) -> tuple:
-        """The arguments of ``sample_cycle`` this discretisation fixes."""
-        m = self.model
-        a, b = m.system.split
-        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
-        return (self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
-                *m.table.segment_ste, m.table.s_exit, g, self.kS, self.kE, self.musS, self.musE, m.drive_on,
-                m.contact == "nonlinear", c_damp, m.K_bear, m.C_bear, a, b, exc, excR, gc, backlash, self.kcS,
-                self.kcE, m.coast_on, excc, excRc)  # fmt: skip
-
-    @cached_property
-    def _columns(self) -> int:
-        return len(channel_names(self.kS.shape[1]))
-
-    @cached_property
-    def _contact_args(self) -> tuple:
-        """The model's coupling and excitation arguments of the contact kernels."""
-        m = self.model
-        c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
-        excR = m.exc @ m.R if m.n_osc else m.exc
-        excRc = m.exc_coast @ m.R if m.n_osc else m.exc_coast
-        backlash = m.backlash if m.contact == "nonlinear" else 0.0
-        return m.g, m.g_coast, backlash, c_damp, m.exc, excR, m.exc_coast, excRc
-
-    def cycle_margins(self, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
-        """The contact margin [N] of one pair at roll distances s of the cycle that starts in the
-        augmented state Z0."""
-        if self.C is None:  # exact sampling (very low speed)
-            j, theta = self.locate(s)
-            z = self.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
-            return self.margins(j, theta, z, pair)
-        out = np.empty(s.size)
-        cycle_margins(s, self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
-                      self._forced(Z0), *self._margin_args, pair, out)  # fmt: skip
-        return out
-
-    def crossing(self, Z0: np.ndarray, t_c0: float, lo: float, hi: float, m_lo: float, m_hi: float, on: bool,
-                 resolution: float, pair: int) -> tuple[float, float, float, float]:  # fmt: skip
-        """[lo, hi] (cycle time [s], the cycle starting at t_c0 in state Z0) narrowed to
-        ``resolution`` around where the pair's margin first takes the wrong sign for its state ``on``:
-        nested 33-point grids (``_kernels.find_crossing``), with the margins there."""
-        t_c, lam = self.model.mesh_period, self.s_nodes[-1]
-        if self.C is not None:
-            return find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, self.s_nodes,
-                                 self._cell_first, self.uniform_step / lam, self.C, self._forced(Z0),
-                                 *self._margin_args, pair)  # fmt: skip
-        while hi - lo > resolution:
-            T = np.linspace(lo, hi, 33)
-            m = self.cycle_margins(Z0, np.clip((T - t_c0) / t_c, 0.0, 1.0) * lam, pair)
-            m[0], m[-1] = m_lo, m_hi
-            bad = m < 0.0 if on else m > 0.0
-            bad[-1] = True
-            i = int(np.argmax(bad))
-            lo, hi, m_lo, m_hi = T[i - 1], T[i], m[i - 1], m[i]
-        return lo, hi, m_lo, m_hi
-
-    @cached_property
-    def _margin_args(self) -> tuple:
-        """The ``pair_margin`` arguments between the states and the pair."""
-        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
-        return g, gc, b, self.kS, self.kE, self.kcS, self.kcE, c_damp, exc, excR, excc, excRc
-
-    def margins(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, pair: int) -> np.ndarray:
-        """The contact margin [N] of one pair (drive slots, then coast slots) at states z in intervals
-        j at fractions theta (``_kernels.pair_margin``)."""
-        out = np.empty(j.size)
-        pair_margin(z, j, theta, *self._margin_args, pair, out)
-        return out
-
-
 def torque_step(op: OperatingCondition, to: OperatingCondition) -> bool:
     """Whether ``to``'s torque is a step from ``op``'s, beyond NEARBY of it: one that a paced run
     takes at once, as an interim point (:class:`Stepper`)."""
     return abs(to.torque - op.torque) > NEARBY * abs(op.torque)
-
-
-def periodic_state(monodromy: np.ndarray, n_osc: int, w: np.ndarray | None = None) -> np.ndarray:
-    """Augmented state at the start of a period (transition ``monodromy``) of the periodic
-    response. With gear errors (oscillator states w, turning by R_c per period) it is the forced
-    response z = Z w + z0 with (I - Phi) z0 = gamma and Phi Z - Z R_c = -Gamma_w (a Sylvester
-    equation)."""
-    n = monodromy.shape[0] - 1
-    m = n - n_osc  # elastic states
-    Phi, gam = monodromy[:m, :m], monodromy[:m, n]
-    z0 = np.linalg.solve(np.eye(m) - Phi, gam)
-    if not n_osc:
-        return np.append(z0, 1.0)
-    from scipy.linalg import solve_sylvester
-
-    Gw, Rc = monodromy[:m, m:n], monodromy[m:n, m:n]
-    Z = solve_sylvester(Phi, -Rc, -Gw)
-    w = np.asarray(w, dtype=float)
-    return np.concatenate([z0 + Z @ w, w, [1.0]])
 
 
 class DiscretisationBuilder(Protocol):
@@ -561,7 +161,7 @@ class Stepper:
         self._previous: dict[OperatingCondition, OperatingCondition] = {}  # announced op -> the one before it
         # a speed trajectory's points from families of exact discretisations (``speed_family``); not
         # with a builder (real time: it builds each new point in another process)
-        self._families = None if builder is not None else _speed_families(system, min_points)
+        self._families = None if builder is not None else SpeedFamilies(system, min_points=min_points)
         self._before: OperatingCondition | None = None  # the point in force before the current one
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)
@@ -636,8 +236,8 @@ class Stepper:
             z = np.zeros(n)
             z[o], z[-1] = w, 1.0
         elif initial == "static":
-            K, _ = m.stiffness_damping(np.array(_EPS * self._lam))
-            eK, _ = m.coupling(np.array(_EPS * self._lam))
+            K, _ = m.stiffness_damping(np.array(EPS * self._lam))
+            eK, _ = m.coupling(np.array(EPS * self._lam))
             z = np.zeros(n)
             z[:N] = np.linalg.solve(K, m.forcing - (eK * (m.exc @ w) if m.n_osc else 0.0))
             z[o], z[-1] = w, 1.0
@@ -1385,8 +985,3 @@ def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
             system.stiffness.cycle_table(op.torque, ((slot, grown),))
     return faults
 
-
-def _speed_families(system: GearSystem, min_points: int):
-    from .speed_family import SpeedFamilies  # (it builds on this module's DiscreteCycle)
-
-    return SpeedFamilies(system, min_points=min_points)
