@@ -47,14 +47,14 @@ def family_op(op: OperatingCondition) -> OperatingCondition:
 
 @dataclass
 class _Member:
-    """One grid point's parts, without the Gauss-point matrices (only their transitions E)."""
+    """One grid point's parts, without their matrices: X holds them as the points interpolate them."""
 
     parts: CycleParts
-    E: np.ndarray  # (P, n, n) the intervals' transitions
+    X: np.ndarray  # (P, 3n, n) each interval's transition, then A just inside its start and its end
 
     @property
     def nbytes(self) -> int:
-        return self.E.nbytes + self.parts.As.nbytes + self.parts.Ae.nbytes
+        return self.X.nbytes
 
 
 class SpeedFamilies:
@@ -103,11 +103,10 @@ class SpeedFamilies:
         first = members[1].parts
         lam = g.base_pitch
         dt = np.diff(first.nodes) / lam * t_c
-        P = np.empty((first.nodes.size, *first.As.shape[1:]))
-        C = np.empty((dt.size, P.shape[1] - 1, 4 * P.shape[1]))
-        N = members[1].parts.model.n_dof  # (the rows of A that the speed changes: N to n - 1)
-        interpolated_products(w, *(m.E for m in members), *(m.parts.As for m in members),
-                              *(m.parts.Ae for m in members), N, dt, P, C)  # fmt: skip
+        n = members[1].X.shape[2]
+        P = np.empty((first.nodes.size, n, n))
+        C = np.empty((dt.size, n - 1, 4 * n))
+        interpolated_products(w, *(m.X for m in members), dt, P, C)
         mus = sum(wi * m.parts.mus for wi, m in zip(w, members, strict=True))
         parts = dataclasses.replace(first, mus=mus)
         model = self.system.model(op, key) if model is None else model
@@ -150,7 +149,9 @@ class SpeedFamilies:
         E = np.empty(parts.A1.shape)
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
         self.built += 1
-        return _Member(dataclasses.replace(parts, A1=parts.A1[:0], A2=parts.A2[:0]), E)
+        X = np.concatenate([E, parts.As, parts.Ae], axis=1)
+        none = parts.A1[:0]
+        return _Member(dataclasses.replace(parts, A1=none, A2=none, As=none, Ae=none), X)
 
     def _add(self, name: tuple, member: _Member | None) -> None:
         """(None: a grid point whose samples would be exact, no Hermite coefficients: no family.)"""
