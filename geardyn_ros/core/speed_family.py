@@ -6,8 +6,8 @@ speed enters those transitions smoothly, through the intervals' durations (the m
 and the friction (Benedict-Kelley depends on the sliding speeds); the node grid depends on the
 load alone. So a point between four *members*, exact discretisations on one node grid at mesh
 periods t_c = GRID_RATIO ** k seconds (integers k), takes each interval's transition, and the
-matrices at its ends, as the cubic Lagrange interpolant in t_c of the members' (a 5 % grid: 1e-8
-of the node products, against the 1e-4 the trajectory tests allow), and forms the node products
+matrices at its ends, as the cubic Lagrange interpolant in t_c of the members' (a 5 % grid: the
+exact build's arrays to about 3e-7, against the 1e-4 the trajectory tests allow), and forms the node products
 and the Hermite coefficients from them: about a quarter of an exact build's arithmetic, and no
 model matrices, friction tables or eigenvalues to evaluate. Members are built once per family
 and grid point, as the trajectory reaches them.
