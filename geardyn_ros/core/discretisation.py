@@ -29,11 +29,21 @@ from ._kernels import (
 )
 from .model import LTVModel
 
-__all__ = ["CycleParts", "DiscreteCycle", "periodic_state"]
+__all__ = ["CycleParts", "DiscreteCycle", "periodic_state", "uniform_intervals"]
 
 _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
 _HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
 EPS = 1e-9  # relative nudge to take one-sided limits at nodes
+
+
+def uniform_intervals(rho: float, t_c: float, min_points: int = 256, max_points: int = 4096) -> int:
+    """The uniform intervals of a cycle of period t_c [s] whose A has the spectral radius rho [1/s]:
+    a power of two from ``min_points`` on, the fewest that keep rho h at most 0.25 (``max_points``
+    at most)."""
+    M = min_points
+    while max_points > M and rho * t_c / M > 0.25:
+        M *= 2
+    return M
 
 
 def _expm(X: np.ndarray) -> np.ndarray:
@@ -172,12 +182,8 @@ class DiscreteCycle:
 
     @staticmethod
     def points(model: LTVModel, min_points: int = 256, max_points: int = 4096) -> int:
-        """The uniform intervals of a cycle: a power of two from ``min_points`` on, the fewest that keep
-        rho(A) h at most 0.25 (``max_points`` at most)."""
-        M = min_points
-        while max_points > M and model.spectral_radius * model.mesh_period / M > 0.25:
-            M *= 2
-        return M
+        """The uniform intervals of a cycle of ``model`` (:func:`uniform_intervals`)."""
+        return uniform_intervals(model.spectral_radius, model.mesh_period, min_points, max_points)
 
     @classmethod
     def of_parts(cls, parts: CycleParts, P: np.ndarray, C: np.ndarray | None, *,

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import cycle_exponentials, interpolated_products
-from .discretisation import CycleParts, DiscreteCycle
+from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
 from .model import GearSystem, LTVModel, OperatingCondition
 
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
@@ -88,9 +88,7 @@ class SpeedFamilies:
         k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
         try:
             rho = self._spectral_radius(family, key, k)
-            M = self.min_points
-            while self.max_points > M and rho * t_c / M > 0.25:
-                M *= 2
+            M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
             members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
         except ValueError:  # a member's speed outside the model's range
             return None
