@@ -524,6 +524,8 @@ class LTVModel:
         coast slots; (P, 0) for the linear model), compiled in one pass (what a discretisation keeps
         at the ends of its intervals)."""
         s = np.ascontiguousarray(s, dtype=float)
+        # a[:6]: the table's segments (xs0, k0, xs1, k1), s_exit, the slot offsets; a[7:12]: the friction
+        # table (mu_u, mu_v), mu_mean, local, L_AP (``_kernel_arguments``)
         a = self._kernel_arguments
         n_coast = self.coast_on.size if self.contact == "nonlinear" else 0
         k, mus, kc = np.empty((s.size, a[5].size)), np.empty((s.size, a[5].size)), np.empty((s.size, n_coast))
