@@ -30,3 +30,12 @@ def status_sink():
             self.seen.append(st)
 
     return Statuses()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cache_dir(tmp_path_factory):
+    """The tests' caches (``core/disk_cache``) in a folder of their own, not the user's: shared by
+    the session's tests and the commands they start."""
+    import os
+
+    os.environ["GEARDYN_CACHE_DIR"] = str(tmp_path_factory.mktemp("cache"))

@@ -21,6 +21,7 @@ or acceleration, and the contact-state variants of the nonlinear contact keep ex
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import threading
 from collections import OrderedDict
@@ -30,11 +31,13 @@ import numpy as np
 
 from ._kernels import cycle_exponentials, interpolated_products
 from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
+from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
 
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
+_FIELDS = ("nodes", "d", "k", "mus", "kc", "X")  # a member's stored arrays, in order (``_Member.arrays``)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -47,30 +50,59 @@ def family_op(op: OperatingCondition) -> OperatingCondition:
 
 @dataclass
 class _Member:
-    """One grid point's parts, without their matrices: X holds them as the points interpolate them."""
+    """One grid point's discretisation as its points use it: its node grid (M uniform intervals and
+    the model's breakpoints), balancing powers d, the pair terms at the interval ends (k, mus, kc as
+    in :class:`CycleParts`), and X, each interval's transition, then A just inside its start and
+    its end: (P, 3n, n)."""
 
-    parts: CycleParts
-    X: np.ndarray  # (P, 3n, n) each interval's transition, then A just inside its start and its end
+    M: int
+    nodes: np.ndarray
+    d: np.ndarray
+    k: np.ndarray
+    mus: np.ndarray
+    kc: np.ndarray
+    X: np.ndarray
 
     @property
     def nbytes(self) -> int:
         return self.X.nbytes
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """What the disk keeps of it (:meth:`of_arrays` makes it again)."""
+        return tuple(getattr(self, f) for f in _FIELDS)
+
+    @classmethod
+    def of_arrays(cls, M: int, arrays: list[np.ndarray]) -> _Member:
+        return cls(M, **dict(zip(_FIELDS, arrays, strict=True)))
+
+    def parts(self, model: LTVModel, dt: np.ndarray, mus: np.ndarray) -> CycleParts:
+        """The parts of a point of ``model`` on this member's grid (intervals dt, friction mus), as a
+        discretisation takes them (without the A the point never evaluates)."""
+        none = self.X[:0]
+        return CycleParts(model=model, M=self.M, nodes=self.nodes, dt=dt, A1=none, A2=none, As=none, Ae=none,
+                          d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
 
 
 class SpeedFamilies:
     """The members of every family a run meets, for its points' discretisations (:meth:`disc`);
     any thread may ask."""
 
-    def __init__(self, system: GearSystem, *, min_points: int = 256, max_points: int = 4096) -> None:
+    def __init__(self, system: GearSystem, *, min_points: int = 256, max_points: int = 4096,
+                 store: ArrayStore | None = None) -> None:  # fmt: skip
+        """``store``: where members and spectral radii are kept between runs (None: nowhere)."""
         self.system = system
         self.min_points = min_points
         self.max_points = max_points
+        self.store = store
+        self._config: str | None = None  # the configuration's digest, the stored names' first part
         self._members: OrderedDict[tuple, _Member] = OrderedDict()
         self._bytes = 0
         self._radius: dict[tuple, float] = {}  # (family, fault key, k) -> rho(A) at the member's speed
         self._lock = threading.Lock()
         self._building: dict[tuple, threading.Lock] = {}
         self.built = 0  # members built so far
+        self.loaded = 0  # ... and taken from the store
 
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
@@ -92,30 +124,42 @@ class SpeedFamilies:
             members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
         except ValueError:  # a member's speed outside the model's range
             return None
-        if any(m is None for m in members) or any(not np.array_equal(m.parts.nodes, members[1].parts.nodes)
+        if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
                                                   for m in members):  # fmt: skip
             return None
         grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
         w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
                       for i in range(4)])  # fmt: skip
-        first = members[1].parts
-        lam = g.base_pitch
-        dt = np.diff(first.nodes) / lam * t_c
-        n = members[1].X.shape[2]
+        first = members[1]
+        dt = np.diff(first.nodes) / g.base_pitch * t_c
+        n = first.X.shape[2]
         P = np.empty((first.nodes.size, n, n))
         C = np.empty((dt.size, n - 1, 4 * n))
         interpolated_products(w, *(m.X for m in members), dt, P, C)
-        mus = sum(wi * m.parts.mus for wi, m in zip(w, members, strict=True))
-        parts = dataclasses.replace(first, mus=mus)
+        mus = sum(wi * m.mus for wi, m in zip(w, members, strict=True))
         model = self.system.model(op, key) if model is None else model
-        return DiscreteCycle.of_parts(parts, P, C, model=model)
+        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C)
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))
         if rho is None:
-            rho = self._model(family, key, k).spectral_radius
+            name = self._name("radius", family, key, k)
+            stored = None if self.store is None else self.store.get(name, 1)
+            if stored is not None:
+                rho = float(stored[0])
+            else:
+                rho = self._model(family, key, k).spectral_radius
+                if self.store is not None:
+                    self.store.put(name, [np.array(rho)])
             self._radius[(family, key, k)] = rho
         return rho
+
+    def _name(self, *parts) -> tuple:
+        """A stored entry's name: the configuration, the grid's bounds and ``parts``."""
+        if self._config is None:
+            text = self.system.config.model_dump_json()
+            self._config = hashlib.sha256(text.encode()).hexdigest()
+        return (self._config, self.min_points, self.max_points, *parts)
 
     def _model(self, family: OperatingCondition, key: tuple, k: int):
         speed = self.system.geometry.base_pitch / (GRID_RATIO**k * self.system.geometry.r_bp)
@@ -141,6 +185,12 @@ class SpeedFamilies:
         return member
 
     def _build(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
+        """The member, from the store if it has it (else built, and stored)."""
+        name = self._name("member", family, key, M, k)
+        stored = None if self.store is None else self.store.get(name, len(_FIELDS))
+        if stored is not None:
+            self.loaded += 1
+            return _Member.of_arrays(M, stored)
         parts = CycleParts.of(self._model(family, key, k), M)
         if not parts.hermite:
             return None
@@ -148,8 +198,10 @@ class SpeedFamilies:
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
         self.built += 1
         X = np.concatenate([E, parts.As, parts.Ae], axis=1)
-        none = parts.A1[:0]
-        return _Member(dataclasses.replace(parts, A1=none, A2=none, As=none, Ae=none), X)
+        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, X)
+        if self.store is not None:
+            self.store.put(name, member.arrays)
+        return member
 
     def _add(self, name: tuple, member: _Member | None) -> None:
         """(None: a grid point whose samples would be exact, no Hermite coefficients: no family.)"""

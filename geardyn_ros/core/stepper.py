@@ -43,6 +43,7 @@ from ._kernels import (
 from .block import Block, BlockRecord
 from .config import check_tooth_faults
 from .discretisation import EPS, DiscreteCycle, periodic_state
+from .disk_cache import ArrayStore
 from .faults import FaultSchedule
 from .model import GearSystem, LTVModel, OperatingCondition, Regime, gear_faults, tooth_faults
 from .speed_family import SpeedFamilies
@@ -161,7 +162,8 @@ class Stepper:
         self._previous: dict[OperatingCondition, OperatingCondition] = {}  # announced op -> the one before it
         # a speed trajectory's points from families of exact discretisations (``speed_family``); not
         # with a builder (real time: it builds each new point in another process)
-        self._families = None if builder is not None else SpeedFamilies(system, min_points=min_points)
+        self._families = None if builder is not None else SpeedFamilies(
+            system, min_points=min_points, store=ArrayStore.default("speed_families"))
         self._before: OperatingCondition | None = None  # the point in force before the current one
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)

@@ -1,0 +1,170 @@
+"""Arrays kept on disk between runs, by name (:class:`ArrayStore`): the speed families' members
+(``speed_family``), which cost milliseconds each to build and are the same in every run of one
+configuration and one version of this package.
+
+Where: ``$GEARDYN_CACHE_DIR`` if set (``off`` or an empty value: no cache), else
+``$XDG_CACHE_HOME/geardyn_ros``, else ``~/.cache/geardyn_ros`` (:func:`cache_dir`). Each store has
+a folder there, and in it one folder per *fingerprint*: the bytes of this package's physics
+sources (``core/*.py``) and the numpy and numba versions. A change of any of them starts an empty
+folder, and the first store a process writes to removes the others. A store keeps at most
+``max_bytes`` (``$GEARDYN_CACHE_BYTES``, default 2 GiB); the least recently used entries go first.
+
+An entry is written to a temporary file and renamed into place, so processes that share the
+folder (a sweep's workers) never read half an entry. An entry that cannot be read is removed and
+reported as missing; a folder that cannot be written is reported once and the store works
+without it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import tempfile
+import threading
+import warnings
+from collections.abc import Sequence
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+from numpy.lib import format as npy
+
+__all__ = ["ArrayStore", "cache_dir"]
+
+ENV_DIR = "GEARDYN_CACHE_DIR"
+ENV_BYTES = "GEARDYN_CACHE_BYTES"
+DEFAULT_BYTES = 2 << 30
+_OFF = ("", "off", "none", "0", "false", "no")
+
+
+def cache_dir() -> Path | None:
+    """The folder of geardyn's caches on this machine, or None when caching is off (see the module
+    docstring)."""
+    value = os.environ.get(ENV_DIR)
+    if value is not None:
+        return None if value.strip().lower() in _OFF else Path(value).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "geardyn_ros"
+
+
+def _max_bytes() -> int:
+    value = os.environ.get(ENV_BYTES)
+    if value is None:
+        return DEFAULT_BYTES
+    try:
+        out = int(float(value))
+    except ValueError:
+        out = -1
+    if out < 0:
+        raise ValueError(f"{ENV_BYTES} = {value!r} is not allowed; allowed: a number of bytes >= 0")
+    return out
+
+
+@cache
+def fingerprint() -> str:
+    """What the stored arrays depend on besides their names: the physics sources and the numeric
+    libraries' versions."""
+    import numba
+
+    h = hashlib.sha256(f"numpy {np.__version__} numba {numba.__version__}".encode())
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:20]
+
+
+class ArrayStore:
+    """Named tuples of arrays in ``root/namespace/<fingerprint>/`` (see the module docstring); any
+    thread may use it. A name is any tuple whose ``repr`` is exact (floats, strings, dataclasses of
+    them), hashed."""
+
+    def __init__(self, root: Path, namespace: str, *, max_bytes: int | None = None) -> None:
+        self.top = Path(root) / namespace
+        self.dir = self.top / fingerprint()
+        self.max_bytes = _max_bytes() if max_bytes is None else max_bytes
+        self._lock = threading.Lock()
+        self._total: int | None = None  # the entries' bytes as this process knows them (None: not scanned)
+        self._broken = False  # the folder could not be written: reported once, then no writes
+
+    @classmethod
+    def default(cls, namespace: str) -> ArrayStore | None:
+        """The store ``namespace`` in :func:`cache_dir`, or None when caching is off."""
+        root = cache_dir()
+        return None if root is None else cls(root, namespace)
+
+    def _path(self, name: tuple) -> Path:
+        return self.dir / (hashlib.sha256(repr(name).encode()).hexdigest()[:32] + ".npy")
+
+    def get(self, name: tuple, count: int) -> list[np.ndarray] | None:
+        """The ``count`` arrays stored as ``name``, or None."""
+        path = self._path(name)
+        try:
+            with open(path, "rb") as f:
+                arrays = [npy.read_array(f, allow_pickle=False) for _ in range(count)]
+                if f.read(1):
+                    raise ValueError("more arrays than asked for")
+        except (FileNotFoundError, NotADirectoryError):
+            return None
+        except (OSError, ValueError, EOFError):  # a damaged entry: gone, and built again
+            with contextlib.suppress(OSError):
+                path.unlink(missing_ok=True)
+            return None
+        with contextlib.suppress(OSError):
+            os.utime(path)  # (least recently used go first)
+        return arrays
+
+    def put(self, name: tuple, arrays: Sequence[np.ndarray]) -> None:
+        """Store ``arrays`` as ``name`` (then keep the store within its bytes)."""
+        if self._broken or self.max_bytes == 0:
+            return
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.dir, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    for a in arrays:
+                        npy.write_array(f, np.asarray(a), allow_pickle=False)
+                    size = f.tell()
+                os.replace(tmp, self._path(name))
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+        except OSError as exc:
+            self._broken = True
+            warnings.warn(f"the cache folder {self.dir} cannot be written ({exc}); going on without it "
+                          f"(set {ENV_DIR}=off to not try)", RuntimeWarning, stacklevel=2)  # fmt: skip
+            return
+        with self._lock:
+            first = self._total is None
+            self._total = (self._total or 0) + size
+            full = self._total > self.max_bytes
+        if first or full:  # (a scan of the folder: at the first write, then only when over the bound)
+            self.prune(others=first)
+
+    def prune(self, *, others: bool = False) -> None:
+        """Remove the least recently used entries until they fill 90 % of ``max_bytes`` at most, if
+        they fill more (and, with ``others``, the folders of other fingerprints)."""
+        try:
+            if others:
+                for old in self.top.iterdir():
+                    if old != self.dir and old.is_dir():
+                        for f in old.iterdir():
+                            f.unlink(missing_ok=True)
+                        old.rmdir()
+            entries = []
+            for e in os.scandir(self.dir):
+                st = e.stat()
+                entries.append((st.st_mtime, st.st_size, e.path))
+        except OSError:  # another process pruned meanwhile
+            return
+        total = sum(size for _, size, _ in entries)
+        if total <= self.max_bytes:
+            entries = []
+        for _, size, path in sorted(entries):
+            if total <= 0.9 * self.max_bytes:  # (below the bound: not a scan at every write after)
+                break
+            Path(path).unlink(missing_ok=True)
+            total -= size
+        with self._lock:
+            self._total = total
