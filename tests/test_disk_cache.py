@@ -16,7 +16,8 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     assert cache_dir() == tmp_path / "here"
     for off in ("off", "", "0", "None"):
         monkeypatch.setenv("GEARDYN_CACHE_DIR", off)
-        assert cache_dir() is None and ArrayStore.default("x") is None
+        assert cache_dir() is None
+        assert ArrayStore.default("x") is None
     monkeypatch.delenv("GEARDYN_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert cache_dir() == tmp_path / "xdg" / "geardyn_ros"
@@ -37,7 +38,8 @@ def test_arrays_come_back_as_they_went_in_and_a_damaged_entry_is_missing(tmp_pat
     store.put(("a", 1.0), arrays)
     (path,) = store.dir.iterdir()
     path.write_bytes(path.read_bytes()[:100])  # truncated
-    assert store.get(("a", 1.0), 3) is None and not path.exists()
+    assert store.get(("a", 1.0), 3) is None
+    assert not path.exists()
 
 
 def test_the_store_keeps_within_its_bytes_the_least_recently_used_going_first(tmp_path):
@@ -58,7 +60,8 @@ def test_the_first_write_removes_other_fingerprints_and_an_unwritable_folder_is_
     store = ArrayStore(tmp_path, "x")
     assert store.dir.name == fingerprint() != old.name
     store.put(("a",), [np.ones(3)])
-    assert not old.exists() and store.get(("a",), 1) is not None
+    assert not old.exists()
+    assert store.get(("a",), 1) is not None
     blocked = tmp_path / "file"
     blocked.write_text("not a folder")
     store = ArrayStore(blocked, "x")
@@ -83,8 +86,12 @@ def test_speed_family_members_from_the_store_give_the_points_of_built_ones_bit_f
 
     first, built = discs()
     second, loaded = discs()
-    assert first.built >= 4 and first.loaded == 0 and second.built == 0 and second.loaded == first.built
+    assert first.built >= 4
+    assert first.loaded == 0
+    assert second.built == 0
+    assert second.loaded == first.built
     for x, y in zip(built, loaded, strict=True):
+        x.complete(), y.complete()
         for name in ("P", "C", "s_nodes", "kS", "musS", "musE", "balance"):
             assert np.array_equal(getattr(x, name), getattr(y, name)), name
 

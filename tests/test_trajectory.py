@@ -503,7 +503,7 @@ def test_a_speed_family_gives_the_exact_discretisation_to_1e_6(ii_b, cracked):
         assert np.array_equal(fam.kcE, exact.kcE)
         P, Pe = _balanced(exact, fam.P), _balanced(exact, exact.P)
         assert np.abs(P - Pe).max() < 1e-6 * np.abs(Pe).max()
-        assert np.abs(fam.C - exact.C).max() < 1e-6 * np.abs(exact.C).max()
+        assert np.abs(fam.complete().C - exact.C).max() < 1e-6 * np.abs(exact.C).max()
         assert np.abs(fam.musS - exact.musS).max() < 1e-6 * np.abs(exact.musS).max()
         intervals.add(exact.intervals)
     assert len(intervals) == 3
@@ -560,3 +560,27 @@ def test_a_run_up_from_its_families_is_the_exact_one(ii_b, cracked, monkeypatch)
     for name in ("dte", "mesh_normal_force", "pinion_bearing_fx", "gear_bearing_fy", "pinion_angle"):
         a, b = fam[name], exact[name]
         assert np.abs(a - b).max() < 1e-6 * np.ptp(b), name
+
+
+def test_a_fault_keys_family_point_forms_only_the_hermite_coefficients_its_samples_meet(ii_b):
+    """A speed family's point forms an interval's Hermite coefficients when a sample first meets it
+    (``DeferredHermite``): in a cracked run-up the cycles with the crack in mesh, one or two of a
+    block's, form a small part of their intervals; those formed are the complete point's exactly."""
+    from geardyn_ros.core.speed_family import DeferredHermite
+
+    op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,))
+    s = RunSettings()
+    engine = Engine(ii_b, s, ProfileSource(Profile.ramp(rpm(2000), rpm(2500), 0.1, op.torque), op,
+                                           block_seconds=s.block_seconds))  # fmt: skip
+    engine.run([Collector(keep=1)], samples=round(0.1 * s.sample_rate))
+    deferred = [(key, d) for (_, key), d in engine.stepper._cache.items() if d.deferred is not None]
+    faulty = [d.deferred.done.mean() for key, d in deferred if key]
+    assert len(faulty) >= 10
+    assert max(faulty) < 0.2  # (measured: 0.006-0.1)
+    assert min(d.deferred.done.mean() for key, d in deferred if not key) > 0.25  # (measured: 0.37 and more)
+    for _, disc in deferred:
+        d = disc.deferred
+        whole = DeferredHermite(d.w, d.X, d.dt)  # all at once, in order
+        C = np.empty_like(disc.C)
+        whole.fill(np.arange(disc.intervals), disc.P, C)
+        assert np.array_equal(C[d.done], disc.C[d.done])

@@ -10,6 +10,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from ._kernels import (
     sample_cycle,
 )
 from .model import LTVModel
+
+if TYPE_CHECKING:
+    from .speed_family import DeferredHermite
 
 __all__ = ["CycleParts", "DiscreteCycle", "periodic_state", "uniform_intervals"]
 
@@ -170,6 +174,9 @@ class DiscreteCycle:
     kcS: np.ndarray  # (P, coast slots) coast pairs' stiffness at the ends of each interval (nonlinear
     kcE: np.ndarray  # contact; (P, 0) for the linear model). kS ... kcE: in or out of contact alike
     forcing: float = 1.0  # what the arrays' forcing column (their last) is multiplied by (``scaled``)
+    # C's intervals formed when first sampled, or None (all formed): a speed family's point, whose
+    # blocks sample a few of its intervals (``speed_family.DeferredHermite``)
+    deferred: DeferredHermite | None = None
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
@@ -187,13 +194,22 @@ class DiscreteCycle:
 
     @classmethod
     def of_parts(cls, parts: CycleParts, P: np.ndarray, C: np.ndarray | None, *,
-                 model: LTVModel | None = None, forcing: float = 1.0) -> DiscreteCycle:  # fmt: skip
-        """The discretisation of ``parts`` (or of ``model``, on their node grid) with node products P
-        and Hermite coefficients C."""
-        return cls(model=parts.model if model is None else model, s_nodes=parts.nodes, P=P, C=C,
-                   monodromy=P[-1], uniform_step=parts.M, kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0],
-                   musE=parts.mus[1], balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1],
-                   forcing=forcing)  # fmt: skip
+                 deferred: DeferredHermite | None = None) -> DiscreteCycle:  # fmt: skip
+        """The discretisation of ``parts`` with node products P and Hermite coefficients C (those
+        ``deferred`` forms as they are sampled)."""
+        return cls(model=parts.model, s_nodes=parts.nodes, P=P, C=C, monodromy=P[-1], uniform_step=parts.M,
+                   kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0], musE=parts.mus[1], balance=parts.d,
+                   kcS=parts.kc[0], kcE=parts.kc[1], deferred=deferred)  # fmt: skip
+
+    def _hermite(self, j: np.ndarray) -> None:
+        """Form the Hermite coefficients of the intervals j if they are deferred and not formed yet."""
+        if self.deferred is not None:
+            self.deferred.fill(np.asarray(j, dtype=np.int64).ravel(), self.P, self.C)
+
+    def complete(self) -> DiscreteCycle:
+        """This discretisation with all its Hermite coefficients formed (itself)."""
+        self._hermite(np.arange(self.intervals))
+        return self
 
     @property
     def nbytes(self) -> int:
@@ -211,6 +227,7 @@ class DiscreteCycle:
 
     def arrays(self) -> dict:
         """Everything but the model (what a builder in another process hands back)."""
+        self.complete()
         return {name: getattr(self, name) for name in self._ARRAYS}
 
     @classmethod
@@ -262,6 +279,7 @@ class DiscreteCycle:
         n = self.monodromy.shape[0] - 1
         Z0 = self._forced(Z0)
         if self.C is not None:
+            self._hermite(j)
             out = np.empty((j.size, n))
             hermite_states(self.C, j, theta, cyc, Z0, out)
             return out
@@ -304,6 +322,7 @@ class DiscreteCycle:
         """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
         Hermite coefficients give (``states`` applies it sample by sample)."""
         j, theta = self.locate(np.array([s]))
+        self._hermite(j)
         out = np.empty((self.P.shape[1],) * 2)
         hermite_transition(self.C, int(j[0]), float(theta[0]), self.forcing, out)
         return out
@@ -337,6 +356,8 @@ class DiscreteCycle:
             table[sel, : self._columns], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
             ste[sel] = self.model.table.static_te(s[sel])
             return (int(sel[first]), pair) if first >= 0 else (-1, -1)
+        if self.deferred is not None:
+            self._hermite(self.locate(s[sel])[0])
         hit = np.full(2, -1, dtype=np.int64)
         sample_cycle(sel, s, cyc, Z0, self.forcing, *self._sample_args, tol, z, table, ste, hit)
         return int(hit[0]), int(hit[1])
@@ -373,6 +394,8 @@ class DiscreteCycle:
             j, theta = self.locate(s)
             z = self.states(j, theta, np.zeros(s.size, dtype=np.int64), Z0.reshape(1, -1).copy())
             return self.margins(j, theta, z, pair)
+        if self.deferred is not None:
+            self._hermite(self.locate(s)[0])
         out = np.empty(s.size)
         cycle_margins(s, self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
                       self._forced(Z0), *self._margin_args, pair, out)  # fmt: skip
@@ -385,6 +408,9 @@ class DiscreteCycle:
         nested 33-point grids (``_kernels.find_crossing``), with the margins there."""
         t_c, lam = self.model.mesh_period, self.s_nodes[-1]
         if self.C is not None:
+            if self.deferred is not None:  # (the intervals its grids may meet)
+                ends = self.locate(np.clip((np.array([lo, hi]) - t_c0) / t_c, 0.0, 1.0) * lam)[0]
+                self._hermite(np.arange(ends[0], ends[1] + 1))
             return find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, self.s_nodes,
                                  self._cell_first, self.uniform_step / lam, self.C, self._forced(Z0),
                                  *self._margin_args, pair)  # fmt: skip

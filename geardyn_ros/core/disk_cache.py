@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import math
+import mmap
 import os
 import tempfile
 import threading
@@ -28,7 +30,6 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-from numpy.lib import format as npy
 
 __all__ = ["ArrayStore", "cache_dir"]
 
@@ -36,6 +37,7 @@ ENV_DIR = "GEARDYN_CACHE_DIR"
 ENV_BYTES = "GEARDYN_CACHE_BYTES"
 DEFAULT_BYTES = 2 << 30
 _OFF = ("", "off", "none", "0", "false", "no")
+_MAGIC = int.from_bytes(b"geardyn1", "little")  # an entry's first 8 bytes
 
 
 def cache_dir() -> Path | None:
@@ -58,6 +60,27 @@ def _max_bytes() -> int:
         out = -1
     if out < 0:
         raise ValueError(f"{ENV_BYTES} = {value!r} is not allowed; allowed: a number of bytes >= 0")
+    return out
+
+
+def _read(buffer, count: int) -> list[np.ndarray]:
+    """The ``count`` arrays of an entry: int64 magic, count, then each array's ndim and shape, then
+    their float64 data in turn (ValueError if it is not that)."""
+    head = np.frombuffer(buffer, np.int64, 2) if len(buffer) >= 16 else None
+    if head is None or head[0] != _MAGIC or head[1] != count:
+        raise ValueError("not an entry of this many arrays")
+    pos, shapes = 16, []
+    for _ in range(count):
+        ndim = int(np.frombuffer(buffer, np.int64, 1, pos)[0])
+        shapes.append(tuple(int(x) for x in np.frombuffer(buffer, np.int64, ndim, pos + 8)))
+        pos += 8 * (1 + ndim)
+    sizes = [math.prod(shape) for shape in shapes]
+    if pos + 8 * sum(sizes) != len(buffer):
+        raise ValueError("truncated")
+    out = []
+    for shape, n in zip(shapes, sizes, strict=True):
+        out.append(np.frombuffer(buffer, np.float64, n, pos).reshape(shape))
+        pos += 8 * n
     return out
 
 
@@ -94,19 +117,18 @@ class ArrayStore:
         return None if root is None else cls(root, namespace)
 
     def _path(self, name: tuple) -> Path:
-        return self.dir / (hashlib.sha256(repr(name).encode()).hexdigest()[:32] + ".npy")
+        return self.dir / (hashlib.sha256(repr(name).encode()).hexdigest()[:32] + ".f64")
 
     def get(self, name: tuple, count: int) -> list[np.ndarray] | None:
-        """The ``count`` arrays stored as ``name``, or None."""
+        """The ``count`` arrays stored as ``name`` (read-only views of the file, mapped: pages are
+        read as they are used), or None."""
         path = self._path(name)
         try:
             with open(path, "rb") as f:
-                arrays = [npy.read_array(f, allow_pickle=False) for _ in range(count)]
-                if f.read(1):
-                    raise ValueError("more arrays than asked for")
+                arrays = _read(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ), count)
         except (FileNotFoundError, NotADirectoryError):
             return None
-        except (OSError, ValueError, EOFError):  # a damaged entry: gone, and built again
+        except (OSError, ValueError):  # a damaged entry: gone, and built again
             with contextlib.suppress(OSError):
                 path.unlink(missing_ok=True)
             return None
@@ -115,16 +137,21 @@ class ArrayStore:
         return arrays
 
     def put(self, name: tuple, arrays: Sequence[np.ndarray]) -> None:
-        """Store ``arrays`` as ``name`` (then keep the store within its bytes)."""
+        """Store ``arrays`` (float64) as ``name`` (then keep the store within its bytes)."""
+        arrays = [np.ascontiguousarray(a).reshape(np.shape(a)) for a in arrays]
+        if any(a.dtype != np.float64 for a in arrays):
+            raise TypeError(f"an ArrayStore keeps float64 arrays, not {[str(a.dtype) for a in arrays]}")
         if self._broken or self.max_bytes == 0:
             return
+        head = [_MAGIC, len(arrays)] + [x for a in arrays for x in (a.ndim, *a.shape)]
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=self.dir, suffix=".tmp")
             try:
                 with os.fdopen(fd, "wb") as f:
+                    f.write(np.array(head, dtype=np.int64).tobytes())
                     for a in arrays:
-                        npy.write_array(f, np.asarray(a), allow_pickle=False)
+                        f.write(memoryview(a.reshape(-1)))
                     size = f.tell()
                 os.replace(tmp, self._path(name))
             except BaseException:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import cycle_exponentials, interpolated_products
+from ._kernels import cycle_exponentials, interpolated_hermite, interpolated_products
 from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
@@ -74,7 +74,10 @@ class _Member:
 
     @classmethod
     def of_arrays(cls, M: int, arrays: list[np.ndarray]) -> _Member:
-        return cls(M, **dict(zip(_FIELDS, arrays, strict=True)))
+        """(X as it is, read-only: the store's mapped file; the small arrays copied, as a built
+        member's, for the kernels that take them writable.)"""
+        fields = dict(zip(_FIELDS, arrays, strict=True))
+        return cls(M, **{f: a if f == "X" else np.array(a) for f, a in fields.items()})
 
     def parts(self, model: LTVModel, dt: np.ndarray, mus: np.ndarray) -> CycleParts:
         """The parts of a point of ``model`` on this member's grid (intervals dt, friction mus), as a
@@ -82,6 +85,26 @@ class _Member:
         none = self.X[:0]
         return CycleParts(model=model, M=self.M, nodes=self.nodes, dt=dt, A1=none, A2=none, As=none, Ae=none,
                           d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
+
+
+@dataclass
+class DeferredHermite:
+    """A family point's Hermite coefficients, formed interval by interval as its samples first meet
+    them (``DiscreteCycle._hermite``): a block samples a cycle at a few hundred phases, a fault
+    key's cycle at a few tens, of its 256-1024 intervals, and an interval's coefficients cost twice
+    its node product. From the weights w of the members' packed matrices X (their A just inside
+    each interval's ends) and the intervals' durations dt [s]."""
+
+    w: np.ndarray
+    X: tuple[np.ndarray, ...]
+    dt: np.ndarray
+    done: np.ndarray = dataclasses.field(init=False)  # (P,) the intervals formed
+
+    def __post_init__(self) -> None:
+        self.done = np.zeros(self.dt.size, dtype=bool)
+
+    def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
+        interpolated_hermite(j, self.done, self.w, *self.X, self.dt, P, C)
 
 
 class SpeedFamilies:
@@ -134,11 +157,12 @@ class SpeedFamilies:
         dt = np.diff(first.nodes) / g.base_pitch * t_c
         n = first.X.shape[2]
         P = np.empty((first.nodes.size, n, n))
-        C = np.empty((dt.size, n - 1, 4 * n))
-        interpolated_products(w, *(m.X for m in members), dt, P, C)
+        X = tuple(m.X for m in members)
+        interpolated_products(w, *X, P)
         mus = sum(wi * m.mus for wi, m in zip(w, members, strict=True))
         model = self.system.model(op, key) if model is None else model
-        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C)
+        C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
+        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C, deferred=DeferredHermite(w, X, dt))
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))
@@ -198,6 +222,7 @@ class SpeedFamilies:
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
         self.built += 1
         X = np.concatenate([E, parts.As, parts.Ae], axis=1)
+        X.flags.writeable = False  # (as a stored member's: one compiled form of the interpolation)
         member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, X)
         if self.store is not None:
             self.store.put(name, member.arrays)
