@@ -6,7 +6,9 @@
   and with a 1 mm root crack on pinion tooth 3 (target <= 1.25), with the default build threads and
   without, and what each new operating point (every block of the run-up) costs beyond a block at a
   standing one; and the same as whole ``geardyn simulate`` commands (start-up included, as a user
-  waits for them); each the median of ``--pairs`` runs of every case in turn;
+  waits for them); each the median of ``--pairs`` runs of every case in turn, with the speed
+  families' members kept on disk by a first run-up, whose own figures are given as *cold* (an
+  empty store of the benchmark's own);
 * torque steps in one process with the node's builder (10 ms blocks, no messaging): how many
   blocks after the one that asks a new torque is in force (0: in that block, as an interim point
   until its own build is in), how many until the new point's own build is, and what the block
@@ -31,6 +33,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -68,6 +71,10 @@ CRACK_PARAMETER = '"[{kind: root_crack, gear: pinion, tooth: 3, crack_depth_m: 0
 
 
 def offline(seconds: float, faults: tuple, pairs: int = 3) -> dict:
+    """The engine in this process and whole commands (``commands``), each with a store of its own
+    (``GEARDYN_CACHE_DIR``, see ``core/disk_cache``): the first run-up of a configuration builds its
+    speed families' members and stores them (*cold*), every later one takes them from the store
+    (*warm*: the ratios)."""
     system = GearSystem.from_config(load_example("example_ii_b"))
     base = OperatingCondition.from_config(system.config, tooth_faults=faults)
     settings = RunSettings()
@@ -78,29 +85,54 @@ def offline(seconds: float, faults: tuple, pairs: int = 3) -> dict:
     threads = default_build_threads()
     profile = ProfileSource(runup, base, block_seconds=settings.block_seconds)
     runs = {"constant": (constant, 0), "run_up_serial": (profile, 0), "run_up": (profile, threads)}
-    Engine(system, settings, constant).run([Collector(keep=1)], samples=2 * settings.block_samples)
-    walls: dict[str, list] = {name: [] for name in runs}  # (after a warm-up: compiled kernels loaded)
-    for _ in range(pairs):  # in turn: the host's speed drifts
-        for name, (source, n) in runs.items():
-            engine = Engine(system, settings, source, build_threads=n)
-            t0 = time.perf_counter()
-            engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
-            walls[name].append(time.perf_counter() - t0)
-    wall = {name: statistics.median(w) for name, w in walls.items()}
+
+    def wall(source, n: int) -> float:
+        engine = Engine(system, settings, source, build_threads=n)
+        t0 = time.perf_counter()
+        engine.run([Collector(keep=1)], samples=samples, report_rtf=False)
+        return time.perf_counter() - t0
+
+    with _store() as store:
+        wall(constant, 0)  # (a warm-up: compiled kernels loaded)
+        cold = wall(profile, threads)
+        walls: dict[str, list] = {name: [] for name in runs}
+        for _ in range(pairs):  # in turn: the host's speed drifts
+            for name, (source, n) in runs.items():
+                walls[name].append(wall(source, n))
+        stored_mb = sum(f.stat().st_size for f in Path(store).rglob("*")) / 1e6
+    med = {name: statistics.median(w) for name, w in walls.items()}
     blocks = samples // settings.block_samples  # each block of the run-up is a new operating point
-    return {"constant_wall_s": wall["constant"], "run_up_wall_s": wall["run_up"],
-            "run_up_serial_wall_s": wall["run_up_serial"], "build_threads": threads,
-            "ratio": wall["run_up"] / wall["constant"],
-            "ratio_serial": wall["run_up_serial"] / wall["constant"],
-            "new_point_ms": (wall["run_up"] - wall["constant"]) / blocks * 1e3, "pairs": pairs,
-            "commands": commands(seconds, faults, pairs)}  # fmt: skip
+    return {"constant_wall_s": med["constant"], "run_up_wall_s": med["run_up"],
+            "run_up_serial_wall_s": med["run_up_serial"], "run_up_cold_wall_s": cold,
+            "build_threads": threads,
+            "ratio": med["run_up"] / med["constant"], "ratio_cold": cold / med["constant"],
+            "ratio_serial": med["run_up_serial"] / med["constant"],
+            "new_point_ms": (med["run_up"] - med["constant"]) / blocks * 1e3, "stored_mb": stored_mb,
+            "pairs": pairs, "commands": commands(seconds, faults, pairs)}  # fmt: skip
+
+
+@contextlib.contextmanager
+def _store():
+    """A store of the speed families' members of its own, empty, for the runs of this process and
+    the commands it starts (``GEARDYN_CACHE_DIR``)."""
+    before = os.environ.get("GEARDYN_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["GEARDYN_CACHE_DIR"] = tmp
+        try:
+            yield tmp
+        finally:
+            if before is None:
+                os.environ.pop("GEARDYN_CACHE_DIR")
+            else:
+                os.environ["GEARDYN_CACHE_DIR"] = before
 
 
 def commands(seconds: float, faults: tuple, pairs: int = 3) -> dict:
     """The user's view: wall times of whole ``geardyn simulate`` commands (start-up, the model, the
     run, the summary) of the run-up (build threads as by default, and none) and of the constant run,
-    each the median of ``pairs`` runs in turn; the ratios are the medians of the ratios pair by pair."""
-    with tempfile.TemporaryDirectory() as tmp:
+    each the median of ``pairs`` runs in turn, with the members stored by a first run-up (its wall
+    time: ``run_up_cold_wall_s``); the ratios are the medians of the ratios pair by pair."""
+    with tempfile.TemporaryDirectory() as tmp, _store():
         cfg = load_example("example_ii_b")
         errors = cfg.gear_errors.model_copy(update={"tooth_faults": faults})
         path = Path(tmp) / "gearbox.yaml"
@@ -109,16 +141,23 @@ def commands(seconds: float, faults: tuple, pairs: int = 3) -> dict:
                    f"{seconds:g}"]  # fmt: skip
         runs = {"constant": ["--speed-rpm", "3000"], "run_up": ["--run-up", f"1000:5000:{seconds:g}"],
                 "run_up_serial": ["--run-up", f"1000:5000:{seconds:g}", "--build-threads", "0"]}  # fmt: skip
+
+        def wall(extra: list[str]) -> float:
+            t0 = time.perf_counter()
+            subprocess.run([*geardyn, *extra], check=True, stdout=subprocess.DEVNULL)
+            return time.perf_counter() - t0
+
+        wall(runs["constant"])  # (a warm-up: the files read once)
+        cold = wall(runs["run_up"])
         walls: dict[str, list] = {name: [] for name in runs}
         for _ in range(pairs):
             for name, extra in runs.items():
-                t0 = time.perf_counter()
-                subprocess.run([*geardyn, *extra], check=True, stdout=subprocess.DEVNULL)
-                walls[name].append(time.perf_counter() - t0)
+                walls[name].append(wall(extra))
     ratio = [a / b for a, b in zip(walls["run_up"], walls["constant"], strict=True)]
     serial = [a / b for a, b in zip(walls["run_up_serial"], walls["constant"], strict=True)]
-    return {**{f"{k}_wall_s": statistics.median(v) for k, v in walls.items()},
+    return {**{f"{k}_wall_s": statistics.median(v) for k, v in walls.items()}, "run_up_cold_wall_s": cold,
             "ratio": statistics.median(ratio), "ratio_serial": statistics.median(serial),
+            "ratio_cold": cold / statistics.median(walls["constant"]),
             "ratio_range": [min(ratio), max(ratio)]}  # fmt: skip
 
 
@@ -268,17 +307,21 @@ def _due(msg: GearboxState, block_s: float) -> float:
 def _print_offline(res: dict, args) -> None:
     if res["offline"]:
         print(f"offline run-up 1000 -> 5000 rpm in {args.runup_seconds:g} s vs 3000 rpm constant, medians of "
-              f"{args.pairs} runs in turn (target <= 1.25):")  # fmt: skip
+              f"{args.pairs} runs in turn, the speed families' members stored by a first run-up (its own "
+              f"figure: cold); target <= 1.25:")  # fmt: skip
     for name, r in res["offline"].items():
         c = r["commands"]
         print(f"  {name}, engine: {r['run_up_wall_s']:.2f} s with {r['build_threads']} build threads "
-              f"({r['run_up_serial_wall_s']:.2f} s without) vs {r['constant_wall_s']:.2f} s, ratio "
-              f"{r['ratio']:.2f} ({r['ratio_serial']:.2f}); a new operating point costs "
-              f"{r['new_point_ms']:.1f} ms, its discretisation included")
+              f"({r['run_up_serial_wall_s']:.2f} s without; cold {r['run_up_cold_wall_s']:.2f} s) vs "
+              f"{r['constant_wall_s']:.2f} s, ratio {r['ratio']:.2f} ({r['ratio_serial']:.2f}; cold "
+              f"{r['ratio_cold']:.2f}); a new operating point costs {r['new_point_ms']:.1f} ms, its "
+              f"discretisation included; {r['stored_mb']:.0f} MB stored")  # fmt: skip
         lo, hi = c["ratio_range"]
         print(f"  {name}, whole `geardyn simulate` commands: {c['run_up_wall_s']:.2f} s "
-              f"({c['run_up_serial_wall_s']:.2f} s without build threads) vs {c['constant_wall_s']:.2f} s, "
-              f"ratio {c['ratio']:.2f} ({lo:.2f} to {hi:.2f}; {c['ratio_serial']:.2f} without)")
+              f"({c['run_up_serial_wall_s']:.2f} s without build threads; cold "
+              f"{c['run_up_cold_wall_s']:.2f} s) "
+              f"vs {c['constant_wall_s']:.2f} s, ratio {c['ratio']:.2f} ({lo:.2f} to {hi:.2f}; "
+              f"{c['ratio_serial']:.2f} without; cold {c['ratio_cold']:.2f})")  # fmt: skip
 
 
 def _values(msg: DiagnosticArray) -> dict[str, str]:

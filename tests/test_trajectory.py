@@ -580,7 +580,7 @@ def test_a_fault_keys_family_point_forms_only_the_hermite_coefficients_its_sampl
     assert min(d.deferred.done.mean() for key, d in deferred if not key) > 0.25  # (measured: 0.37 and more)
     for _, disc in deferred:
         d = disc.deferred
-        whole = DeferredHermite(d.w, d.X, d.dt)  # all at once, in order
+        whole = DeferredHermite(d.w, d.A, d.base, d.dt)  # all at once, in order
         C = np.empty_like(disc.C)
         whole.fill(np.arange(disc.intervals), disc.P, C)
         assert np.array_equal(C[d.done], disc.C[d.done])

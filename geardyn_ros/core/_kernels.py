@@ -528,33 +528,34 @@ def _hermite(As, Ae, h, Pa, Pb, Cj, Da, Db):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def interpolated_products(w, X0, X1, X2, X3, P):  # pragma: no cover - compiled
+def interpolated_products(w, E0, E1, E2, E3, P):  # pragma: no cover - compiled
     """The node products P[j + 1] = E[j] P[j] (P[0] = I) of the transitions E weighted by w (4,)
     from four discretisations of one node grid (a speed family's members, ``speed_family``),
-    interval by interval, without the weighted arrays themselves. Each member's X (P, 3n, n) holds,
-    per interval, its transition E, then A just inside its start and its end (one stream a member:
-    25 % quicker than three); the Hermite coefficients are ``interpolated_hermite``'s."""
-    n = X0.shape[2]
+    interval by interval, without the weighted arrays themselves. Each member's E (P, n-1, n) is
+    its transitions but their last row, the augmented constant's (e_n, as every P's)."""
+    n = P.shape[1]
     for r in range(n):
         for c in range(n):
             P[0, r, c] = 1.0 if r == c else 0.0
-    E = np.empty((n, n))
+    E = np.zeros((n, n))
+    E[n - 1, n - 1] = 1.0
     w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
     for j in range(P.shape[0] - 1):
-        a, b, c3, d = X0[j], X1[j], X2[j], X3[j]
-        for r in range(n):
+        a, b, c3, d = E0[j], E1[j], E2[j], E3[j]
+        for r in range(n - 1):
             for c in range(n):
                 E[r, c] = w0 * a[r, c] + w1 * b[r, c] + w2 * c3[r, c] + w3 * d[r, c]
         _mm(E, P[j], P[j + 1])
 
 
 @njit(cache=True, nogil=True)
-def interpolated_hermite(js, done, w, X0, X1, X2, X3, dt, P, C):  # pragma: no cover - compiled
+def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma: no cover - compiled
     """The Hermite coefficients C[j] of the intervals js not ``done`` yet (then marked done), from
-    the node products P and the end matrices (A just inside each interval's start and end) weighted
-    by w of the four members' X (``interpolated_products``)."""
-    n = X0.shape[2]
-    A = np.empty((2 * n, n))
+    the node products P and A just inside each interval's start and end: ``base`` (n, n), but its
+    rows N to 2N-1, weighted by w from the four members' A[j, 0] and A[j, 1] (P, 2, N, n)."""
+    N, n = A0.shape[2], base.shape[0]
+    As = base.copy()
+    Ae = base.copy()
     Da = np.empty((n, n))
     Db = np.empty((n, n))
     w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
@@ -563,11 +564,12 @@ def interpolated_hermite(js, done, w, X0, X1, X2, X3, dt, P, C):  # pragma: no c
         if done[j]:
             continue
         done[j] = True
-        a, b, c3, d = X0[j], X1[j], X2[j], X3[j]
-        for r in range(2 * n):
+        a, b, c3, d = A0[j], A1[j], A2[j], A3[j]
+        for r in range(N):
             for c in range(n):
-                A[r, c] = w0 * a[n + r, c] + w1 * b[n + r, c] + w2 * c3[n + r, c] + w3 * d[n + r, c]
-        _hermite(A[:n], A[n:], dt[j], P[j], P[j + 1], C[j], Da, Db)
+                As[N + r, c] = w0 * a[0, r, c] + w1 * b[0, r, c] + w2 * c3[0, r, c] + w3 * d[0, r, c]
+                Ae[N + r, c] = w0 * a[1, r, c] + w1 * b[1, r, c] + w2 * c3[1, r, c] + w3 * d[1, r, c]
+        _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
 
 
 @njit(cache=True, nogil=True)

@@ -37,7 +37,7 @@ from .model import GearSystem, LTVModel, OperatingCondition
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
-_FIELDS = ("nodes", "d", "k", "mus", "kc", "X")  # a member's stored arrays, in order (``_Member.arrays``)
+_FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A")  # a member's stored arrays (``_Member.arrays``)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -52,8 +52,10 @@ def family_op(op: OperatingCondition) -> OperatingCondition:
 class _Member:
     """One grid point's discretisation as its points use it: its node grid (M uniform intervals and
     the model's breakpoints), balancing powers d, the pair terms at the interval ends (k, mus, kc as
-    in :class:`CycleParts`), and X, each interval's transition, then A just inside its start and
-    its end: (P, 3n, n)."""
+    in :class:`CycleParts`), each interval's transition E but its last row (P, n-1, n; the last
+    is the augmented constant's, e_n, in every member), and the rows of A just inside its start and
+    its end that vary along the cycle (A (P, 2, N, n): the equations of motion's accelerations,
+    rows N to 2N-1; the others are those of ``LTVModel.augmented`` at any roll distance)."""
 
     M: int
     nodes: np.ndarray
@@ -61,11 +63,12 @@ class _Member:
     k: np.ndarray
     mus: np.ndarray
     kc: np.ndarray
-    X: np.ndarray
+    E: np.ndarray
+    A: np.ndarray
 
     @property
     def nbytes(self) -> int:
-        return self.X.nbytes
+        return self.E.nbytes + self.A.nbytes
 
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
@@ -74,15 +77,15 @@ class _Member:
 
     @classmethod
     def of_arrays(cls, M: int, arrays: list[np.ndarray]) -> _Member:
-        """(X as it is, read-only: the store's mapped file; the small arrays copied, as a built
-        member's, for the kernels that take them writable.)"""
+        """(E and A as they are, read-only: the store's mapped file; the small arrays copied, as a
+        built member's, for the kernels that take them writable.)"""
         fields = dict(zip(_FIELDS, arrays, strict=True))
-        return cls(M, **{f: a if f == "X" else np.array(a) for f, a in fields.items()})
+        return cls(M, **{f: a if f in ("E", "A") else np.array(a) for f, a in fields.items()})
 
     def parts(self, model: LTVModel, dt: np.ndarray, mus: np.ndarray) -> CycleParts:
         """The parts of a point of ``model`` on this member's grid (intervals dt, friction mus), as a
         discretisation takes them (without the A the point never evaluates)."""
-        none = self.X[:0]
+        none = self.E[:0]
         return CycleParts(model=model, M=self.M, nodes=self.nodes, dt=dt, A1=none, A2=none, As=none, Ae=none,
                           d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
 
@@ -92,11 +95,13 @@ class DeferredHermite:
     """A family point's Hermite coefficients, formed interval by interval as its samples first meet
     them (``DiscreteCycle._hermite``): a block samples a cycle at a few hundred phases, a fault
     key's cycle at a few tens, of its 256-1024 intervals, and an interval's coefficients cost twice
-    its node product. From the weights w of the members' packed matrices X (their A just inside
-    each interval's ends) and the intervals' durations dt [s]."""
+    its node product. From the weights w of the members' rows of A that vary (``_Member.A``), the
+    point's own A at any roll distance (``base``, for the others) and the intervals' durations dt
+    [s]."""
 
     w: np.ndarray
-    X: tuple[np.ndarray, ...]
+    A: tuple[np.ndarray, ...]
+    base: np.ndarray
     dt: np.ndarray
     done: np.ndarray = dataclasses.field(init=False)  # (P,) the intervals formed
 
@@ -104,7 +109,7 @@ class DeferredHermite:
         self.done = np.zeros(self.dt.size, dtype=bool)
 
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
-        interpolated_hermite(j, self.done, self.w, *self.X, self.dt, P, C)
+        interpolated_hermite(j, self.done, self.w, *self.A, self.base, self.dt, P, C)
 
 
 class SpeedFamilies:
@@ -155,14 +160,14 @@ class SpeedFamilies:
                       for i in range(4)])  # fmt: skip
         first = members[1]
         dt = np.diff(first.nodes) / g.base_pitch * t_c
-        n = first.X.shape[2]
+        n = first.E.shape[2]
         P = np.empty((first.nodes.size, n, n))
-        X = tuple(m.X for m in members)
-        interpolated_products(w, *X, P)
+        interpolated_products(w, *(m.E for m in members), P)
         mus = sum(wi * m.mus for wi, m in zip(w, members, strict=True))
         model = self.system.model(op, key) if model is None else model
         C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
-        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C, deferred=DeferredHermite(w, X, dt))
+        deferred = DeferredHermite(w, tuple(m.A for m in members), model.augmented(first.nodes[:1])[0], dt)
+        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C, deferred=deferred)
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))
@@ -221,9 +226,12 @@ class SpeedFamilies:
         E = np.empty(parts.A1.shape)
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
         self.built += 1
-        X = np.concatenate([E, parts.As, parts.Ae], axis=1)
-        X.flags.writeable = False  # (as a stored member's: one compiled form of the interpolation)
-        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, X)
+        N = parts.model.n_dof
+        A = np.stack([parts.As[:, N : 2 * N], parts.Ae[:, N : 2 * N]], axis=1)
+        E, A = np.ascontiguousarray(E[:, :-1]), A
+        for x in (E, A):  # (as a stored member's: one compiled form of the interpolation)
+            x.flags.writeable = False
+        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A)
         if self.store is not None:
             self.store.put(name, member.arrays)
         return member
