@@ -10,7 +10,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -29,9 +29,6 @@ from ._kernels import (
     sample_cycle,
 )
 from .model import LTVModel
-
-if TYPE_CHECKING:
-    from .speed_family import DeferredHermite
 
 __all__ = ["CycleParts", "DiscreteCycle", "periodic_state", "uniform_intervals"]
 
@@ -154,6 +151,14 @@ class CycleParts:
         return cls(model=model, M=M, nodes=nodes, dt=dt, A1=A[0], A2=A[1], As=A[2 if hermite else 0],
                    Ae=A[3 if hermite else 0], d=_balance(A[0]), hermite=hermite, k=k, mus=mus,
                    kc=kc)  # fmt: skip
+
+
+class DeferredHermite(Protocol):
+    """What forms a discretisation's Hermite coefficients as its samples first meet them (a speed
+    family's point: ``speed_family.DeferredHermite``)."""
+
+    def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
+        """Form C[j] (those not formed yet) from the node products P."""
 
 
 @dataclass
