@@ -562,10 +562,11 @@ def test_a_run_up_from_its_families_is_the_exact_one(ii_b, cracked, monkeypatch)
         assert np.abs(a - b).max() < 1e-6 * np.ptp(b), name
 
 
-def test_a_fault_keys_family_point_forms_only_the_hermite_coefficients_its_samples_meet(ii_b):
-    """A speed family's point forms an interval's Hermite coefficients when a sample first meets it
-    (``DeferredHermite``): in a cracked run-up the cycles with the crack in mesh, one or two of a
-    block's, form a small part of their intervals; those formed are the complete point's exactly."""
+def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coefficients(ii_b):
+    """A speed family's point samples its states from its node states and their derivatives
+    (``sample_cycle_direct``) without forming its Hermite coefficients, a block switch's one
+    interval aside (``DeferredHermite``): the interpolant of the coefficients (``states``) to
+    rounding. Those formed are the same as formed all at once, in order."""
     from geardyn_ros.core.speed_family import DeferredHermite
 
     op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,))
@@ -573,14 +574,21 @@ def test_a_fault_keys_family_point_forms_only_the_hermite_coefficients_its_sampl
     engine = Engine(ii_b, s, ProfileSource(Profile.ramp(rpm(2000), rpm(2500), 0.1, op.torque), op,
                                            block_seconds=s.block_seconds))  # fmt: skip
     engine.run([Collector(keep=1)], samples=round(0.1 * s.sample_rate))
-    deferred = [(key, d) for (_, key), d in engine.stepper._cache.items() if d.deferred is not None]
-    faulty = [d.deferred.done.mean() for key, d in deferred if key]
-    assert len(faulty) >= 10
-    assert max(faulty) < 0.2  # (measured: 0.006-0.1)
-    assert min(d.deferred.done.mean() for key, d in deferred if not key) > 0.25  # (measured: 0.37 and more)
-    for _, disc in deferred:
+    deferred = [d for d in engine.stepper._cache.values() if d.deferred is not None]
+    assert len(deferred) >= 15  # (10 blocks, the healthy key and the crack's; measured 18)
+    assert max(d.deferred.done.sum() for d in deferred) <= 2
+    rng = np.random.default_rng(3)
+    for disc in deferred:
         d = disc.deferred
-        whole = DeferredHermite(d.w, d.A, d.base, d.dt)  # all at once, in order
+        formed = d.done.copy()
         C = np.empty_like(disc.C)
-        whole.fill(np.arange(disc.intervals), disc.P, C)
-        assert np.array_equal(C[d.done], disc.C[d.done])
+        DeferredHermite(d.w, d.A, d.base, d.dt).fill(np.arange(disc.intervals), disc.P, C)
+        assert np.array_equal(C[formed], disc.C[formed])
+        phases = rng.uniform(0.0, disc.s_nodes[-1], 64)
+        cyc = np.zeros(64, dtype=np.int64)
+        Z0 = disc.steady_state()[None]
+        z, ste = np.empty((64, Z0.shape[1] - 1)), np.empty(64)
+        disc.sample(np.arange(64), phases, cyc, Z0, math.inf, z, np.empty((64, disc._columns)), ste)
+        ref = disc.states(*disc.locate(phases), cyc, Z0)  # (from the coefficients, formed for it)
+        err = np.abs(z - ref).max(axis=0) / np.abs(ref).max(axis=0)  # (each state)
+        assert err.max() < 1e-12, err  # (measured: 1.5e-14)

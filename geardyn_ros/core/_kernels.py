@@ -297,6 +297,73 @@ def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_
     ``sel`` of z_out and out, and the static TE (segments (ste0_s, ste0_v) below s_exit and
     (ste1_s, ste1_v) from it, as ``CycleTable.static_te``) into ste_out: one call per discretisation.
     ``hit`` gets the first contradiction (sample of s, pair), as ``mesh_channels`` has it."""
+    ss, cc, j, th, Zf = _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell)
+    z = np.empty((sel.size, C.shape[1]))
+    hermite_states(C, j, th, cc, Zf, z)
+    _sample_channels(sel, ss, j, th, z, ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on,
+                     clip, c_damp, K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc,
+                     excc, excRc, tol, z_out, out, ste_out, hit)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P, w, A0, A1, A2, A3, base, dt,
+                        ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on, clip, c_damp,
+                        K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc, excc, excRc,
+                        tol, z_out, out, ste_out, hit):  # pragma: no cover  # fmt: skip
+    """``sample_cycle`` of a speed family's point without its Hermite coefficients: each sample's
+    state is the cubic Hermite interpolant between the node states P[j] Z0 and P[j + 1] Z0 with the
+    derivatives A_s P[j] Z0 and A_e P[j + 1] Z0 (the coefficients' interpolant, applied to the states
+    instead of formed as matrices), A_s and A_e as ``interpolated_hermite`` forms them (``base``
+    but its rows N to 2N-1, weighted by w from the members' A[j, 0] and A[j, 1]); dt: the intervals'
+    durations [s]."""
+    ss, cc, j, th, Zf = _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell)
+    m, n, N = sel.size, P.shape[1], A0.shape[2]
+    z = np.empty((m, n - 1))
+    za = np.empty(n)
+    zb = np.empty(n)
+    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    for i in range(m):
+        jj = j[i]
+        zc = Zf[cc[i]]
+        Pa, Pb = P[jj], P[jj + 1]
+        for r in range(n):
+            x = 0.0
+            y = 0.0
+            for c in range(n):
+                x += Pa[r, c] * zc[c]
+                y += Pb[r, c] * zc[c]
+            za[r] = x
+            zb[r] = y
+        t1 = th[i]
+        t2 = t1 * t1
+        t3 = t2 * t1
+        h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+        h01 = 3.0 * t2 - 2.0 * t3
+        h10 = (t3 - 2.0 * t2 + t1) * dt[jj]
+        h11 = (t3 - t2) * dt[jj]
+        a, b, c3, d = A0[jj], A1[jj], A2[jj], A3[jj]
+        for r in range(n - 1):
+            da = 0.0
+            db = 0.0
+            if N <= r < 2 * N:
+                q = r - N
+                for c in range(n):
+                    da += (w0 * a[0, q, c] + w1 * b[0, q, c] + w2 * c3[0, q, c] + w3 * d[0, q, c]) * za[c]
+                    db += (w0 * a[1, q, c] + w1 * b[1, q, c] + w2 * c3[1, q, c] + w3 * d[1, q, c]) * zb[c]
+            else:
+                for c in range(n):
+                    da += base[r, c] * za[c]
+                    db += base[r, c] * zb[c]
+            z[i, r] = h00 * za[r] + h10 * da + h01 * zb[r] + h11 * db
+    _sample_channels(sel, ss, j, th, z, ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on,
+                     clip, c_damp, K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc,
+                     excc, excRc, tol, z_out, out, ste_out, hit)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell):  # pragma: no cover - compiled
+    """The roll distances and cycles of samples ``sel``, their intervals and fractions (``locate``),
+    and the cycle-start states with the forcing's multiplier applied."""
     m = sel.size
     na = Z0.shape[1]
     ss = np.empty(m)
@@ -312,8 +379,15 @@ def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_
         Zf = Z0.copy()
         for c in range(Zf.shape[0]):
             Zf[c, na - 1] *= forcing
-    z = np.empty((m, C.shape[1]))
-    hermite_states(C, j, th, cc, Zf, z)
+    return ss, cc, j, th, Zf
+
+
+@njit(cache=True, nogil=True)
+def _sample_channels(sel, ss, j, th, z, ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on,
+                     clip, c_damp, K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc,
+                     excc, excRc, tol, z_out, out, ste_out, hit):  # pragma: no cover  # fmt: skip
+    """``sample_cycle``'s channels of the sampled states z, into rows ``sel`` of the outputs."""
+    m = sel.size
     o = np.empty((m, _PAIR0 + 3 * kS.shape[1]))  # (the columns of ``channel_names``; out may have more)
     h = np.full(2, -1, dtype=np.int64)
     mesh_channels(z, j, th, g, kS, kE, musS, musE, on, clip, tol, c_damp, K_bear, C_bear, split_a, split_b,

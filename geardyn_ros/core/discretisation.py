@@ -27,6 +27,7 @@ from ._kernels import (
     mesh_channels,
     pair_margin,
     sample_cycle,
+    sample_cycle_direct,
 )
 from .model import LTVModel
 
@@ -154,8 +155,10 @@ class CycleParts:
 
 
 class DeferredHermite(Protocol):
-    """What forms a discretisation's Hermite coefficients as its samples first meet them (a speed
-    family's point: ``speed_family.DeferredHermite``)."""
+    """What a discretisation's Hermite coefficients are formed from when first needed, and its
+    samples' states without them (a speed family's point: ``speed_family.DeferredHermite``)."""
+
+    arrays: tuple  # what ``_kernels.sample_cycle_direct`` takes after the node products
 
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
         """Form C[j] (those not formed yet) from the node products P."""
@@ -361,10 +364,13 @@ class DiscreteCycle:
             table[sel, : self._columns], (first, pair) = self.contact_channels(j, theta, z[sel], tol)
             ste[sel] = self.model.table.static_te(s[sel])
             return (int(sel[first]), pair) if first >= 0 else (-1, -1)
-        if self.deferred is not None:
-            self._hermite(self.locate(s[sel])[0])
         hit = np.full(2, -1, dtype=np.int64)
-        sample_cycle(sel, s, cyc, Z0, self.forcing, *self._sample_args, tol, z, table, ste, hit)
+        if self.deferred is not None:  # (the states from the node states: no coefficients formed)
+            args = self._sample_args
+            sample_cycle_direct(sel, s, cyc, Z0, self.forcing, *args[:3], self.P, *self.deferred.arrays,
+                                *args[4:], tol, z, table, ste, hit)  # fmt: skip
+        else:
+            sample_cycle(sel, s, cyc, Z0, self.forcing, *self._sample_args, tol, z, table, ste, hit)
         return int(hit[0]), int(hit[1])
 
     @cached_property

@@ -92,12 +92,14 @@ class _Member:
 
 @dataclass
 class DeferredHermite:
-    """A family point's Hermite coefficients, formed interval by interval as its samples first meet
-    them (``DiscreteCycle._hermite``): a block samples a cycle at a few hundred phases, a fault
-    key's cycle at a few tens, of its 256-1024 intervals, and an interval's coefficients cost twice
-    its node product. From the weights w of the members' rows of A that vary (``_Member.A``), the
-    point's own A at any roll distance (``base``, for the others) and the intervals' durations dt
-    [s]."""
+    """What a family point's samples take instead of its Hermite coefficients: the weights w of the
+    members' rows of A that vary (``_Member.A``), the point's own A at any roll distance (``base``,
+    for the others) and the intervals' durations dt [s]. Its samples' states are the coefficients'
+    interpolant applied to the node states (``_kernels.sample_cycle_direct``): a block samples a
+    cycle at a few hundred phases (a fault key's cycle at a few tens) of its 256-1024 intervals, and
+    one interval's coefficients cost two of its node products. The coefficients themselves are formed
+    interval by interval where asked (``fill``: a block switch's state, the nonlinear contact's
+    margins)."""
 
     w: np.ndarray
     A: tuple[np.ndarray, ...]
@@ -108,8 +110,12 @@ class DeferredHermite:
     def __post_init__(self) -> None:
         self.done = np.zeros(self.dt.size, dtype=bool)
 
+    @property
+    def arrays(self) -> tuple:
+        return (self.w, *self.A, self.base, self.dt)
+
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
-        interpolated_hermite(j, self.done, self.w, *self.A, self.base, self.dt, P, C)
+        interpolated_hermite(j, self.done, *self.arrays, P, C)
 
 
 class SpeedFamilies:

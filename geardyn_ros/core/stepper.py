@@ -296,7 +296,7 @@ class Stepper:
         and not among these are dropped. Without build threads (or with a builder), nothing."""
         if self._pool is None or self.builder is not None:
             return
-        wanted: dict[tuple, float] = {}  # (op, key) -> the samples of its block it will take
+        wanted: dict[tuple, None] = {}
         cycle = self._cycles_done + (self.time - self._t_cs) / self._t_c  # [cycles] at the next block
         previous = self._op
         if len(self._previous) > 4096:
@@ -312,26 +312,12 @@ class Stepper:
                 keys = self._faults.keys(np.arange(first, math.ceil(cycle) + 1))
             else:
                 keys = self._keys(op)
-            samples = block_seconds * self.sample_rate / len(keys)
-            for key in keys:
-                wanted[(op, key)] = wanted.get((op, key), 0.0) + samples
+            wanted.update(((op, key), None) for key in keys)
         for k in [k for k in self._futures if k not in wanted]:
             self._futures.pop(k).cancel()
-        for (op, key), samples in wanted.items():
+        for op, key in wanted:
             if (op, key) not in self._cache and (op, key) not in self._futures:
-                self._futures[(op, key)] = self._pool.submit(self._build_ahead, op, key, self._previous[op],
-                                                             samples)  # fmt: skip
-
-    def _build_ahead(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
-                     samples: float) -> DiscreteCycle:  # fmt: skip
-        """A build thread's ``_build``. A speed family's point forms its Hermite coefficients as its
-        samples meet them (``DeferredHermite``); here they are formed all at once if its block will
-        take about ``samples`` samples, half its intervals or more: off the stepping thread, and most
-        would be formed anyway. (A fault key's cycle, one of a block's 5-23, takes a few tens.)"""
-        disc = self._build(op, key, previous)
-        if disc.deferred is not None and samples >= disc.intervals / 2:
-            disc.complete()
-        return disc
+                self._futures[(op, key)] = self._pool.submit(self._build, op, key, self._previous[op])
 
     def _build(self, op: OperatingCondition, key: tuple = (), previous: OperatingCondition | None = None,
                model: LTVModel | None = None) -> DiscreteCycle:  # fmt: skip
