@@ -592,3 +592,28 @@ def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coeffi
         ref = disc.states(*disc.locate(phases), cyc, Z0)  # (from the coefficients, formed for it)
         err = np.abs(z - ref).max(axis=0) / np.abs(ref).max(axis=0)  # (each state)
         assert err.max() < 1e-12, err  # (measured: 1.5e-14)
+
+
+def test_a_fault_keys_point_walks_the_healthy_points_products_where_they_agree(ii_b):
+    """A fault key's point on a speed trajectory (``FaultCycle``) shares the healthy key's node
+    products where their transitions agree: a root crack changes the last 22 of 514 intervals with
+    the crack entering the mesh, none of the healthy ones with it in mid-mesh, the first 315 with it
+    leaving. Its node states and cycle ends are those of its own node products to 1e-12."""
+    from geardyn_ros.core.speed_family import FaultCycle, SpeedFamilies
+
+    families = SpeedFamilies(ii_b)
+    a = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,), speed=rpm(3000), acceleration=100.0)
+    b = dataclasses.replace(a, speed=rpm(3012))
+    z0 = families.disc(b, (), a).steady_state()
+    ranges = []
+    for slot in (2, 1, 0):  # entering, mid-mesh, leaving
+        point = families.disc(b, ((slot, CRACK),), a)
+        assert isinstance(point, FaultCycle)
+        ranges.append((point._a, point._b))
+        nodes = point.nodes(z0)
+        own = np.einsum("jrc,c->jr", point.full.P, z0)
+        assert (np.abs(nodes - own).max(axis=0) / np.abs(own).max(axis=0)).max() < 1e-12
+        ends = np.empty((3, z0.size))
+        point.cycle_starts(z0, ends)
+        assert np.allclose(ends[2], point.full.monodromy @ (point.full.monodromy @ z0), rtol=1e-12, atol=0.0)
+    assert ranges == [(492, 514), (0, 514), (0, 315)]

@@ -317,7 +317,7 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
     but its rows N to 2N-1, weighted by w from the members' A[j, 0] and A[j, 1]); dt: the intervals'
     durations [s]."""
     ss, cc, j, th, Zf = _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell)
-    m, n, N = sel.size, P.shape[1], A0.shape[2]
+    m, n, na, N = sel.size, P.shape[1], P.shape[2], A0.shape[2]  # (P (., n, 1) and Z0 1: node states)
     z = np.empty((m, n - 1))
     za = np.empty(n)
     zb = np.empty(n)
@@ -329,7 +329,7 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
         for r in range(n):
             x = 0.0
             y = 0.0
-            for c in range(n):
+            for c in range(na):
                 x += Pa[r, c] * zc[c]
                 y += Pb[r, c] * zc[c]
             za[r] = x
@@ -644,6 +644,39 @@ def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma
                 As[N + r, c] = w0 * a[0, r, c] + w1 * b[0, r, c] + w2 * c3[0, r, c] + w3 * d[0, r, c]
                 Ae[N + r, c] = w0 * a[1, r, c] + w1 * b[1, r, c] + w2 * c3[1, r, c] + w3 * d[1, r, c]
         _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
+
+
+@njit(cache=True, nogil=True)
+def shared_walk(z0, Ph, a, b, w, E0, E1, E2, E3, out):  # pragma: no cover - compiled
+    """The node states out[j] = P[j] z0 (P+1, n) of a cycle that starts in the augmented state z0
+    and whose interval transitions are those of another discretisation of its grid (its node
+    products Ph) but on intervals a to b-1 (its own: E weighted by w from four members, as
+    ``interpolated_products`` takes them): Ph[j] z0 up to node a, then its own transitions to node b,
+    then Ph[j] Ph[b]^-1 z_b (the other's transitions from there on)."""
+    n, last = z0.size, Ph.shape[0] - 1
+    for j in range(a + 1):
+        for r in range(n):
+            x = 0.0
+            for c in range(n):
+                x += Ph[j, r, c] * z0[c]
+            out[j, r] = x
+    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    for j in range(a, b):
+        e0, e1, e2, e3 = E0[j], E1[j], E2[j], E3[j]
+        for r in range(n - 1):
+            x = 0.0
+            for c in range(n):
+                x += (w0 * e0[r, c] + w1 * e1[r, c] + w2 * e2[r, c] + w3 * e3[r, c]) * out[j, c]
+            out[j + 1, r] = x
+        out[j + 1, n - 1] = out[j, n - 1]
+    if b < last:
+        y = np.linalg.solve(Ph[b], out[b].copy())
+        for j in range(b + 1, last + 1):
+            for r in range(n):
+                x = 0.0
+                for c in range(n):
+                    x += Ph[j, r, c] * y[c]
+                out[j, r] = x
 
 
 @njit(cache=True, nogil=True)

@@ -20,6 +20,7 @@ from ._kernels import (
     channel_names,
     coast_channels,
     cycle_margins,
+    cycle_starts,
     find_crossing,
     hermite_states,
     hermite_transition,
@@ -201,13 +202,13 @@ class DiscreteCycle:
         return uniform_intervals(model.spectral_radius, model.mesh_period, min_points, max_points)
 
     @classmethod
-    def of_parts(cls, parts: CycleParts, P: np.ndarray, C: np.ndarray | None, *,
+    def of_parts(cls, parts: CycleParts, P: np.ndarray | None, C: np.ndarray | None, *,
                  deferred: DeferredHermite | None = None) -> DiscreteCycle:  # fmt: skip
         """The discretisation of ``parts`` with node products P and Hermite coefficients C (those
-        ``deferred`` forms as they are sampled)."""
-        return cls(model=parts.model, s_nodes=parts.nodes, P=P, C=C, monodromy=P[-1], uniform_step=parts.M,
-                   kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0], musE=parts.mus[1], balance=parts.d,
-                   kcS=parts.kc[0], kcE=parts.kc[1], deferred=deferred)  # fmt: skip
+        ``deferred`` forms as they are sampled; P None: a shell, no products yet, ``FaultCycle``)."""
+        return cls(model=parts.model, s_nodes=parts.nodes, P=P, C=C, monodromy=None if P is None else P[-1],
+                   uniform_step=parts.M, kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0], musE=parts.mus[1],
+                   balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1], deferred=deferred)  # fmt: skip
 
     def _hermite(self, j: np.ndarray) -> None:
         """Form the Hermite coefficients of the intervals j if they are deferred and not formed yet."""
@@ -262,6 +263,10 @@ class DiscreteCycle:
         Z = np.array(Z, dtype=float)
         Z[..., -1] *= self.forcing
         return Z
+
+    def cycle_starts(self, z0: np.ndarray, out: np.ndarray) -> None:
+        """out[0] = z0, out[c + 1] the augmented state at the end of cycle c from out[c]."""
+        cycle_starts(self.monodromy, z0, out)
 
     def steady_state(self, w: np.ndarray | None = None) -> np.ndarray:
         """Augmented state at the cycle start of the steady-state response."""

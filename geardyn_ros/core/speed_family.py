@@ -29,7 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import cycle_exponentials, interpolated_hermite, interpolated_products
+from ._kernels import (
+    cycle_exponentials,
+    interpolated_hermite,
+    interpolated_products,
+    sample_cycle_direct,
+    shared_walk,
+)
 from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
@@ -38,6 +44,7 @@ __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
 _FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A")  # a member's stored arrays (``_Member.arrays``)
+RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -118,6 +125,85 @@ class DeferredHermite:
         interpolated_hermite(j, self.done, *self.arrays, P, C)
 
 
+class FaultCycle:
+    """A fault key's point on a speed trajectory: a cycle whose interval transitions are the healthy
+    key's at the same point but on intervals a to b-1, where the faulty tooth changes the mesh (its
+    members' transitions are the healthy members' there bit for bit; measured for a root crack:
+    the last 22 of 514 intervals with the crack entering the mesh, the first 315 with it leaving,
+    all while it is in mid-mesh). A block meets such a cycle once or twice. Its node states are
+    the healthy key's node products applied to its start state up to node a, its own transitions
+    (four members' weighted) to node b, and the healthy key's again after (``_kernels.shared_walk``):
+    a vector along (b - a) intervals instead of the matrix products along all of them, and its
+    samples' states the Hermite interpolant between them (``sample_cycle_direct``). What else is
+    asked of it (the transition to a phase at a block switch, a steady state, the nonlinear contact's
+    margins, ...) is its :class:`DiscreteCycle`'s, formed when first asked (``full``)."""
+
+    def __init__(self, shell: DiscreteCycle, P_h: np.ndarray, a: int, b: int, w: np.ndarray,
+                 E: tuple[np.ndarray, ...]) -> None:  # fmt: skip
+        """``shell``: the point's discretisation without node products (P, C and monodromy None; its
+        ``deferred`` the members' A and the intervals), P_h the healthy key's node products."""
+        self._shell, self._P_h, self._a, self._b, self._w, self._E = shell, P_h, a, b, w, E
+        self.model, self.deferred, self.forcing = shell.model, shell.deferred, 1.0
+        self._full: DiscreteCycle | None = None
+        self._walks: dict[bytes, np.ndarray] = {}  # start state -> node states (the last two)
+
+    @property
+    def full(self) -> DiscreteCycle:
+        """Its discretisation with node products and Hermite coefficients (the members' transitions
+        weighted along every interval, as a healthy point's)."""
+        if self._full is None:
+            sh = self._shell
+            n = self._E[0].shape[2]
+            P = np.empty((sh.s_nodes.size, n, n))
+            interpolated_products(self._w, *self._E, P)
+            C = np.empty((sh.intervals, n - 1, 4 * n))
+            self._full = dataclasses.replace(sh, P=P, C=C, monodromy=P[-1])
+        return self._full
+
+    def __getattr__(self, name: str):
+        return getattr(self.full, name)
+
+    @property
+    def nbytes(self) -> int:
+        """(Its node products are the healthy point's until it forms its own.)"""
+        return 0 if self._full is None else self._full.nbytes
+
+    def nodes(self, z0: np.ndarray) -> np.ndarray:
+        """The augmented node states (P+1, n) of the cycle that starts in z0."""
+        key = z0.tobytes()
+        out = self._walks.get(key)
+        if out is None:
+            out = np.empty((self._P_h.shape[0], z0.size))
+            shared_walk(np.ascontiguousarray(z0), self._P_h, self._a, self._b, self._w, *self._E, out)
+            if len(self._walks) >= 2:
+                self._walks.pop(next(iter(self._walks)))
+            self._walks[key] = out
+        return out
+
+    def cycle_starts(self, z0: np.ndarray, out: np.ndarray) -> None:
+        out[0] = z0
+        for c in range(1, out.shape[0]):
+            out[c] = self.nodes(out[c - 1])[-1]
+
+    def sample(self, sel: np.ndarray, s: np.ndarray, cyc: np.ndarray, Z0: np.ndarray, tol: float,
+               z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
+        """``DiscreteCycle.sample``: cycle by cycle, each from its node states (given as products of
+        one column applied to the unit state)."""
+        args = self._shell._sample_args
+        hit = np.full(2, -1, dtype=np.int64)
+        first = np.zeros(cyc.size, dtype=np.int64)
+        unit = np.ones((1, 1))
+        picked = cyc[sel]
+        for c in np.unique(picked):
+            rows = sel[picked == c]
+            nodes = self.nodes(Z0[c])
+            sample_cycle_direct(rows, s, first, unit, 1.0, *args[:3], nodes.reshape(*nodes.shape, 1),
+                                *self.deferred.arrays, *args[4:], tol, z, table, ste, hit)  # fmt: skip
+            if hit[0] >= 0:
+                break
+        return int(hit[0]), int(hit[1])
+
+
 class SpeedFamilies:
     """The members of every family a run meets, for its points' discretisations (:meth:`disc`);
     any thread may ask."""
@@ -137,6 +223,8 @@ class SpeedFamilies:
         self._building: dict[tuple, threading.Lock] = {}
         self.built = 0  # members built so far
         self.loaded = 0  # ... and taken from the store
+        self._products: OrderedDict[OperatingCondition, np.ndarray] = OrderedDict()  # healthy points' P
+        self._agree: dict[tuple, tuple[int, int]] = {}  # a fault key's member -> (a, b), see FaultCycle
 
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
@@ -164,16 +252,67 @@ class SpeedFamilies:
         grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
         w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
                       for i in range(4)])  # fmt: skip
+        healthy = members if not key else [self._member(family, (), M, i) for i in range(k - 1, k + 3)]
+        shared = bool(key) and all(h is not None and np.array_equal(h.nodes, m.nodes)
+                                   for h, m in zip(healthy, members, strict=True))  # fmt: skip
+        if key and not shared:
+            healthy = None
         first = members[1]
         dt = np.diff(first.nodes) / g.base_pitch * t_c
         n = first.E.shape[2]
-        P = np.empty((first.nodes.size, n, n))
-        interpolated_products(w, *(m.E for m in members), P)
         mus = sum(wi * m.mus for wi, m in zip(w, members, strict=True))
         model = self.system.model(op, key) if model is None else model
-        C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
         deferred = DeferredHermite(w, tuple(m.A for m in members), model.augmented(first.nodes[:1])[0], dt)
-        return DiscreteCycle.of_parts(first.parts(model, dt, mus), P, C, deferred=deferred)
+        parts = first.parts(model, dt, mus)
+        if shared:
+            a, b = self._agreement(family, key, M, k, members, healthy)
+            shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred)
+            P_h = self._healthy_products(op, w, healthy)
+            return FaultCycle(shell, P_h, a, b, w, tuple(m.E for m in members))
+        P = self._healthy_products(op, w, members) if not key else None
+        if P is None:
+            P = np.empty((first.nodes.size, n, n))
+            interpolated_products(w, *(m.E for m in members), P)
+        C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
+        return DiscreteCycle.of_parts(parts, P, C, deferred=deferred)
+
+    def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> np.ndarray:
+        """The node products of the healthy key's point ``op`` (from its members weighted by w), formed
+        once for it and its fault keys' points (the last few points kept)."""
+        with self._lock:
+            P = self._products.get(op)
+            building = self._building.setdefault(("products", op), threading.Lock())
+        if P is not None:
+            return P
+        with building:
+            with self._lock:
+                P = self._products.get(op)
+            if P is None:
+                n = members[0].E.shape[2]
+                P = np.empty((members[0].nodes.size, n, n))
+                interpolated_products(w, *(m.E for m in members), P)
+                P.flags.writeable = False
+                with self._lock:
+                    self._products[op] = P
+                    while len(self._products) > RECENT_POINTS:
+                        self._products.popitem(last=False)
+        with self._lock:
+            self._building.pop(("products", op), None)
+        return P
+
+    def _agreement(self, family: OperatingCondition, key: tuple, M: int, k: int, members: list[_Member],
+                   healthy: list[_Member]) -> tuple[int, int]:  # fmt: skip
+        """(a, b): the intervals a to b-1 outside which the transitions of the fault key's members
+        (grid points k-1 ... k+2) are the healthy key's bit for bit (see ``FaultCycle``)."""
+        name = (family, key, M, k)
+        ab = self._agree.get(name)
+        if ab is None:
+            differ = np.zeros(members[0].E.shape[0], dtype=bool)
+            for m, h in zip(members, healthy, strict=True):
+                differ |= (m.E != h.E).any(axis=(1, 2))
+            at = np.flatnonzero(differ)
+            ab = self._agree[name] = (int(at[0]), int(at[-1]) + 1) if at.size else (differ.size, differ.size)
+        return ab
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))

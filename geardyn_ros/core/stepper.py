@@ -37,7 +37,6 @@ import numpy as np
 from ._kernels import (
     BASE_CHANNELS,
     channel_names,
-    cycle_starts,
     sample_phases,
 )
 from .block import Block, BlockRecord
@@ -730,7 +729,7 @@ class Stepper:
         tol = self._tol if check else math.inf
         if not self._per_cycle:
             discs = None
-            cycle_starts(self._disc.monodromy, self._z_cs, Z0)
+            self._disc.cycle_starts(self._z_cs, Z0)
             hit = self._disc.sample(np.arange(n), s, cyc, Z0, tol, z, table, ste)
         else:  # each cycle with the discretisation of its faulty teeth and contact state
             discs = self._cycle_discs(self._cycles_done + np.arange(Z0.shape[0]))
@@ -738,7 +737,7 @@ class Stepper:
             runs = [0]  # the first cycle of each run of cycles on one discretisation, and the end
             runs += [c for c in range(1, len(discs)) if discs[c] is not discs[c - 1]] + [len(discs)]
             for a, b in itertools.pairwise(runs):
-                cycle_starts(discs[a].monodromy, Z0[a], Z0[a : b + 1] if b < len(discs) else Z0[a:b])
+                discs[a].cycle_starts(Z0[a], Z0[a : b + 1] if b < len(discs) else Z0[a:b])
             hit = (-1, -1)
             bounds = np.searchsorted(cyc, runs)
             for a, (lo, hi) in zip(runs, itertools.pairwise(bounds.tolist()), strict=False):
