@@ -43,8 +43,9 @@ from .model import GearSystem, LTVModel, OperatingCondition
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
-_FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A")  # a member's stored arrays (``_Member.arrays``)
+_FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A", "agree")  # a member's stored arrays (``_Member.arrays``)
 RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
+RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them: 4 keys, 4 cells each)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -62,7 +63,10 @@ class _Member:
     in :class:`CycleParts`), each interval's transition E but its last row (P, n-1, n; the last
     is the augmented constant's, e_n, in every member), and the rows of A just inside its start and
     its end that vary along the cycle (A (P, 2, N, n): the equations of motion's accelerations,
-    rows N to 2N-1; the others are those of ``LTVModel.augmented`` at any roll distance)."""
+    rows N to 2N-1; the others are those of ``LTVModel.augmented`` at any roll distance). A fault
+    key's member also knows the intervals a to b-1 outside which its transitions are the healthy
+    key's member's bit for bit (``agree`` [a, b]; the healthy key's own: [P, P]; on another grid:
+    [0, P])."""
 
     M: int
     nodes: np.ndarray
@@ -72,6 +76,7 @@ class _Member:
     kc: np.ndarray
     E: np.ndarray
     A: np.ndarray
+    agree: np.ndarray
 
     @property
     def nbytes(self) -> int:
@@ -95,6 +100,33 @@ class _Member:
         none = self.E[:0]
         return CycleParts(model=model, M=self.M, nodes=self.nodes, dt=dt, A1=none, A2=none, As=none, Ae=none,
                           d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
+
+
+@dataclass
+class _Cell:
+    """What the points of one fault key between two grid points share: the four members (grid
+    points k-1 ... k+2) and their mesh periods [s], the intervals' lengths over the base pitch
+    (their durations over the mesh period), their transitions' and A's streams, and for a fault
+    key, the healthy key's members and the intervals a to b-1 outside which they agree (``FaultCycle``;
+    None: no sharing)."""
+
+    members: list[_Member]
+    grid: list[float]
+    ds: np.ndarray
+    E: tuple[np.ndarray, ...]
+    A: tuple[np.ndarray, ...]
+    healthy: list[_Member] | None
+    agree: tuple[int, int] | None
+
+
+def _agreement(E: np.ndarray, healthy: _Member | None) -> np.ndarray:
+    """[a, b] (float64, as stored): the intervals a to b-1 outside which the transitions E of a fault
+    key's member are those of the healthy key's member at its grid point bit for bit."""
+    P = E.shape[0]
+    if healthy is None or healthy.E.shape != E.shape:
+        return np.array([0.0, P])
+    at = np.flatnonzero((E != healthy.E).any(axis=(1, 2)))
+    return np.array([at[0], at[-1] + 1.0]) if at.size else np.array([float(P), P])
 
 
 @dataclass
@@ -224,7 +256,7 @@ class SpeedFamilies:
         self.built = 0  # members built so far
         self.loaded = 0  # ... and taken from the store
         self._products: OrderedDict[OperatingCondition, np.ndarray] = OrderedDict()  # healthy points' P
-        self._agree: dict[tuple, tuple[int, int]] = {}  # a fault key's member -> (a, b), see FaultCycle
+        self._cells: OrderedDict[tuple, _Cell | None] = OrderedDict()  # (family, key, M, k) -> its cell
 
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
@@ -237,44 +269,70 @@ class SpeedFamilies:
         family = family_op(op)
         if family != family_op(previous):
             return None
-        g = self.system.geometry
-        t_c = g.mesh_period(op.speed)
+        t_c = self.system.geometry.mesh_period(op.speed)
         k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
         try:
-            rho = self._spectral_radius(family, key, k)
-            M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
-            members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
+            cell = self._cell(family, key, t_c, k)
         except ValueError:  # a member's speed outside the model's range
             return None
-        if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
-                                                  for m in members):  # fmt: skip
+        if cell is None:
             return None
-        grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
+        members, grid = cell.members, cell.grid
         w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
                       for i in range(4)])  # fmt: skip
-        healthy = members if not key else [self._member(family, (), M, i) for i in range(k - 1, k + 3)]
-        shared = bool(key) and all(h is not None and np.array_equal(h.nodes, m.nodes)
-                                   for h, m in zip(healthy, members, strict=True))  # fmt: skip
-        if key and not shared:
-            healthy = None
         first = members[1]
-        dt = np.diff(first.nodes) / g.base_pitch * t_c
-        n = first.E.shape[2]
-        mus = sum(wi * m.mus for wi, m in zip(w, members, strict=True))
+        dt = cell.ds * t_c
+        mus = w[0] * members[0].mus + w[1] * members[1].mus + w[2] * members[2].mus + w[3] * members[3].mus
         model = self.system.model(op, key) if model is None else model
-        deferred = DeferredHermite(w, tuple(m.A for m in members), model.augmented(first.nodes[:1])[0], dt)
+        deferred = DeferredHermite(w, cell.A, model.augmented(first.nodes[:1])[0], dt)
         parts = first.parts(model, dt, mus)
-        if shared:
-            a, b = self._agreement(family, key, M, k, members, healthy)
+        if cell.healthy is not None:  # a fault key's
             shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred)
-            P_h = self._healthy_products(op, w, healthy)
-            return FaultCycle(shell, P_h, a, b, w, tuple(m.E for m in members))
-        P = self._healthy_products(op, w, members) if not key else None
-        if P is None:
+            P_h = self._healthy_products(op, w, cell.healthy)
+            return FaultCycle(shell, P_h, *cell.agree, w, cell.E)
+        if key:
+            n = first.E.shape[2]
             P = np.empty((first.nodes.size, n, n))
-            interpolated_products(w, *(m.E for m in members), P)
+            interpolated_products(w, *cell.E, P)
+        else:
+            P = self._healthy_products(op, w, members)
+        n = P.shape[1]
         C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
         return DiscreteCycle.of_parts(parts, P, C, deferred=deferred)
+
+    def _cell(self, family: OperatingCondition, key: tuple, t_c: float, k: int) -> _Cell | None:
+        """What the points of ``key`` with mesh periods in [1.05^k, 1.05^(k+1)) s share, or None if
+        one of its members has no Hermite coefficients or their grids differ."""
+        rho = self._spectral_radius(family, key, k)
+        M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
+        name = (family, key, M, k)
+        with self._lock:
+            cell = self._cells.get(name)
+            if cell is not None:
+                self._cells.move_to_end(name)
+                return cell
+        members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
+        if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
+                                                  for m in members):  # fmt: skip
+            cell = None
+        else:
+            healthy, agree = None, None
+            if key:
+                healthy = [self._member(family, (), M, i) for i in range(k - 1, k + 3)]
+                if all(h is not None and np.array_equal(h.nodes, m.nodes)
+                       for h, m in zip(healthy, members, strict=True)):  # fmt: skip
+                    agree = (int(min(m.agree[0] for m in members)), int(max(m.agree[1] for m in members)))
+                else:
+                    healthy = None
+            ds = np.diff(members[1].nodes) / self.system.geometry.base_pitch
+            grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
+            cell = _Cell(members, grid, ds, tuple(m.E for m in members), tuple(m.A for m in members), healthy,
+                         agree)  # fmt: skip
+        with self._lock:
+            self._cells[name] = cell
+            while len(self._cells) > RECENT_CELLS:
+                self._cells.popitem(last=False)
+        return cell
 
     def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> np.ndarray:
         """The node products of the healthy key's point ``op`` (from its members weighted by w), formed
@@ -299,20 +357,6 @@ class SpeedFamilies:
         with self._lock:
             self._building.pop(("products", op), None)
         return P
-
-    def _agreement(self, family: OperatingCondition, key: tuple, M: int, k: int, members: list[_Member],
-                   healthy: list[_Member]) -> tuple[int, int]:  # fmt: skip
-        """(a, b): the intervals a to b-1 outside which the transitions of the fault key's members
-        (grid points k-1 ... k+2) are the healthy key's bit for bit (see ``FaultCycle``)."""
-        name = (family, key, M, k)
-        ab = self._agree.get(name)
-        if ab is None:
-            differ = np.zeros(members[0].E.shape[0], dtype=bool)
-            for m, h in zip(members, healthy, strict=True):
-                differ |= (m.E != h.E).any(axis=(1, 2))
-            at = np.flatnonzero(differ)
-            ab = self._agree[name] = (int(at[0]), int(at[-1]) + 1) if at.size else (differ.size, differ.size)
-        return ab
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))
@@ -376,7 +420,12 @@ class SpeedFamilies:
         E, A = np.ascontiguousarray(E[:, :-1]), A
         for x in (E, A):  # (as a stored member's: one compiled form of the interpolation)
             x.flags.writeable = False
-        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A)
+        agree = np.array([float(E.shape[0])] * 2)
+        if key:
+            healthy = self._member(family, (), M, k)
+            same = healthy is not None and np.array_equal(healthy.nodes, parts.nodes)
+            agree = _agreement(E, healthy if same else None)
+        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A, agree)
         if self.store is not None:
             self.store.put(name, member.arrays)
         return member
