@@ -315,9 +315,10 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
     derivatives A_s P[j] Z0 and A_e P[j + 1] Z0 (the coefficients' interpolant, applied to the states
     instead of formed as matrices), A_s and A_e as ``interpolated_hermite`` forms them (``base``
     but its rows N to 2N-1, weighted by w from the members' A[j, 0] and A[j, 1]); dt: the intervals'
-    durations [s]."""
+    durations [s]. P may be a cycle's node states themselves, (P+1, n, 1), with Z0 the unit state
+    ((1, 1): ``speed_family.FaultCycle``)."""
     ss, cc, j, th, Zf = _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell)
-    m, n, na, N = sel.size, P.shape[1], P.shape[2], A0.shape[2]  # (P (., n, 1) and Z0 1: node states)
+    m, n, na, N = sel.size, P.shape[1], P.shape[2], A0.shape[2]
     z = np.empty((m, n - 1))
     za = np.empty(n)
     zb = np.empty(n)

@@ -183,8 +183,8 @@ class DiscreteCycle:
     kcS: np.ndarray  # (P, coast slots) coast pairs' stiffness at the ends of each interval (nonlinear
     kcE: np.ndarray  # contact; (P, 0) for the linear model). kS ... kcE: in or out of contact alike
     forcing: float = 1.0  # what the arrays' forcing column (their last) is multiplied by (``scaled``)
-    # C's intervals formed when first sampled, or None (all formed): a speed family's point, whose
-    # blocks sample a few of its intervals (``speed_family.DeferredHermite``)
+    # what its samples take instead of C, whose intervals are formed only where asked, or None (C
+    # formed): a speed family's point (``speed_family.DeferredHermite``)
     deferred: DeferredHermite | None = None
 
     @classmethod

@@ -45,7 +45,7 @@ __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
 _FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A", "agree")  # a member's stored arrays (``_Member.arrays``)
 RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
-RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them: 4 keys, 4 cells each)
+RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them, beyond FAMILY_BYTES)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -193,6 +193,8 @@ class FaultCycle:
         return self._full
 
     def __getattr__(self, name: str):
+        if name.startswith("_"):  # (its own, not set yet: a copy being made)
+            raise AttributeError(name)
         return getattr(self.full, name)
 
     @property
@@ -307,10 +309,9 @@ class SpeedFamilies:
         M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
         name = (family, key, M, k)
         with self._lock:
-            cell = self._cells.get(name)
-            if cell is not None:
+            if name in self._cells:
                 self._cells.move_to_end(name)
-                return cell
+                return self._cells[name]
         members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
         if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
                                                   for m in members):  # fmt: skip
