@@ -193,7 +193,7 @@ class FaultCycle:
         return self._full
 
     def __getattr__(self, name: str):
-        if name.startswith("_"):  # (its own, not set yet: a copy being made)
+        if "_shell" not in self.__dict__:  # (not made yet: a copy being made)
             raise AttributeError(name)
         return getattr(self.full, name)
 
