@@ -617,27 +617,3 @@ def test_a_fault_keys_point_walks_the_healthy_points_products_where_they_agree(i
         point.cycle_starts(z0, ends)
         assert np.allclose(ends[2], point.full.monodromy @ (point.full.monodromy @ z0), rtol=1e-12, atol=0.0)
     assert ranges == [(492, 514), (0, 514), (0, 315)]
-
-
-def test_a_fault_keys_member_built_on_the_healthy_ones_is_its_whole_build(ii_b):
-    """A fault key's member is built only on the intervals where the pairs' stiffness and friction
-    differ from the healthy key's (the others are the healthy member's): its grid, pair terms and
-    end matrices are those of its whole build exactly, its transitions to 1e-13 (balanced as the
-    healthy member's), and the intervals where it agrees with the healthy key's the same."""
-    from geardyn_ros.core.speed_family import GRID_RATIO, SpeedFamilies, family_op
-
-    families = SpeedFamilies(ii_b)
-    op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,), speed=rpm(3000), acceleration=100.0)
-    family = family_op(op)
-    t_c = ii_b.geometry.mesh_period(op.speed)
-    k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
-    M = 512
-    built = []
-    for slot in (2, 1, 0):
-        key = ((slot, CRACK),)
-        shared, whole = families._build_on_healthy(family, key, M, k), families._build_whole(family, key, M, k)
-        for name in ("nodes", "k", "mus", "kc", "A", "agree"):
-            assert np.array_equal(getattr(shared, name), getattr(whole, name)), name
-        assert np.abs(shared.E - whole.E).max() < 1e-13 * np.abs(whole.E).max()
-        built.append(tuple(shared.agree))
-    assert built == [(492, 514), (0, 514), (0, 315)]

@@ -35,7 +35,7 @@ from .model import LTVModel
 __all__ = ["CycleParts", "DiscreteCycle", "periodic_state", "uniform_intervals"]
 
 _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
-HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
+_HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
 EPS = 1e-9  # relative nudge to take one-sided limits at nodes
 
 
@@ -127,10 +127,9 @@ class CycleParts:
     mus: np.ndarray
     kc: np.ndarray
 
-    @staticmethod
-    def grid(model: LTVModel, M: int) -> np.ndarray:
-        """The nodes (P+1,) [m] of a cycle of ``model``: M uniform intervals and its breakpoints."""
-        lam = model.system.geometry.base_pitch
+    @classmethod
+    def of(cls, model: LTVModel, M: int) -> CycleParts:
+        lam, t_c = model.system.geometry.base_pitch, model.mesh_period
         uniform = np.arange(M + 1) * lam / M
         nodes = np.unique(np.concatenate([uniform, model.breakpoints, [lam]]))
         nodes = nodes[(nodes >= 0) & (nodes <= lam)]
@@ -138,32 +137,18 @@ class CycleParts:
         keep = np.concatenate([[True], np.diff(nodes) > 1e-9 * lam])
         nodes = nodes[keep]
         nodes[-1] = lam
-        return nodes
-
-    @staticmethod
-    def points(nodes: np.ndarray) -> list[np.ndarray]:
-        """Where a build evaluates A in each interval: its two Gauss points, then just inside its
-        start and its end."""
-        s_a, s_b = nodes[:-1], nodes[1:]
-        ds = s_b - s_a
-        return [*_gauss_points(s_a, ds), s_a + EPS * ds, s_b - EPS * ds]
-
-    @classmethod
-    def of(cls, model: LTVModel, M: int) -> CycleParts:
-        lam, t_c = model.system.geometry.base_pitch, model.mesh_period
-        nodes = cls.grid(model, M)
         s_a, s_b = nodes[:-1], nodes[1:]
         dt = (s_b - s_a) / lam * t_c
         ds = s_b - s_a
-        hermite = model.spectral_radius * float(dt.max()) <= HERMITE_LIMIT
+        hermite = model.spectral_radius * float(dt.max()) <= _HERMITE_LIMIT
         # A at both Gauss points of every interval and, for the Hermite coefficients, just inside
         # its ends: one evaluation
-        at = cls.points(nodes)
-        if not hermite:
-            at = at[:2]
+        at = _gauss_points(s_a, ds)
+        if hermite:
+            at += [s_a + EPS * ds, s_b - EPS * ds]
         na = model.n_state + 1
         A = model.augmented(np.concatenate(at)).reshape(len(at), ds.size, na, na)
-        ends = np.concatenate(cls.points(nodes)[2:])
+        ends = np.concatenate([s_a + EPS * ds, s_b - EPS * ds])
         k, mus, kc = (x.reshape(2, ds.size, -1) for x in model.end_terms(ends))
         return cls(model=model, M=M, nodes=nodes, dt=dt, A1=A[0], A2=A[1], As=A[2 if hermite else 0],
                    Ae=A[3 if hermite else 0], d=_balance(A[0]), hermite=hermite, k=k, mus=mus,

@@ -36,7 +36,7 @@ from ._kernels import (
     sample_cycle_direct,
     shared_walk,
 )
-from .discretisation import HERMITE_LIMIT, CycleParts, DiscreteCycle, uniform_intervals
+from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
 
@@ -410,22 +410,12 @@ class SpeedFamilies:
         if stored is not None:
             self.loaded += 1
             return _Member.of_arrays(M, stored)
-        member = self._build_on_healthy(family, key, M, k) if key else None
-        if member is None:
-            member = self._build_whole(family, key, M, k)
-        if member is not None:
-            self.built += 1
-            if self.store is not None:
-                self.store.put(name, member.arrays)
-        return member
-
-    def _build_whole(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
-        """The member's exact discretisation, all of it (None: its samples would be exact)."""
         parts = CycleParts.of(self._model(family, key, k), M)
         if not parts.hermite:
             return None
         E = np.empty(parts.A1.shape)
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
+        self.built += 1
         N = parts.model.n_dof
         A = np.stack([parts.As[:, N : 2 * N], parts.Ae[:, N : 2 * N]], axis=1)
         E, A = np.ascontiguousarray(E[:, :-1]), A
@@ -436,46 +426,10 @@ class SpeedFamilies:
             healthy = self._member(family, (), M, k)
             same = healthy is not None and np.array_equal(healthy.nodes, parts.nodes)
             agree = _agreement(E, healthy if same else None)
-        return _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A, agree)
-
-    def _build_on_healthy(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
-        """A fault key's member from the healthy key's at its grid point: the intervals where the
-        pairs' stiffness and friction at the build's points (``CycleParts.points``) are the healthy
-        model's bit for bit have its A and transitions (A depends on the roll distance through those
-        alone, and the coast flanks' where they are in contact); the others are built (a root
-        crack's: 22, 514 and 315 of 514 intervals, entering, in mid-mesh and leaving), balanced as
-        the healthy member's. None if the grids differ or the samples would be exact (no Hermite
-        coefficients: the whole build says so)."""
-        healthy = self._member(family, (), M, k)
-        model = self._model(family, key, k)
-        nodes = CycleParts.grid(model, M)
-        if healthy is None or not np.array_equal(nodes, healthy.nodes):
-            return None
-        dt = np.diff(nodes) / self.system.geometry.base_pitch * model.mesh_period
-        if model.spectral_radius * float(dt.max()) > HERMITE_LIMIT:
-            return None
-        P = dt.size
-        at = CycleParts.points(nodes)
-        terms = model.end_terms(np.concatenate(at))
-        differ = np.zeros(P, dtype=bool)
-        healthy_terms = self._model(family, (), k).end_terms(np.concatenate(at))
-        for x, y in list(zip(terms, healthy_terms, strict=True))[: 3 if model.coasting else 2]:
-            differ |= (x != y).reshape(len(at), P, -1).any(axis=(0, 2))  # (the coast flanks' if in A)
-        J = np.flatnonzero(differ)
-        k_ends, mus, kc = (x.reshape(len(at), P, -1)[2:] for x in terms)
-        E, A = healthy.E.copy(), healthy.A.copy()
-        if J.size:
-            na, N = model.n_state + 1, model.n_dof
-            AJ = model.augmented(np.concatenate([x[J] for x in at])).reshape(len(at), J.size, na, na)
-            EJ = np.empty((J.size, na, na))
-            cycle_exponentials(AJ[0], AJ[1], dt[J], healthy.d, EJ)
-            E[J] = EJ[:, :-1]
-            A[J] = np.stack([AJ[2][:, N : 2 * N], AJ[3][:, N : 2 * N]], axis=1)
-        for x in (E, A):
-            x.flags.writeable = False
-        agree = np.array([J[0], J[-1] + 1.0]) if J.size else np.array([float(P), P])
-        return _Member(M, nodes, healthy.d, np.ascontiguousarray(k_ends), np.ascontiguousarray(mus),
-                       np.ascontiguousarray(kc), E, A, agree)  # fmt: skip
+        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A, agree)
+        if self.store is not None:
+            self.store.put(name, member.arrays)
+        return member
 
     def _add(self, name: tuple, member: _Member | None) -> None:
         """(None: a grid point whose samples would be exact, no Hermite coefficients: no family.)"""
