@@ -522,6 +522,8 @@ def test_only_a_speed_trajectory_takes_a_family(ii_b):
     assert families.disc(b, (), None) is None
     assert families.disc(dataclasses.replace(b, acceleration=0.0), (), dataclasses.replace(a, acceleration=0.0)) is None
     assert families.disc(dataclasses.replace(b, torque=60.0), (), a) is None
+    # (a profile's block means of one torque differ by rounding: the same family)
+    assert families.disc(dataclasses.replace(b, torque=a.torque * (1 + 4e-16)), (), a) is not None
     assert families.disc(dataclasses.replace(b, oil_temp_c=70.0), (), a) is None
     assert families.disc(dataclasses.replace(b, acceleration=101.0), (), a) is None
 

@@ -51,9 +51,11 @@ FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the lea
 
 def family_op(op: OperatingCondition) -> OperatingCondition:
     """What the points of one family share: ``op`` at speed 1 rad/s, its acceleration to nine
-    significant digits (a ramp's blocks differ there by rounding; it changes the mesh torque by
-    about 1e-12 of itself)."""
-    return dataclasses.replace(op, speed=1.0, acceleration=float(f"{op.acceleration:.9g}"))
+    significant digits and its torque to twelve (a ramp's blocks differ there by rounding, the
+    block means of a profile's speed and torque: it changes the mesh torque by about 1e-12 of
+    itself)."""
+    return dataclasses.replace(op, speed=1.0, torque=float(f"{op.torque:.12g}"),
+                               acceleration=float(f"{op.acceleration:.9g}"))  # fmt: skip
 
 
 @dataclass
