@@ -7,10 +7,11 @@ and the friction (Benedict-Kelley depends on the sliding speeds); the node grid 
 load alone. So a point between four *members*, exact discretisations on one node grid at mesh
 periods t_c = GRID_RATIO ** k seconds (integers k), takes each interval's transition, and the
 matrices at its ends, as the cubic Lagrange interpolant in t_c of the members' (a 5 % grid: the
-exact build's arrays to about 3e-7, against the 1e-4 the trajectory tests allow), and forms the node products
-and the Hermite coefficients from them: about a quarter of an exact build's arithmetic, and no
-model matrices, friction tables or eigenvalues to evaluate. Members are built once per family
-and grid point, as the trajectory reaches them.
+exact build's arrays to about 3e-7, against the 1e-4 the trajectory tests allow), and forms its
+node products from them (about 0.2 ms at 514 intervals); its samples take their states from its
+node states (``DeferredHermite``), and a fault key's point shares the healthy point's products
+where their transitions agree (``FaultCycle``). Members are built once per family and grid point,
+as the trajectory reaches them, and kept on disk for the next run (``disk_cache``).
 
 A point takes its discretisation from a family when its drive accelerates (``acceleration`` not 0)
 and the point before it differs from it in speed alone (:func:`family_op`): the blocks of a ramp
