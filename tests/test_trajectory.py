@@ -619,3 +619,24 @@ def test_a_fault_keys_point_walks_the_healthy_points_products_where_they_agree(i
         point.cycle_starts(z0, ends)
         assert np.allclose(ends[2], point.full.monodromy @ (point.full.monodromy @ z0), rtol=1e-12, atol=0.0)
     assert ranges == [(492, 514), (0, 514), (0, 315)]
+
+
+def test_a_build_thread_forms_what_a_block_switch_asks_of_a_fault_keys_point(ii_b):
+    """A block switch inside a fault key's cycle asks for that point's own node products
+    (``FaultCycle.full``): the build threads are asked to form them ahead for the keys of the
+    cycles in progress where the blocks start and end (``_wanted``), and do (``_build_ahead``)."""
+    from geardyn_ros.core.speed_family import FaultCycle
+
+    op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,), speed=rpm(3000), acceleration=100.0)
+    st = Stepper(ii_b, op, build_threads=1)
+    st.advance(512)
+    ops = [dataclasses.replace(op, speed=rpm(3000) + 1.0 * (i + 1)) for i in range(10)]
+    wanted = st._wanted(ops, 0.01)
+    switched = [(o, key) for (o, key), switch in wanted.items() if switch and key]
+    assert switched
+    assert len(switched) < sum(1 for _, key in wanted if key)  # (not every fault key's point)
+    o, key = switched[0]
+    ahead = st._build_ahead(o, key, st._previous[o], True)
+    assert isinstance(ahead, FaultCycle)
+    assert ahead._full is not None
+    assert st._build_ahead(o, key, st._previous[o], False)._full is None

@@ -215,6 +215,11 @@ class DiscreteCycle:
         if self.deferred is not None:
             self.deferred.fill(np.asarray(j, dtype=np.int64).ravel(), self.P, self.C)
 
+    def ready(self) -> DiscreteCycle:
+        """Itself, with what a block switch in one of its cycles asks of it formed (nothing to form
+        here: a speed family's ``FaultCycle`` forms its own node products)."""
+        return self
+
     def complete(self) -> DiscreteCycle:
         """This discretisation with all its Hermite coefficients formed (itself)."""
         self._hermite(np.arange(self.intervals))

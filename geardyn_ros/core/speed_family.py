@@ -195,6 +195,11 @@ class FaultCycle:
             self._full = dataclasses.replace(sh, P=P, C=C, monodromy=P[-1])
         return self._full
 
+    def ready(self) -> FaultCycle:
+        """Itself, its own node products formed (a block switch's transition asks for them)."""
+        self.full  # noqa: B018
+        return self
+
     def __getattr__(self, name: str):
         if "_shell" not in self.__dict__:  # (not made yet: a copy being made)
             raise AttributeError(name)

@@ -295,7 +295,18 @@ class Stepper:
         and not among these are dropped. Without build threads (or with a builder), nothing."""
         if self._pool is None or self.builder is not None:
             return
-        wanted: dict[tuple, None] = {}
+        wanted = self._wanted(ops, block_seconds)
+        for k in [k for k in self._futures if k not in wanted]:
+            self._futures.pop(k).cancel()
+        for (op, key), switch in wanted.items():
+            if (op, key) not in self._cache and (op, key) not in self._futures:
+                self._futures[(op, key)] = self._pool.submit(self._build_ahead, op, key, self._previous[op],
+                                                             switch)  # fmt: skip
+
+    def _wanted(self, ops: Sequence[OperatingCondition], block_seconds: float) -> dict[tuple, bool]:
+        """``prefetch``'s discretisations, (op, fault key) -> whether a block switch will likely fall
+        in one of its cycles (the cycles in progress where the block starts and where it ends)."""
+        wanted: dict[tuple, bool] = {}
         cycle = self._cycles_done + (self.time - self._t_cs) / self._t_c  # [cycles] at the next block
         previous = self._op
         if len(self._previous) > 4096:
@@ -306,17 +317,24 @@ class Stepper:
             if op == self._op:
                 continue
             self._previous.setdefault(op, before)
+            switches: tuple = ()
             if tooth_faults(self.system.config.gear_errors, op) == self._faults.faults and self._faults:
                 first = max(math.floor(start) - 1, self._cycles_done)
                 keys = self._faults.keys(np.arange(first, math.ceil(cycle) + 1))
+                at = [min(max(math.floor(c) - first, 0), len(keys) - 1) for c in (start, cycle)]
+                switches = tuple(keys[i] for i in at)
             else:
                 keys = self._keys(op)
-            wanted.update(((op, key), None) for key in keys)
-        for k in [k for k in self._futures if k not in wanted]:
-            self._futures.pop(k).cancel()
-        for op, key in wanted:
-            if (op, key) not in self._cache and (op, key) not in self._futures:
-                self._futures[(op, key)] = self._pool.submit(self._build, op, key, self._previous[op])
+            for key in keys:
+                wanted[(op, key)] = wanted.get((op, key), False) or key in switches
+        return wanted
+
+    def _build_ahead(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
+                     switch: bool) -> DiscreteCycle:  # fmt: skip
+        """A build thread's ``_build``; with ``switch`` (a block will likely start or end in one of
+        its cycles), what a switch asks of it made too (``DiscreteCycle.ready``)."""
+        disc = self._build(op, key, previous)
+        return disc.ready() if switch else disc
 
     def _build(self, op: OperatingCondition, key: tuple = (), previous: OperatingCondition | None = None,
                model: LTVModel | None = None) -> DiscreteCycle:  # fmt: skip
