@@ -105,6 +105,14 @@ class _Member:
                           d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
 
 
+def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np.ndarray:
+    """The node products (P+1, n, n) on ``nodes`` of four members' transitions E weighted by w."""
+    n = E[0].shape[2]
+    P = np.empty((nodes.size, n, n))
+    interpolated_products(w, *E, P)
+    return P
+
+
 @dataclass
 class _Cell:
     """What the points of one fault key between two grid points share: the four members (grid
@@ -188,9 +196,8 @@ class FaultCycle:
         weighted along every interval, as a healthy point's)."""
         if self._full is None:
             sh = self._shell
-            n = self._E[0].shape[2]
-            P = np.empty((sh.s_nodes.size, n, n))
-            interpolated_products(self._w, *self._E, P)
+            P = _products(self._w, self._E, sh.s_nodes)
+            n = P.shape[1]
             C = np.empty((sh.intervals, n - 1, 4 * n))
             self._full = dataclasses.replace(sh, P=P, C=C, monodromy=P[-1])
         return self._full
@@ -300,12 +307,7 @@ class SpeedFamilies:
             shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred)
             P_h = self._healthy_products(op, w, cell.healthy)
             return FaultCycle(shell, P_h, *cell.agree, w, cell.E)
-        if key:
-            n = first.E.shape[2]
-            P = np.empty((first.nodes.size, n, n))
-            interpolated_products(w, *cell.E, P)
-        else:
-            P = self._healthy_products(op, w, members)
+        P = _products(w, cell.E, first.nodes) if key else self._healthy_products(op, w, members)
         n = P.shape[1]
         C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
         return DiscreteCycle.of_parts(parts, P, C, deferred=deferred)
@@ -346,26 +348,38 @@ class SpeedFamilies:
     def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> np.ndarray:
         """The node products of the healthy key's point ``op`` (from its members weighted by w), formed
         once for it and its fault keys' points (the last few points kept)."""
-        with self._lock:
-            P = self._products.get(op)
-            building = self._building.setdefault(("products", op), threading.Lock())
-        if P is not None:
+
+        def make() -> np.ndarray:
+            P = _products(w, tuple(m.E for m in members), members[0].nodes)
+            P.flags.writeable = False
             return P
+
+        def add(P: np.ndarray) -> None:
+            self._products[op] = P
+            while len(self._products) > RECENT_POINTS:
+                self._products.popitem(last=False)
+
+        return self._once(self._products, op, make, add)
+
+    def _once(self, table: OrderedDict, name, make, add):
+        """table[name] (then the most recently used), or one thread's ``make()``, which it ``add``s
+        to the table under the lock while the others wait for it."""
+        with self._lock:
+            if name in table:
+                table.move_to_end(name)
+                return table[name]
+            building = self._building.setdefault(name, threading.Lock())
         with building:
             with self._lock:
-                P = self._products.get(op)
-            if P is None:
-                n = members[0].E.shape[2]
-                P = np.empty((members[0].nodes.size, n, n))
-                interpolated_products(w, *(m.E for m in members), P)
-                P.flags.writeable = False
+                done = name in table
+                value = table.get(name)
+            if not done:
+                value = make()
                 with self._lock:
-                    self._products[op] = P
-                    while len(self._products) > RECENT_POINTS:
-                        self._products.popitem(last=False)
+                    add(value)
         with self._lock:
-            self._building.pop(("products", op), None)
-        return P
+            self._building.pop(name, None)
+        return value
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
         rho = self._radius.get((family, key, k))
@@ -394,22 +408,8 @@ class SpeedFamilies:
 
     def _member(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
         name = (family, key, M, k)
-        with self._lock:
-            if name in self._members:
-                self._members.move_to_end(name)
-                return self._members[name]
-            building = self._building.setdefault(name, threading.Lock())
-        with building:  # one thread builds it, the others wait for it
-            with self._lock:
-                done = name in self._members
-                member = self._members.get(name)
-            if not done:
-                member = self._build(family, key, M, k)
-                with self._lock:
-                    self._add(name, member)
-        with self._lock:
-            self._building.pop(name, None)
-        return member
+        return self._once(self._members, name, lambda: self._build(family, key, M, k),
+                          lambda member: self._add(name, member))  # fmt: skip
 
     def _build(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
         """The member, from the store if it has it (else built, and stored)."""

@@ -1003,4 +1003,3 @@ def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
         for slot in range(system.stiffness.slot_offsets.size):
             system.stiffness.cycle_table(op.torque, ((slot, grown),))
     return faults
-
