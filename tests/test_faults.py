@@ -1,6 +1,7 @@
 """Tooth faults (issue 7): root crack, spall, chipped and missing teeth in the physics, tracked
 through the hunting-tooth cycle; fault growth; profile error; and what a CM metric sees."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -354,6 +355,34 @@ def test_the_keys_of_a_schedule_without_growth_repeat_with_its_period(ii_b):
     assert growing.keys(cycles) == growing._keys(cycles)
     sized = [k for k in growing.keys(np.array([3, 3 + 28 * 50])) if k]
     assert sized[0] != sized[1]  # (it grew)
+
+
+def test_a_model_with_other_faulty_teeth_in_mesh_is_the_one_made_with_them(ii_b):
+    """``LTVModel.with_slot_faults`` (what a cycle's fault key takes from the model in force) is the
+    model ``GearSystem.model`` makes with those teeth in mesh: its equations at any roll distance,
+    its interval-end terms, breakpoints and spectral radius, at a constant and at an interim point,
+    and back to no fault."""
+    from geardyn_ros.core.faults import FaultSchedule
+
+    op = op_with(ii_b, (crack(1e-3),), friction_law="benedict_kelley")
+    keys = [k for k in dict.fromkeys(FaultSchedule((crack(1e-3),), ii_b).keys(np.arange(28))) if k]
+    assert len(keys) == 3  # (the crack entering, in mid-mesh and leaving the mesh)
+    lam = ii_b.geometry.base_pitch
+    s = np.concatenate([np.random.default_rng(3).uniform(0.0, lam, 300), [0.0, lam]])
+    interim = dataclasses.replace(op, torque=60.0, stiffness_torque=ii_b.mesh_torque(op))
+    for point in (op, interim):
+        healthy = ii_b.model(point)
+        healthy.spectral_radius, healthy.breakpoints  # noqa: B018 - cached before: derived again
+        for key in (*keys, ()):
+            made, derived = ii_b.model(point, key), healthy.with_slot_faults(key)
+            assert derived.slot_faults == key and derived.table is made.table
+            assert np.array_equal(derived.augmented(s), made.augmented(s))
+            for a, b in zip(derived.end_terms(s), made.end_terms(s), strict=True):
+                assert np.array_equal(a, b)
+            assert np.array_equal(derived.breakpoints, made.breakpoints)
+            assert derived.spectral_radius == made.spectral_radius
+        assert not np.array_equal(ii_b.model(point, keys[1]).augmented(s), healthy.augmented(s))
+        assert healthy.with_slot_faults(()) is healthy
 
 
 def test_a_pinion_and_a_gear_tooth_fault_meeting_in_one_pair(ii_b):

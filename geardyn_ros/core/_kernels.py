@@ -305,7 +305,7 @@ def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_
                      excc, excRc, tol, z_out, out, ste_out, hit)  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P, w, A0, A1, A2, A3, base, dt,
                         ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on, clip, c_damp,
                         K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc, excc, excRc,
@@ -475,17 +475,30 @@ def find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, nodes, cel
     return lo, hi, m_lo, m_hi
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
 def _mm(X, Y, out):  # pragma: no cover - compiled
+    """out = X Y (n, n), four columns of out at a time in registers (about 1.7x the plain loop's
+    speed at n = 11: the compiler knows no n, and this lets it keep the sums out of memory)."""
     n = X.shape[0]
+    n4 = n - n % 4
     for r in range(n):
-        for c in range(n):
-            out[r, c] = 0.0
-        for k in range(n):
-            x = X[r, k]
-            if x != 0.0:
-                for c in range(n):
-                    out[r, c] += x * Y[k, c]
+        for c in range(0, n4, 4):
+            s0 = s1 = s2 = s3 = 0.0
+            for k in range(n):
+                x = X[r, k]
+                s0 += x * Y[k, c]
+                s1 += x * Y[k, c + 1]
+                s2 += x * Y[k, c + 2]
+                s3 += x * Y[k, c + 3]
+            out[r, c] = s0
+            out[r, c + 1] = s1
+            out[r, c + 2] = s2
+            out[r, c + 3] = s3
+        for c in range(n4, n):
+            s0 = 0.0
+            for k in range(n):
+                s0 += X[r, k] * Y[k, c]
+            out[r, c] = s0
 
 
 @njit(cache=True, nogil=True)
@@ -602,25 +615,45 @@ def _hermite(As, Ae, h, Pa, Pb, Cj, Da, Db):  # pragma: no cover - compiled
             Cj[r, 3 * n + c] = 2.0 * za + da - 2.0 * zb + db
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def interpolated_products(w, E0, E1, E2, E3, P):  # pragma: no cover - compiled
     """The node products P[j + 1] = E[j] P[j] (P[0] = I) of the transitions E weighted by w (4,)
     from four discretisations of one node grid (a speed family's members, ``speed_family``),
-    interval by interval, without the weighted arrays themselves. Each member's E (P, n-1, n) is
-    its transitions but their last row, the augmented constant's (e_n, as every P's)."""
+    interval by interval, row by row, without the weighted arrays themselves. Each member's E
+    (P, n-1, n) is its transitions but their last row, the augmented constant's (e_n, as every P's:
+    P[j + 1]'s last row is P[j]'s)."""
     n = P.shape[1]
     for r in range(n):
         for c in range(n):
             P[0, r, c] = 1.0 if r == c else 0.0
-    E = np.zeros((n, n))
-    E[n - 1, n - 1] = 1.0
+    e = np.empty(n)
     w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    n4 = n - n % 4
     for j in range(P.shape[0] - 1):
         a, b, c3, d = E0[j], E1[j], E2[j], E3[j]
+        Pj, out = P[j], P[j + 1]
         for r in range(n - 1):
-            for c in range(n):
-                E[r, c] = w0 * a[r, c] + w1 * b[r, c] + w2 * c3[r, c] + w3 * d[r, c]
-        _mm(E, P[j], P[j + 1])
+            for k in range(n):
+                e[k] = w0 * a[r, k] + w1 * b[r, k] + w2 * c3[r, k] + w3 * d[r, k]
+            for c in range(0, n4, 4):  # (four columns at a time in registers, as ``_mm``)
+                s0 = s1 = s2 = s3 = 0.0
+                for k in range(n):
+                    x = e[k]
+                    s0 += x * Pj[k, c]
+                    s1 += x * Pj[k, c + 1]
+                    s2 += x * Pj[k, c + 2]
+                    s3 += x * Pj[k, c + 3]
+                out[r, c] = s0
+                out[r, c + 1] = s1
+                out[r, c + 2] = s2
+                out[r, c + 3] = s3
+            for c in range(n4, n):
+                s0 = 0.0
+                for k in range(n):
+                    s0 += e[k] * Pj[k, c]
+                out[r, c] = s0
+        for c in range(n):
+            out[n - 1, c] = Pj[n - 1, c]
 
 
 @njit(cache=True, nogil=True)
@@ -647,7 +680,7 @@ def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma
         _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def shared_walk(z0, Ph, a, b, w, E0, E1, E2, E3, out):  # pragma: no cover - compiled
     """The node states out[j] = P[j] z0 (P+1, n) of a cycle that starts in the augmented state z0
     and whose interval transitions are those of another discretisation of its grid (its node

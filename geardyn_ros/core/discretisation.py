@@ -32,7 +32,7 @@ from ._kernels import (
 )
 from .model import LTVModel
 
-__all__ = ["CycleParts", "DiscreteCycle", "periodic_state", "uniform_intervals"]
+__all__ = ["CycleParts", "DiscreteCycle", "cell_starts", "periodic_state", "uniform_intervals"]
 
 _G = math.sqrt(3.0) / 6.0  # Gauss points at 1/2 -+ sqrt(3)/6
 _HERMITE_LIMIT = 0.3  # rho(A) h above which samples are propagated exactly
@@ -47,6 +47,14 @@ def uniform_intervals(rho: float, t_c: float, min_points: int = 256, max_points:
     while max_points > M and rho * t_c / M > 0.25:
         M *= 2
     return M
+
+
+def cell_starts(nodes: np.ndarray, cells: int) -> np.ndarray:
+    """For each of ``cells`` uniform cells of the cycle [0, nodes[-1]], the first index of ``nodes`` at
+    or below its start (what ``_kernels.locate`` starts from)."""
+    lam = nodes[-1]
+    starts = np.arange(cells) * lam / cells
+    return np.maximum(np.searchsorted(nodes, starts, side="right") - 1, 0)
 
 
 def _expm(X: np.ndarray) -> np.ndarray:
@@ -186,6 +194,9 @@ class DiscreteCycle:
     # what its samples take instead of C, whose intervals are formed only where asked, or None (C
     # formed): a speed family's point (``speed_family.DeferredHermite``)
     deferred: DeferredHermite | None = None
+    # for each uniform cell, the first node index at or below its start (``cell_starts``; formed when
+    # first asked, or given: a speed family's points share their members' grid)
+    cell_first: np.ndarray | None = None
 
     @classmethod
     def build(cls, model: LTVModel, *, min_points: int = 256, max_points: int = 4096) -> DiscreteCycle:
@@ -203,12 +214,14 @@ class DiscreteCycle:
 
     @classmethod
     def of_parts(cls, parts: CycleParts, P: np.ndarray | None, C: np.ndarray | None, *,
-                 deferred: DeferredHermite | None = None) -> DiscreteCycle:  # fmt: skip
+                 deferred: DeferredHermite | None = None, cell_first: np.ndarray | None = None,
+                 ) -> DiscreteCycle:  # fmt: skip
         """The discretisation of ``parts`` with node products P and Hermite coefficients C (those
         ``deferred`` forms as they are sampled; P None: a shell, no products yet, ``FaultCycle``)."""
         return cls(model=parts.model, s_nodes=parts.nodes, P=P, C=C, monodromy=None if P is None else P[-1],
                    uniform_step=parts.M, kS=parts.k[0], kE=parts.k[1], musS=parts.mus[0], musE=parts.mus[1],
-                   balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1], deferred=deferred)  # fmt: skip
+                   balance=parts.d, kcS=parts.kc[0], kcE=parts.kc[1], deferred=deferred,
+                   cell_first=cell_first)  # fmt: skip
 
     def _hermite(self, j: np.ndarray) -> None:
         """Form the Hermite coefficients of the intervals j if they are deferred and not formed yet."""
@@ -285,12 +298,11 @@ class DiscreteCycle:
         locate(s, self.s_nodes, self._cell_first, cells / self.s_nodes[-1], j, theta)
         return j, theta
 
-    @cached_property
+    @property
     def _cell_first(self) -> np.ndarray:
-        """For each uniform cell, the first node index at or below its start."""
-        lam = self.s_nodes[-1]
-        starts = np.arange(self.uniform_step) * lam / self.uniform_step
-        return np.maximum(np.searchsorted(self.s_nodes, starts, side="right") - 1, 0)
+        if self.cell_first is None:
+            self.cell_first = cell_starts(self.s_nodes, self.uniform_step)
+        return self.cell_first
 
     def states(self, j: np.ndarray, theta: np.ndarray, cyc: np.ndarray, Z0: np.ndarray) -> np.ndarray:
         """States (S, n) in intervals j at fractions theta, from cycle-start states Z0[cyc]."""

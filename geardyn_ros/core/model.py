@@ -26,6 +26,7 @@ The SDOF model keeps delta_t only (rigid bearings): Eq. 19.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -404,8 +405,7 @@ class LTVModel:
         if self.coasting and self.contact == "linear":
             raise ValueError("coast-flank contact needs contact: nonlinear")
         self.torque = sysm.mesh_torque(self.op)  # what the mesh carries [N m]
-        # the load of the contact analysis and the friction: the mesh torque, or an interim point's
-        load = self.torque if self.op.stiffness_torque is None else self.op.stiffness_torque
+        load = self._load
         self.table: CycleTable = sysm.stiffness.cycle_table(load, self.slot_faults)
         self.friction: FrictionState = sysm.friction.state(
             torque=load, speed=self.op.speed, oil_temp_c=self.op.oil_temp_c,
@@ -432,6 +432,26 @@ class LTVModel:
             self.g = np.ones(1)
             self.g_coast, self.h_coast = -np.ones(1), np.zeros(1)
         self._excitation()
+
+    @property
+    def _load(self) -> float:
+        """The load of the contact analysis and the friction [N m]: the mesh torque, or an interim
+        point's stiffness torque."""
+        return self.torque if self.op.stiffness_torque is None else self.op.stiffness_torque
+
+    def with_slot_faults(self, slot_faults: tuple[tuple[int, ToothFault], ...]) -> LTVModel:
+        """This model with the faulty teeth of ``slot_faults`` in mesh instead (the same operating
+        point and contact state): ``GearSystem.model(op, slot_faults, regime)``, for the price of its
+        loaded contact analysis (a cached table) instead of the whole model's set-up; what is derived
+        from the table (the cached properties) is derived again when asked."""
+        if slot_faults == self.slot_faults:
+            return self
+        out = copy.copy(self)
+        for name in _DERIVED:
+            out.__dict__.pop(name, None)
+        out.slot_faults = slot_faults
+        out.table = self.system.stiffness.cycle_table(self._load, slot_faults)
+        return out
 
     def _excitation(self) -> None:
         """Gear eccentricities as a mesh excitation: the mesh deflection is g.q + c(t), with
@@ -732,6 +752,10 @@ class LTVModel:
         s = np.linspace(0.0, self.system.geometry.base_pitch, 33)[:-1] + 1e-9
         A = self.augmented(s)[:, :-1, :-1]
         return float(np.abs(np.linalg.eigvals(A)).max())
+
+
+# an LTVModel's cached properties: what ``with_slot_faults`` leaves to be derived again
+_DERIVED = tuple(name for name, v in vars(LTVModel).items() if isinstance(v, cached_property))
 
 
 def eq21_frequencies(*, k_m: float, m_e: float, m_p: float, m_g: float, K_px: float,

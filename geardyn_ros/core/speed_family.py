@@ -27,6 +27,7 @@ import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from ._kernels import (
     sample_cycle_direct,
     shared_walk,
 )
-from .discretisation import CycleParts, DiscreteCycle, uniform_intervals
+from .discretisation import CycleParts, DiscreteCycle, cell_starts, uniform_intervals
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
 
@@ -85,6 +86,11 @@ class _Member:
     def nbytes(self) -> int:
         return self.E.nbytes + self.A.nbytes
 
+    @cached_property
+    def cell_first(self) -> np.ndarray:
+        """(``discretisation.cell_starts`` of its grid: every point on it shares them.)"""
+        return cell_starts(self.nodes, self.M)
+
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """What the disk keeps of it (:meth:`of_arrays` makes it again)."""
@@ -103,6 +109,20 @@ class _Member:
         none = self.E[:0]
         return CycleParts(model=model, M=self.M, nodes=self.nodes, dt=dt, A1=none, A2=none, As=none, Ae=none,
                           d=self.d, hermite=True, k=self.k, mus=mus, kc=self.kc)  # fmt: skip
+
+
+@dataclass
+class _Point:
+    """What a point's fault keys share: its family (``family_op``), its mesh period t_c [s], the grid
+    point k below it (t_c in [GRID_RATIO^k, GRID_RATIO^(k+1)) s), the four members' weights w (the
+    cubic Lagrange basis at t_c of grid points k-1 ... k+2), and the rows of its augmented A that
+    no member holds (``DeferredHermite.base``: set by its first key's discretisation)."""
+
+    family: OperatingCondition
+    t_c: float
+    k: int
+    w: np.ndarray
+    base: np.ndarray | None = None
 
 
 def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np.ndarray:
@@ -274,6 +294,8 @@ class SpeedFamilies:
         self.loaded = 0  # ... and taken from the store
         self._products: OrderedDict[OperatingCondition, np.ndarray] = OrderedDict()  # healthy points' P
         self._cells: OrderedDict[tuple, _Cell | None] = OrderedDict()  # (family, key, M, k) -> its cell
+        self._models: OrderedDict[OperatingCondition, LTVModel] = OrderedDict()  # points' healthy models
+        self._points: OrderedDict[OperatingCondition, _Point] = OrderedDict()
 
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
@@ -283,34 +305,62 @@ class SpeedFamilies:
         exact build is the way)."""
         if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
             return None
-        family = family_op(op)
-        if family != family_op(previous):
+        point = self._point(op)
+        if point.family != self._point(previous).family:
             return None
-        t_c = self.system.geometry.mesh_period(op.speed)
-        k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
         try:
-            cell = self._cell(family, key, t_c, k)
+            cell = self._cell(point.family, key, point.t_c, point.k)
         except ValueError:  # a member's speed outside the model's range
             return None
         if cell is None:
             return None
-        members, grid = cell.members, cell.grid
-        w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
-                      for i in range(4)])  # fmt: skip
+        members, w = cell.members, point.w
         first = members[1]
-        dt = cell.ds * t_c
+        dt = cell.ds * point.t_c
         mus = w[0] * members[0].mus + w[1] * members[1].mus + w[2] * members[2].mus + w[3] * members[3].mus
-        model = self.system.model(op, key) if model is None else model
-        deferred = DeferredHermite(w, cell.A, model.augmented(first.nodes[:1])[0], dt)
+        model = self._point_model(op, key) if model is None else model
+        if point.base is None:
+            point.base = model.augmented(np.zeros(1))[0]
+        deferred = DeferredHermite(w, cell.A, point.base, dt)
         parts = first.parts(model, dt, mus)
         if cell.healthy is not None:  # a fault key's
-            shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred)
+            shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred, cell_first=first.cell_first)
             P_h = self._healthy_products(op, w, cell.healthy)
             return FaultCycle(shell, P_h, *cell.agree, w, cell.E)
         P = _products(w, cell.E, first.nodes) if key else self._healthy_products(op, w, members)
         n = P.shape[1]
         C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
-        return DiscreteCycle.of_parts(parts, P, C, deferred=deferred)
+        return DiscreteCycle.of_parts(parts, P, C, deferred=deferred, cell_first=first.cell_first)
+
+    def _point(self, op: OperatingCondition) -> _Point:
+        """What the fault keys of the point ``op`` share (the last few points' kept)."""
+        with self._lock:
+            point = self._points.get(op)
+        if point is None:
+            t_c = self.system.geometry.mesh_period(op.speed)
+            k = math.floor(math.log(t_c) / math.log(GRID_RATIO))
+            grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
+            w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
+                          for i in range(4)])  # fmt: skip
+            point = _Point(family_op(op), t_c, k, w)
+            with self._lock:
+                self._points[op] = point
+                while len(self._points) > RECENT_POINTS:
+                    self._points.popitem(last=False)
+        return point
+
+    def _point_model(self, op: OperatingCondition, key: tuple) -> LTVModel:
+        """The model of ``op`` with the faulty teeth of ``key`` in mesh: its healthy model's with them
+        (``LTVModel.with_slot_faults``; the last few points' healthy models kept)."""
+        with self._lock:
+            base = self._models.get(op)
+        if base is None:
+            base = self.system.model(op)
+            with self._lock:
+                self._models[op] = base
+                while len(self._models) > RECENT_POINTS:
+                    self._models.popitem(last=False)
+        return base.with_slot_faults(key)
 
     def _cell(self, family: OperatingCondition, key: tuple, t_c: float, k: int) -> _Cell | None:
         """What the points of ``key`` with mesh periods in [1.05^k, 1.05^(k+1)) s share, or None if

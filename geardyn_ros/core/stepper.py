@@ -464,7 +464,7 @@ class Stepper:
             base = self._interim_base.get(op)
             disc = self._built(op, key) if regime is None and self._futures else None
             if disc is None:
-                model = self.system.model(op, key, regime)
+                model = self._model_of(op, key, regime)
                 # (the coast flanks' backlash term is not the load's)
                 if base is not None and not model.coasting:
                     disc = self._discretise(base, key, regime).scaled(model)
@@ -474,6 +474,15 @@ class Stepper:
                     disc = DiscreteCycle.build(model, min_points=self.min_points)
             self._store(op, key, disc, regime)
         return disc
+
+    def _model_of(self, op: OperatingCondition, key: tuple, regime: Regime | None) -> LTVModel:
+        """The model of ``op`` with the faulty teeth of ``key`` in mesh and the contact state ``regime``:
+        the model in force's with other faulty teeth, if it is ``op``'s in that state (a cycle's fault
+        key), else made."""
+        m = getattr(self, "_model", None)
+        if m is not None and m.op is op and m.regime == (self._all_drive if regime is None else regime):
+            return m.with_slot_faults(key)
+        return self.system.model(op, key, regime)
 
     def _keys(self, op: OperatingCondition) -> list[tuple]:
         """The fault keys of the cycles ahead under ``op`` (one period of its faults)."""
