@@ -375,7 +375,8 @@ def test_a_model_with_other_faulty_teeth_in_mesh_is_the_one_made_with_them(ii_b)
         healthy.spectral_radius, healthy.breakpoints  # noqa: B018 - cached before: derived again
         for key in (*keys, ()):
             made, derived = ii_b.model(point, key), healthy.with_slot_faults(key)
-            assert derived.slot_faults == key and derived.table is made.table
+            assert derived.slot_faults == key
+            assert derived.table is made.table
             assert np.array_equal(derived.augmented(s), made.augmented(s))
             for a, b in zip(derived.end_terms(s), made.end_terms(s), strict=True):
                 assert np.array_equal(a, b)
