@@ -397,12 +397,12 @@ class SpeedFamilies:
 
     def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> np.ndarray:
         """The node products of the healthy key's point ``op`` (from its members weighted by w), formed
-        once for it and its fault keys' points (the last few points kept)."""
+        once for it and its fault keys' points (the last few points kept; writable, as an exact
+        build's: a read-only array is another type to the compiled kernels, each type of their
+        arguments a compiled form of its own to load, 3-4 ms each in a new process)."""
 
         def make() -> np.ndarray:
-            P = _products(w, tuple(m.E for m in members), members[0].nodes)
-            P.flags.writeable = False
-            return P
+            return _products(w, tuple(m.E for m in members), members[0].nodes)
 
         def add(P: np.ndarray) -> None:
             self._products[op] = P

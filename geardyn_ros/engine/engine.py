@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import math
 import os
 import threading
@@ -421,6 +422,10 @@ class Engine:
         statuses = [s for s in sinks if isinstance(s, StatusSink)]
         opened: list[Sink] = []
         start = self.index
+        # what exists by now (the libraries' and the model's ~1.5e5 objects) lives as long as the
+        # process: kept out of the cyclic collector's full passes, each a ~50 ms pause in the run
+        # (measured in a run-up: one such pass, 54 ms; the blocks' own garbage is collected as before)
+        gc.freeze()
         try:
             for s in sinks:
                 s.open(self.context(realtime=realtime))
