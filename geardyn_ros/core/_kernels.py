@@ -680,6 +680,21 @@ def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma
         _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
 
 
+@njit(cache=True, nogil=True)
+def deferred_transition(s, nodes, cell_first, inv_cell, done, w, A0, A1, A2, A3, base, dt, P, C, forcing,
+                        out):  # pragma: no cover  # fmt: skip
+    """``hermite_transition`` at roll distance s of a discretisation whose Hermite coefficients are
+    formed where asked (``interpolated_hermite``: its interval's, if not done yet), in one call:
+    locate, form, evaluate."""
+    at = np.empty(1)
+    at[0] = s
+    j = np.empty(1, dtype=np.int64)
+    theta = np.empty(1)
+    locate(at, nodes, cell_first, inv_cell, j, theta)
+    interpolated_hermite(j, done, w, A0, A1, A2, A3, base, dt, P, C)
+    hermite_transition(C, j[0], theta[0], forcing, out)
+
+
 @njit(cache=True, nogil=True, fastmath=True)
 def shared_walk(z0, Ph, a, b, w, E0, E1, E2, E3, out):  # pragma: no cover - compiled
     """The node states out[j] = P[j] z0 (P+1, n) of a cycle that starts in the augmented state z0

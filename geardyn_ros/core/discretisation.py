@@ -21,6 +21,7 @@ from ._kernels import (
     coast_channels,
     cycle_margins,
     cycle_starts,
+    deferred_transition,
     find_crossing,
     hermite_states,
     hermite_transition,
@@ -168,6 +169,7 @@ class DeferredHermite(Protocol):
     samples' states without them (a speed family's point: ``speed_family.DeferredHermite``)."""
 
     arrays: tuple  # what ``_kernels.sample_cycle_direct`` takes after the node products
+    done: np.ndarray  # (P,) bool: the intervals whose coefficients are formed
 
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
         """Form C[j] (those not formed yet) from the node products P."""
@@ -351,9 +353,14 @@ class DiscreteCycle:
     def hermite_transition(self, s: float) -> np.ndarray:
         """The augmented transition (n+1, n+1) from the cycle start to roll distance s that the
         Hermite coefficients give (``states`` applies it sample by sample)."""
-        j, theta = self.locate(np.array([s]))
-        self._hermite(j)
         out = np.empty((self.P.shape[1],) * 2)
+        if self.deferred is not None:  # (its interval's coefficients formed if not yet, in the call)
+            d = self.deferred
+            inv_cell = self.uniform_step / self.s_nodes[-1]
+            deferred_transition(float(s), self.s_nodes, self._cell_first, inv_cell, d.done, *d.arrays, self.P,
+                                self.C, self.forcing, out)  # fmt: skip
+            return out
+        j, theta = self.locate(np.array([s]))
         hermite_transition(self.C, int(j[0]), float(theta[0]), self.forcing, out)
         return out
 

@@ -17,6 +17,7 @@ All inputs and outputs are SI; the conversion to the law's units is internal.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,24 +67,23 @@ class FrictionModel:
     def benedict_kelley(self, *, torque: float, speed: float, oil_temp_c: float,
                         points: int = 801) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """mu(u) along one pair's path: (u [m], mu, X_G), uncapped except mu >= 0."""
-        g = self.geometry
-        u, xg, w_n = self._path(torque, points)
-        _, _, v_s, v_e = g.surface_velocities(u, speed)
+        u, xg, log_load, log_vs, log_ve = self._path(torque, points)
+        # V_s and V_e are the speed times their values at 1 rad/s: the law's logarithm is the load's
+        # part less the velocities' at 1 rad/s and 3 log10(speed), V_s held at 1e-12 in/s or more
+        ls = np.log10(speed)
         nu0_cp = self.viscosity.dynamic(oil_temp_c) * 1e3
         r_avg = self.config.friction.surface_roughness_m / MICROINCH
         c_r = 44.5 / (44.5 - r_avg)
-        vs = np.maximum(np.abs(v_s) / IN, 1e-12)
-        ve = np.abs(v_e) / IN
-        with np.errstate(divide="ignore"):
-            arg = 3.17e8 * xg * w_n / (nu0_cp * vs * ve**2)
-            mu = 0.0127 * c_r * np.log10(arg)
-        mu = np.where(xg > 0, np.maximum(mu, 0.0), 0.0)
+        log_arg = log_load - math.log10(nu0_cp) - np.maximum(log_vs + ls, -12.0) - 2.0 * (log_ve + ls)
+        mu = np.where(xg > 0, np.maximum(0.0127 * c_r * log_arg, 0.0), 0.0)
         return u, mu, xg
 
-    def _path(self, torque: float, points: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """(u [m], the load share X_G, the normal load per face width [lb/in]) along one pair's path
-        at ``torque``: what the law takes from the contact analysis, the same at every speed (kept
-        for the last few loads: a run-up asks for one load at every block)."""
+    def _path(self, torque: float, points: int) -> tuple[np.ndarray, ...]:
+        """(u [m], the load share X_G, and the logarithms the law takes that do not depend on the
+        speed or the oil: log10(3.17e8 X_G W), W the normal load per face width [lb/in], and
+        log10 of |V_s| and |V_e| [in/s] at 1 rad/s) along one pair's path at ``torque``: what the
+        law takes from the contact analysis and the geometry, the same at every speed (kept for the
+        last few loads: a run-up asks for one load at every block)."""
         key = (torque, points)
         path = self._paths.get(key)
         if path is None:
@@ -92,8 +92,13 @@ class FrictionModel:
             u[-1] = end * (1 - 1e-12)  # the one-sided limit inside contact at D
             table = self.stiffness.cycle_table(torque)
             xg = self._load_share(table, u)
-            u.flags.writeable = xg.flags.writeable = False  # (shared by every state at this load)
-            path = (u, xg, table.total_load / self.geometry.face_width / LBF_PER_IN)
+            w_n = table.total_load / self.geometry.face_width / LBF_PER_IN
+            _, _, v_s, v_e = self.geometry.surface_velocities(u, 1.0)
+            with np.errstate(divide="ignore"):
+                logs = np.log10(3.17e8 * xg * w_n), np.log10(np.abs(v_s) / IN), np.log10(np.abs(v_e) / IN)
+            path = (u, xg, *logs)
+            for a in path:
+                a.flags.writeable = False  # (shared by every state at this load)
             if len(self._paths) >= 16:
                 self._paths.clear()
             self._paths[key] = path

@@ -256,20 +256,17 @@ class FaultCycle:
 
     def sample(self, sel: np.ndarray, s: np.ndarray, cyc: np.ndarray, Z0: np.ndarray, tol: float,
                z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
-        """``DiscreteCycle.sample``: cycle by cycle, each from its node states (given as products of
-        one column applied to the unit state)."""
+        """``DiscreteCycle.sample``, in one compiled call: its cycles' node states side by side, as
+        the columns of node "products" (P+1, n, cycles) applied to unit states."""
+        picked = cyc[sel]
+        cycles = np.unique(picked)
+        nodes = np.stack([self.nodes(Z0[c]) for c in cycles], axis=2)
+        column = np.zeros(cyc.size, dtype=np.int64)
+        column[sel] = np.searchsorted(cycles, picked)
         args = self._shell._sample_args
         hit = np.full(2, -1, dtype=np.int64)
-        first = np.zeros(cyc.size, dtype=np.int64)
-        unit = np.ones((1, 1))
-        picked = cyc[sel]
-        for c in np.unique(picked):
-            rows = sel[picked == c]
-            nodes = self.nodes(Z0[c])
-            sample_cycle_direct(rows, s, first, unit, 1.0, *args[:3], nodes.reshape(*nodes.shape, 1),
-                                *self.deferred.arrays, *args[4:], tol, z, table, ste, hit)  # fmt: skip
-            if hit[0] >= 0:
-                break
+        sample_cycle_direct(sel, s, column, np.eye(cycles.size), 1.0, *args[:3], nodes, *self.deferred.arrays,
+                            *args[4:], tol, z, table, ste, hit)  # fmt: skip
         return int(hit[0]), int(hit[1])
 
 
