@@ -384,6 +384,14 @@ def test_a_model_with_other_faulty_teeth_in_mesh_is_the_one_made_with_them(ii_b)
             assert derived.spectral_radius == made.spectral_radius
         assert not np.array_equal(ii_b.model(point, keys[1]).augmented(s), healthy.augmented(s))
         assert healthy.with_slot_faults(()) is healthy
+    # and the rows of the equations that do not depend on the roll distance (a family's points share
+    # them): all but the accelerations', with the shaft oscillators of gear errors too
+    for m in (ii_b.model(op), ii_b.model(dataclasses.replace(op, pinion_eccentricity_m=2e-5), keys[1])):
+        A, N = m.augmented(s), m.n_dof
+        fixed = np.broadcast_to(m.fixed_rows(), A.shape)
+        assert np.array_equal(np.delete(A, np.s_[N : 2 * N], axis=1), np.delete(fixed, np.s_[N : 2 * N], axis=1))
+        assert not fixed[:, N : 2 * N].any()
+    assert m.n_osc == 4
 
 
 def test_a_pinion_and_a_gear_tooth_fault_meeting_in_one_pair(ii_b):

@@ -38,6 +38,8 @@ ENV_BYTES = "GEARDYN_CACHE_BYTES"
 DEFAULT_BYTES = 2 << 30
 _OFF = ("", "off", "none", "0", "false", "no")
 _MAGIC = int.from_bytes(b"geardyn1", "little")  # an entry's first 8 bytes
+_MAX_NDIM = 8  # an entry's arrays have at most this many dimensions
+_MAP = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)  # (Linux: pages mapped in one call, ~2x quicker)
 
 
 def cache_dir() -> Path | None:
@@ -66,15 +68,19 @@ def _max_bytes() -> int:
 def _read(buffer, count: int) -> list[np.ndarray]:
     """The ``count`` arrays of an entry: int64 magic, count, then each array's ndim and shape, then
     their float64 data in turn (ValueError if it is not that)."""
-    head = np.frombuffer(buffer, np.int64, 2) if len(buffer) >= 16 else None
-    if head is None or head[0] != _MAGIC or head[1] != count:
+    words = len(buffer) // 8
+    head = np.frombuffer(buffer, np.int64, min(words, 2 + count * (1 + _MAX_NDIM))).tolist()
+    if len(head) < 2 or head[0] != _MAGIC or head[1] != count:
         raise ValueError("not an entry of this many arrays")
-    pos, shapes = 16, []
+    at, shapes = 2, []
     for _ in range(count):
-        ndim = int(np.frombuffer(buffer, np.int64, 1, pos)[0])
-        shapes.append(tuple(int(x) for x in np.frombuffer(buffer, np.int64, ndim, pos + 8)))
-        pos += 8 * (1 + ndim)
+        ndim = head[at] if at < len(head) else -1
+        if not 0 <= ndim <= _MAX_NDIM or at + 1 + ndim > len(head):
+            raise ValueError("not an entry's header")
+        shapes.append(tuple(head[at + 1 : at + 1 + ndim]))
+        at += 1 + ndim
     sizes = [math.prod(shape) for shape in shapes]
+    pos = 8 * at
     if pos + 8 * sum(sizes) != len(buffer):
         raise ValueError("truncated")
     out = []
@@ -124,8 +130,8 @@ class ArrayStore:
         read as they are used), or None."""
         path = self._path(name)
         try:
-            with open(path, "rb") as f:
-                arrays = _read(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ), count)
+            with open(path, "rb") as f:  # (its pages mapped at once: a member's are all read)
+                arrays = _read(mmap.mmap(f.fileno(), 0, flags=_MAP, prot=mmap.PROT_READ), count)
         except (FileNotFoundError, NotADirectoryError):
             return None
         except (OSError, ValueError):  # a damaged entry: gone, and built again
@@ -141,6 +147,9 @@ class ArrayStore:
         arrays = [np.ascontiguousarray(a).reshape(np.shape(a)) for a in arrays]
         if any(a.dtype != np.float64 for a in arrays):
             raise TypeError(f"an ArrayStore keeps float64 arrays, not {[str(a.dtype) for a in arrays]}")
+        if any(a.ndim > _MAX_NDIM for a in arrays):
+            raise ValueError(f"an ArrayStore keeps arrays of at most {_MAX_NDIM} dimensions, not "
+                             f"{[a.ndim for a in arrays]}")
         if self._broken or self.max_bytes == 0:
             return
         head = [_MAGIC, len(arrays)] + [x for a in arrays for x in (a.ndim, *a.shape)]

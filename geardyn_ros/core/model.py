@@ -461,7 +461,6 @@ class LTVModel:
         stays periodic in the mesh cycle; w carries the shaft angles across cycles."""
         e = self.system.config.gear_errors
         ep, eg = self.eccentricity = eccentricities(e, self.op)
-        self.faults = gear_faults(e, self.op)
         self.n_osc = 4 if ep > 0 or eg > 0 else 0
         if not self.n_osc:
             self.exc = self.exc_coast = np.zeros(0)
@@ -481,6 +480,21 @@ class LTVModel:
         self.exc, self.exc_coast = projection(beta), projection(-beta)
         w_p, w_g = self.op.speed, self.op.speed / g.gear_ratio
         self.R = np.array([[0, -w_p, 0, 0], [w_p, 0, 0, 0], [0, 0, 0, -w_g], [0, 0, w_g, 0]], dtype=float)
+
+    @cached_property
+    def faults(self) -> list[dict]:
+        """The gear errors in force as fault records (``gear_faults``)."""
+        return gear_faults(self.system.config.gear_errors, self.op)
+
+    def fixed_rows(self) -> np.ndarray:
+        """``augmented``'s rows that do not depend on the roll distance: the velocities' (q' = v)
+        and the shaft oscillators' (w' = R w), and the augmented constant's (zero); the accelerations'
+        rows, N to 2N-1, zero here."""
+        N, n = self.n_dof, self.n_state
+        out = np.zeros((n + 1, n + 1))
+        out[:N, N : 2 * N] = np.eye(N)
+        out[2 * N : n, 2 * N : n] = self.R
+        return out
 
     # ---- per-pair coefficients ----------------------------------------------------------
     @property

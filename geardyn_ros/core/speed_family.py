@@ -26,6 +26,7 @@ import hashlib
 import math
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -125,12 +126,31 @@ class _Point:
     base: np.ndarray | None = None
 
 
+class _Products:
+    """A point's node products P (P+1, n, n) on ``nodes``, from four members' transitions E weighted
+    by w, formed in place by the first thread that asks (``form``; the others wait for it): a build
+    thread ahead of the block that needs them (a compiled call that releases the interpreter), or
+    the stepping thread. Its discretisations hold P before it is formed."""
+
+    def __init__(self, w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> None:
+        self._w, self._E = w, E
+        n = E[0].shape[2]
+        self.P = np.empty((nodes.size, n, n))
+        self._lock = threading.Lock()
+        self._formed = False
+
+    def form(self) -> np.ndarray:
+        if not self._formed:
+            with self._lock:
+                if not self._formed:
+                    interpolated_products(self._w, *self._E, self.P)
+                    self._formed = True
+        return self.P
+
+
 def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np.ndarray:
     """The node products (P+1, n, n) on ``nodes`` of four members' transitions E weighted by w."""
-    n = E[0].shape[2]
-    P = np.empty((nodes.size, n, n))
-    interpolated_products(w, *E, P)
-    return P
+    return _Products(w, E, nodes).form()
 
 
 @dataclass
@@ -163,8 +183,8 @@ def _agreement(E: np.ndarray, healthy: _Member | None) -> np.ndarray:
 @dataclass
 class DeferredHermite:
     """What a family point's samples take instead of its Hermite coefficients: the weights w of the
-    members' rows of A that vary (``_Member.A``), the point's own A at any roll distance (``base``,
-    for the others) and the intervals' durations dt [s]. Its samples' states are the coefficients'
+    members' rows of A that vary (``_Member.A``), the point's rows that do not (``base``,
+    ``LTVModel.fixed_rows``) and the intervals' durations dt [s]. Its samples' states are the coefficients'
     interpolant applied to the node states (``_kernels.sample_cycle_direct``): a block samples a
     cycle at a few hundred phases (a fault key's cycle at a few tens) of its 256-1024 intervals, and
     one interval's coefficients cost two of its node products. The coefficients themselves are formed
@@ -282,6 +302,7 @@ class SpeedFamilies:
         self.max_points = max_points
         self.store = store
         self._config: str | None = None  # the configuration's digest, the stored names' first part
+        self._tags: dict[tuple, str] = {}  # (family, fault key) -> its part of the stored names
         self._members: OrderedDict[tuple, _Member] = OrderedDict()
         self._bytes = 0
         self._radius: dict[tuple, float] = {}  # (family, fault key, k) -> rho(A) at the member's speed
@@ -289,7 +310,7 @@ class SpeedFamilies:
         self._building: dict[tuple, threading.Lock] = {}
         self.built = 0  # members built so far
         self.loaded = 0  # ... and taken from the store
-        self._products: OrderedDict[OperatingCondition, np.ndarray] = OrderedDict()  # healthy points' P
+        self._products: OrderedDict[OperatingCondition, _Products] = OrderedDict()  # healthy points'
         self._cells: OrderedDict[tuple, _Cell | None] = OrderedDict()  # (family, key, M, k) -> its cell
         self._models: OrderedDict[OperatingCondition, LTVModel] = OrderedDict()  # points' healthy models
         self._points: OrderedDict[OperatingCondition, _Point] = OrderedDict()
@@ -300,6 +321,21 @@ class SpeedFamilies:
         mesh; ``model``: its model, if made already) from its family, if it follows ``previous`` on a
         speed trajectory (see the module docstring) and its members can be built; else None (an
         exact build is the way)."""
+        made = self._disc(op, key, previous, model)
+        if made is None:
+            return None
+        made[1].form()
+        return made[0]
+
+    def ahead(self, op: OperatingCondition, key: tuple,
+              previous: OperatingCondition | None) -> tuple[DiscreteCycle, Callable[[], np.ndarray]] | None:
+        """``disc`` but its node products, and what forms them (for a build thread: the point's
+        compiled part, all but a little of its cost; the discretisation must not be used before)."""
+        made = self._disc(op, key, previous, None)
+        return None if made is None else (made[0], made[1].form)
+
+    def _disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
+              model: LTVModel | None) -> tuple[DiscreteCycle, _Products] | None:  # fmt: skip
         if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
             return None
         point = self._point(op)
@@ -317,17 +353,18 @@ class SpeedFamilies:
         mus = w[0] * members[0].mus + w[1] * members[1].mus + w[2] * members[2].mus + w[3] * members[3].mus
         model = self._point_model(op, key) if model is None else model
         if point.base is None:
-            point.base = model.augmented(np.zeros(1))[0]
+            point.base = model.fixed_rows()
         deferred = DeferredHermite(w, cell.A, point.base, dt)
         parts = first.parts(model, dt, mus)
         if cell.healthy is not None:  # a fault key's
             shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred, cell_first=first.cell_first)
-            P_h = self._healthy_products(op, w, cell.healthy)
-            return FaultCycle(shell, P_h, *cell.agree, w, cell.E)
-        P = _products(w, cell.E, first.nodes) if key else self._healthy_products(op, w, members)
-        n = P.shape[1]
+            products = self._healthy_products(op, w, cell.healthy)
+            return FaultCycle(shell, products.P, *cell.agree, w, cell.E), products
+        products = _Products(w, cell.E, first.nodes) if key else self._healthy_products(op, w, members)
+        n = products.P.shape[1]
         C = np.empty((dt.size, n - 1, 4 * n))  # (its pages taken as its intervals are formed)
-        return DiscreteCycle.of_parts(parts, P, C, deferred=deferred, cell_first=first.cell_first)
+        disc = DiscreteCycle.of_parts(parts, products.P, C, deferred=deferred, cell_first=first.cell_first)
+        return disc, products
 
     def _point(self, op: OperatingCondition) -> _Point:
         """What the fault keys of the point ``op`` share (the last few points' kept)."""
@@ -392,21 +429,20 @@ class SpeedFamilies:
                 self._cells.popitem(last=False)
         return cell
 
-    def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> np.ndarray:
-        """The node products of the healthy key's point ``op`` (from its members weighted by w), formed
-        once for it and its fault keys' points (the last few points kept; writable, as an exact
-        build's: a read-only array is another type to the compiled kernels, each type of their
-        arguments a compiled form of its own to load, 3-4 ms each in a new process)."""
-
-        def make() -> np.ndarray:
-            return _products(w, tuple(m.E for m in members), members[0].nodes)
-
-        def add(P: np.ndarray) -> None:
-            self._products[op] = P
-            while len(self._products) > RECENT_POINTS:
-                self._products.popitem(last=False)
-
-        return self._once(self._products, op, make, add)
+    def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> _Products:
+        """The node products of the healthy key's point ``op`` (from its members weighted by w), for
+        it and its fault keys' points (the last few points kept; writable, as an exact build's: a
+        read-only array is another type to the compiled kernels, each type of their arguments a
+        compiled form of its own to load, 3-4 ms each in a new process)."""
+        with self._lock:
+            products = self._products.get(op)
+            if products is None:
+                products = self._products[op] = _Products(w, tuple(m.E for m in members), members[0].nodes)
+                while len(self._products) > RECENT_POINTS:
+                    self._products.popitem(last=False)
+            else:
+                self._products.move_to_end(op)
+        return products
 
     def _once(self, table: OrderedDict, name, make, add):
         """table[name] (then the most recently used), or one thread's ``make()``, which it ``add``s
@@ -442,12 +478,16 @@ class SpeedFamilies:
             self._radius[(family, key, k)] = rho
         return rho
 
-    def _name(self, *parts) -> tuple:
-        """A stored entry's name: the configuration, the grid's bounds and ``parts``."""
+    def _name(self, kind: str, family: OperatingCondition, key: tuple, *rest) -> tuple:
+        """A stored entry's name: the configuration, the grid's bounds, ``kind``, the family and the
+        fault key (as their repr, formed once: a fault's costs tens of microseconds) and ``rest``."""
         if self._config is None:
             text = self.system.config.model_dump_json()
             self._config = hashlib.sha256(text.encode()).hexdigest()
-        return (self._config, self.min_points, self.max_points, *parts)
+        tag = self._tags.get((family, key))
+        if tag is None:
+            tag = self._tags[(family, key)] = repr((family, key))
+        return (self._config, self.min_points, self.max_points, kind, tag, *rest)
 
     def _model(self, family: OperatingCondition, key: tuple, k: int):
         speed = self.system.geometry.base_pitch / (GRID_RATIO**k * self.system.geometry.r_bp)

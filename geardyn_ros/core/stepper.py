@@ -24,10 +24,11 @@ family of exact ones (``speed_family``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
@@ -157,7 +158,8 @@ class Stepper:
             raise ValueError(f"build_threads = {build_threads!r} is not allowed; allowed: an integer from 0 "
                              f"to {MAX_BUILD_THREADS}")  # fmt: skip
         self._pool = ThreadPoolExecutor(build_threads, "geardyn-build") if build_threads else None
-        self._futures: dict[tuple, Future] = {}  # (op, fault key) -> its build, announced by prefetch
+        # (op, fault key) -> its build announced by prefetch, and what it runs (``_ahead``)
+        self._futures: dict[tuple, tuple[Future, Callable[[], DiscreteCycle]]] = {}
         self._previous: dict[OperatingCondition, OperatingCondition] = {}  # announced op -> the one before it
         # a speed trajectory's points from families of exact discretisations (``speed_family``); not
         # with a builder (real time: it builds each new point in another process)
@@ -297,11 +299,22 @@ class Stepper:
             return
         wanted = self._wanted(ops, block_seconds)
         for k in [k for k in self._futures if k not in wanted]:
-            self._futures.pop(k).cancel()
+            self._futures.pop(k)[0].cancel()
         for (op, key), switch in wanted.items():
             if (op, key) not in self._cache and (op, key) not in self._futures:
-                self._futures[(op, key)] = self._pool.submit(self._build_ahead, op, key, self._previous[op],
-                                                             switch)  # fmt: skip
+                task = self._ahead(op, key, self._previous[op], switch)
+                self._futures[(op, key)] = (self._pool.submit(task), task)
+
+    def _ahead(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
+               switch: bool) -> Callable[[], DiscreteCycle]:  # fmt: skip
+        """What a build thread does for (op, key) ahead of need: for a speed family's point, only
+        its node products (the point made here: a build thread's Python would hold the interpreter
+        this thread needs; measured, a threaded run-up then took as long as one without threads);
+        else the whole build."""
+        made = None if self._families is None else self._families.ahead(op, key, previous)
+        if made is None:
+            return functools.partial(self._build_ahead, op, key, previous, switch)
+        return functools.partial(_formed, *made, switch)
 
     def _wanted(self, ops: Sequence[OperatingCondition], block_seconds: float) -> dict[tuple, bool]:
         """``prefetch``'s discretisations, (op, fault key) -> whether a block switch will likely fall
@@ -357,18 +370,19 @@ class Stepper:
         """The prefetched discretisation of (op, key), or None if it was not announced. A build not
         started yet is done here; while one is running, this thread builds those not started yet
         (in their order), so that it does not sit idle."""
-        future = self._futures.pop((op, key), None)
-        if future is None:
+        entry = self._futures.pop((op, key), None)
+        if entry is None:
             return None
+        future, task = entry
         if future.cancel():
-            return self._build(op, key, self._previous_of(op))
+            return task()
         while not future.done():
-            other = next(((k, f) for k, f in self._futures.items() if f.cancel()), None)
+            other = next(((k, e) for k, e in self._futures.items() if e[0].cancel()), None)
             if other is None:
                 break
-            (o, k), _ = other
+            (o, k), (_, work) = other
             del self._futures[(o, k)]
-            self._store(o, k, self._build(o, k, self._previous.get(o)))
+            self._store(o, k, work())
         return future.result()
 
     def advance(self, n_samples: int, *, wait: float = 0.0) -> Block:
@@ -662,7 +676,7 @@ class Stepper:
         if prev != op:  # the builds announced for the point left: fault keys it did not meet
             self._before = prev
             for k in [k for k in self._futures if k[0] == prev]:
-                self._futures.pop(k).cancel()
+                self._futures.pop(k)[0].cancel()
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
                 self._cached_bytes -= self._cache.pop(k).nbytes
@@ -995,6 +1009,13 @@ class Stepper:
         self._restart(z, s_sw)
         self._anchor(t_sw - s_sw / self._lam * self._t_c)
         self._rot0 -= self._op.speed * (t_sw - self._t_cs)
+
+
+def _formed(disc: DiscreteCycle, form: Callable[[], object], switch: bool) -> DiscreteCycle:
+    """A build thread's part of a speed family's point (``Stepper._ahead``): its node products, and
+    with ``switch`` what a block switch asks of it."""
+    form()
+    return disc.ready() if switch else disc
 
 
 def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
