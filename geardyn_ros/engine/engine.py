@@ -353,25 +353,20 @@ class Engine:
             ops.append(op)
         if count > 1:
             self.stepper.prefetch(ops, n / self.settings.sample_rate)
-        out: list[RunBlock] = []
+        c0, physics, waited = time.perf_counter(), [], 0.0
         i = 0
-        while i < count:
+        while i < count:  # (the physics in one pass per run of blocks at one point, the sensors in one)
             run = 1
             while i + run < count and ops[i + run] == ops[i]:
                 run += 1
             if ops[i] != self.op:
                 self.stepper.set_operating_point(ops[i])
                 self.op = ops[i]
-            out += self._compute(run, n, wait if i == 0 else 0.0)
+            blocks = self.stepper.advance_blocks(n, run, wait=wait if i == 0 else 0.0)
+            physics += [self.bearings.process(b) for b in blocks]
+            waited += self.stepper.waited
             i += run
-        return out
-
-    def _compute(self, count: int, n: int, wait: float) -> list[RunBlock]:
-        """``count`` blocks of ``n`` samples at the operating point in force, in one pass."""
-        c0 = time.perf_counter()
-        physics = [self.bearings.process(b) for b in self.stepper.advance_blocks(n, count, wait=wait)]
-        sensed = self.sensors.sense(physics, self._samples)
-        return self._blocks(physics, sensed, n, c0)
+        return self._blocks(physics, self.sensors.sense(physics, self._samples), n, c0, waited)
 
     def ahead(self, count: int) -> tuple[list[RunBlock], list[tuple]] | None:
         """While ``standing``: the next ``count`` whole blocks, the physics in one pass and the
@@ -393,13 +388,14 @@ class Engine:
             k0 = self._samples + j * n
             states.append((self.index + j, k0, self.op, st, self.sensors.state(), before[5]))
             sensed += self.sensors.sense([b], k0)
-        return self._blocks(physics, sensed, n, c0), states
+        return self._blocks(physics, sensed, n, c0, self.stepper.waited), states
 
-    def _blocks(self, physics: list[Block], sensed: list, n: int, c0: float) -> list[RunBlock]:
+    def _blocks(self, physics: list[Block], sensed: list, n: int, c0: float, waited: float) -> list[RunBlock]:
         """The run blocks of consecutive blocks of ``n`` samples (their physics and sensors), the
-        run's counters advanced past them (``c0``: when their computation began)."""
+        run's counters advanced past them (``c0``: when their computation began; ``waited``: how
+        long of it the stepper waited for builds [s])."""
         count, k, k0 = len(physics), self.index, self._samples
-        busy = time.perf_counter() - c0 - self.stepper.waited
+        busy = time.perf_counter() - c0 - waited
         self.compute_rtf = count * n / self.settings.sample_rate / max(busy, 1e-9)
         self.index += count
         self._samples += count * n
