@@ -314,6 +314,7 @@ class SpeedFamilies:
         self._cells: OrderedDict[tuple, _Cell | None] = OrderedDict()  # (family, key, M, k) -> its cell
         self._models: OrderedDict[OperatingCondition, LTVModel] = OrderedDict()  # points' healthy models
         self._points: OrderedDict[OperatingCondition, _Point] = OrderedDict()
+        self._families: dict[OperatingCondition, OperatingCondition] = {}  # family_op -> its one object
 
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
@@ -376,8 +377,11 @@ class SpeedFamilies:
             grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
             w = np.array([math.prod((t_c - grid[m]) / (grid[i] - grid[m]) for m in range(4) if m != i)
                           for i in range(4)])  # fmt: skip
-            point = _Point(family_op(op), t_c, k, w)
+            family = family_op(op)
             with self._lock:
+                # one object per family: the tables keyed by it then find it by identity (an equality
+                # test compares every field, the tooth faults' too: microseconds, several a point)
+                point = _Point(self._families.setdefault(family, family), t_c, k, w)
                 self._points[op] = point
                 while len(self._points) > RECENT_POINTS:
                     self._points.popitem(last=False)
