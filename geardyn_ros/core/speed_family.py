@@ -49,6 +49,7 @@ GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
 _FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A", "agree")  # a member's stored arrays (``_Member.arrays``)
 RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
 RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them, beyond FAMILY_BYTES)
+_NOT_MADE = object()  # (a grid cell not at hand: ``SpeedFamilies._cell``)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -332,21 +333,23 @@ class SpeedFamilies:
               previous: OperatingCondition | None) -> tuple[DiscreteCycle, Callable[[], np.ndarray]] | None:
         """``disc`` but its node products, and what forms them (for a build thread: the point's
         compiled part, all but a little of its cost; the discretisation must not be used before)."""
-        made = self._disc(op, key, previous, None)
+        made = self._disc(op, key, previous, None, made_only=True)
         return None if made is None else (made[0], made[1].form)
 
     def _disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
-              model: LTVModel | None) -> tuple[DiscreteCycle, _Products] | None:  # fmt: skip
+              model: LTVModel | None, *, made_only: bool = False) -> tuple[DiscreteCycle, _Products] | None:
+        """(``made_only``: None unless its members are at hand, in memory: the build thread that
+        makes the point instead loads or builds them.)"""
         if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
             return None
         point = self._point(op)
         if point.family != self._point(previous).family:
             return None
         try:
-            cell = self._cell(point.family, key, point.t_c, point.k)
+            cell = self._cell(point.family, key, point.t_c, point.k, made_only=made_only)
         except ValueError:  # a member's speed outside the model's range
             return None
-        if cell is None:
+        if cell is None or cell is _NOT_MADE:
             return None
         members, w = cell.members, point.w
         first = members[1]
@@ -400,9 +403,13 @@ class SpeedFamilies:
                     self._models.popitem(last=False)
         return base.with_slot_faults(key)
 
-    def _cell(self, family: OperatingCondition, key: tuple, t_c: float, k: int) -> _Cell | None:
+    def _cell(self, family: OperatingCondition, key: tuple, t_c: float, k: int, *,
+              made_only: bool = False) -> _Cell | None:  # fmt: skip
         """What the points of ``key`` with mesh periods in [1.05^k, 1.05^(k+1)) s share, or None if
-        one of its members has no Hermite coefficients or their grids differ."""
+        one of its members has no Hermite coefficients or their grids differ (``made_only``:
+        _NOT_MADE if it is not at hand)."""
+        if made_only and (family, key, k) not in self._radius:
+            return _NOT_MADE
         rho = self._spectral_radius(family, key, k)
         M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
         name = (family, key, M, k)
@@ -410,6 +417,8 @@ class SpeedFamilies:
             if name in self._cells:
                 self._cells.move_to_end(name)
                 return self._cells[name]
+        if made_only:
+            return _NOT_MADE
         members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
         if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
                                                   for m in members):  # fmt: skip

@@ -307,10 +307,10 @@ class Stepper:
 
     def _ahead(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
                switch: bool) -> Callable[[], DiscreteCycle]:  # fmt: skip
-        """What a build thread does for (op, key) ahead of need: for a speed family's point, only
-        its node products (the point made here: a build thread's Python would hold the interpreter
-        this thread needs; measured, a threaded run-up then took as long as one without threads);
-        else the whole build."""
+        """What a build thread does for (op, key) ahead of need: for a speed family's point whose
+        members are at hand, only its node products (the point made here: a build thread's Python
+        would hold the interpreter this thread needs; measured, a threaded run-up then took as long
+        as one without threads); else the whole build (members loaded or built there)."""
         made = None if self._families is None else self._families.ahead(op, key, previous)
         if made is None:
             return functools.partial(self._build_ahead, op, key, previous, switch)
