@@ -26,16 +26,18 @@ import hashlib
 import math
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import typed
 
 from ._kernels import (
     cycle_exponentials,
     interpolated_hermite,
     interpolated_products,
+    interpolated_products_many,
     sample_cycle_direct,
     shared_walk,
 )
@@ -43,13 +45,13 @@ from .discretisation import CycleParts, DiscreteCycle, cell_starts, uniform_inte
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
 
-__all__ = ["GRID_RATIO", "SpeedFamilies", "family_op"]
+__all__ = ["GRID_RATIO", "SpeedFamilies", "family_op", "form_together"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
 _FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A", "agree")  # a member's stored arrays (``_Member.arrays``)
 RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
 RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them, beyond FAMILY_BYTES)
-_NOT_MADE = object()  # (a grid cell not at hand: ``SpeedFamilies._cell``)
+_NOT_MADE = object()  # (what would have to be built: ``SpeedFamilies._cell``)
 FAMILY_BYTES = 64 << 20  # the members kept (about 40 at 512 intervals), the least recently used go
 
 
@@ -149,6 +151,26 @@ class _Products:
         return self.P
 
 
+def form_together(products: Sequence[_Products]) -> None:
+    """Form the node products of several points (those not formed yet) in one compiled call: a
+    build thread's way, its interpreter then handed to the stepping thread and back once, not per
+    point (each handoff a sleep and a wake-up of the stepping thread, ~60 us on these machines)."""
+    held = sorted(dict.fromkeys(products), key=id)  # (always in one order: no two threads wait on each other)
+    for p in held:
+        p._lock.acquire()
+    try:
+        todo = [p for p in held if not p._formed]
+        if todo:
+            W = np.array([p._w for p in todo])
+            E = [typed.List([p._E[i] for p in todo]) for i in range(4)]
+            interpolated_products_many(W, *E, typed.List([p.P for p in todo]))
+            for p in todo:
+                p._formed = True
+    finally:
+        for p in held:
+            p._lock.release()
+
+
 def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np.ndarray:
     """The node products (P+1, n, n) on ``nodes`` of four members' transitions E weighted by w."""
     return _Products(w, E, nodes).form()
@@ -229,6 +251,7 @@ class FaultCycle:
         self._shell, self._P_h, self._a, self._b, self._w, self._E = shell, P_h, a, b, w, E
         self.model, self.deferred, self.forcing = shell.model, shell.deferred, 1.0
         self._full: DiscreteCycle | None = None
+        self._forming = threading.Lock()
         self._walks: dict[bytes, np.ndarray] = {}  # start state -> node states (the last two)
 
     @property
@@ -236,11 +259,13 @@ class FaultCycle:
         """Its discretisation with node products and Hermite coefficients (the members' transitions
         weighted along every interval, as a healthy point's)."""
         if self._full is None:
-            sh = self._shell
-            P = _products(self._w, self._E, sh.s_nodes)
-            n = P.shape[1]
-            C = np.empty((sh.intervals, n - 1, 4 * n))
-            self._full = dataclasses.replace(sh, P=P, C=C, monodromy=P[-1])
+            with self._forming:  # (a build thread may be forming it)
+                if self._full is None:
+                    sh = self._shell
+                    P = _products(self._w, self._E, sh.s_nodes)
+                    n = P.shape[1]
+                    C = np.empty((sh.intervals, n - 1, 4 * n))
+                    self._full = dataclasses.replace(sh, P=P, C=C, monodromy=P[-1])
         return self._full
 
     def ready(self) -> FaultCycle:
@@ -330,23 +355,23 @@ class SpeedFamilies:
         return made[0]
 
     def ahead(self, op: OperatingCondition, key: tuple,
-              previous: OperatingCondition | None) -> tuple[DiscreteCycle, Callable[[], np.ndarray]] | None:
-        """``disc`` but its node products, and what forms them (for a build thread: the point's
-        compiled part, all but a little of its cost; the discretisation must not be used before)."""
-        made = self._disc(op, key, previous, None, made_only=True)
-        return None if made is None else (made[0], made[1].form)
+              previous: OperatingCondition | None) -> tuple[DiscreteCycle, _Products] | None:
+        """``disc`` but its node products, and what forms them (``_Products.form``, ``form_together``:
+        for a build thread, the point's compiled part, all but a little of its cost; the
+        discretisation must not be used before)."""
+        return self._disc(op, key, previous, None, build=False)
 
     def _disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
-              model: LTVModel | None, *, made_only: bool = False) -> tuple[DiscreteCycle, _Products] | None:
-        """(``made_only``: None unless its members are at hand, in memory: the build thread that
-        makes the point instead loads or builds them.)"""
+              model: LTVModel | None, *, build: bool = True) -> tuple[DiscreteCycle, _Products] | None:
+        """(Without ``build``, None if a member would have to be built: a build thread makes the
+        point instead, building them.)"""
         if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
             return None
         point = self._point(op)
         if point.family != self._point(previous).family:
             return None
         try:
-            cell = self._cell(point.family, key, point.t_c, point.k, made_only=made_only)
+            cell = self._cell(point.family, key, point.t_c, point.k, build=build)
         except ValueError:  # a member's speed outside the model's range
             return None
         if cell is None or cell is _NOT_MADE:
@@ -404,20 +429,21 @@ class SpeedFamilies:
         return base.with_slot_faults(key)
 
     def _cell(self, family: OperatingCondition, key: tuple, t_c: float, k: int, *,
-              made_only: bool = False) -> _Cell | None:  # fmt: skip
+              build: bool = True) -> _Cell | None:  # fmt: skip
         """What the points of ``key`` with mesh periods in [1.05^k, 1.05^(k+1)) s share, or None if
-        one of its members has no Hermite coefficients or their grids differ (``made_only``:
-        _NOT_MADE if it is not at hand)."""
-        if made_only and (family, key, k) not in self._radius:
+        one of its members has no Hermite coefficients or their grids differ (without ``build``,
+        _NOT_MADE if one of its members or spectral radii is neither in memory nor stored)."""
+        rho = self._spectral_radius(family, key, k, build=build)
+        if rho is _NOT_MADE:
             return _NOT_MADE
-        rho = self._spectral_radius(family, key, k)
         M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
         name = (family, key, M, k)
         with self._lock:
             if name in self._cells:
                 self._cells.move_to_end(name)
                 return self._cells[name]
-        if made_only:
+        if not build and any(self._member(family, kk, M, i, build=False) is _NOT_MADE
+                             for kk in dict.fromkeys((key, ())) for i in range(k - 1, k + 3)):  # fmt: skip
             return _NOT_MADE
         members = [self._member(family, key, M, i) for i in range(k - 1, k + 3)]
         if any(m is None for m in members) or any(not np.array_equal(m.nodes, members[1].nodes)
@@ -477,13 +503,17 @@ class SpeedFamilies:
             self._building.pop(name, None)
         return value
 
-    def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int) -> float:
+    def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int, *,
+                         build: bool = True) -> float:  # fmt: skip
+        """(Without ``build``, _NOT_MADE if it is neither in memory nor stored.)"""
         rho = self._radius.get((family, key, k))
         if rho is None:
             name = self._name("radius", family, key, k)
             stored = None if self.store is None else self.store.get(name, 1)
             if stored is not None:
                 rho = float(stored[0])
+            elif not build:
+                return _NOT_MADE
             else:
                 rho = self._model(family, key, k).spectral_radius
                 if self.store is not None:
@@ -506,8 +536,16 @@ class SpeedFamilies:
         speed = self.system.geometry.base_pitch / (GRID_RATIO**k * self.system.geometry.r_bp)
         return self.system.model(dataclasses.replace(family, speed=speed), key)
 
-    def _member(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
+    def _member(self, family: OperatingCondition, key: tuple, M: int, k: int, *,
+                build: bool = True) -> _Member | None:  # fmt: skip
+        """(Without ``build``, _NOT_MADE if it is neither in memory nor stored.)"""
         name = (family, key, M, k)
+        if not build:
+            with self._lock:
+                if name in self._members:
+                    return self._members[name]
+            if self.store is None or not self.store.has(self._name("member", family, key, M, k)):
+                return _NOT_MADE
         return self._once(self._members, name, lambda: self._build(family, key, M, k),
                           lambda member: self._add(name, member))  # fmt: skip
 

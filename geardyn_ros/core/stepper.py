@@ -46,7 +46,7 @@ from .discretisation import EPS, DiscreteCycle, periodic_state
 from .disk_cache import ArrayStore
 from .faults import FaultSchedule
 from .model import GearSystem, LTVModel, OperatingCondition, Regime, gear_faults, tooth_faults
-from .speed_family import SpeedFamilies
+from .speed_family import SpeedFamilies, form_together
 
 __all__ = ["SAMPLE_RATE_RANGE_HZ", "DiscreteCycle", "DivergenceError", "Stepper", "check_operating_point"]
 
@@ -159,7 +159,7 @@ class Stepper:
                              f"to {MAX_BUILD_THREADS}")  # fmt: skip
         self._pool = ThreadPoolExecutor(build_threads, "geardyn-build") if build_threads else None
         # (op, fault key) -> its build announced by prefetch, and what it runs (``_ahead``)
-        self._futures: dict[tuple, tuple[Future, Callable[[], DiscreteCycle]]] = {}
+        self._futures: dict[tuple, tuple[Future | None, Callable[[], DiscreteCycle]]] = {}
         self._previous: dict[OperatingCondition, OperatingCondition] = {}  # announced op -> the one before it
         # a speed trajectory's points from families of exact discretisations (``speed_family``); not
         # with a builder (real time: it builds each new point in another process)
@@ -299,22 +299,39 @@ class Stepper:
             return
         wanted = self._wanted(ops, block_seconds)
         for k in [k for k in self._futures if k not in wanted]:
-            self._futures.pop(k)[0].cancel()
+            self._drop(k)
+        products, switches = [], []
         for (op, key), switch in wanted.items():
-            if (op, key) not in self._cache and (op, key) not in self._futures:
-                task = self._ahead(op, key, self._previous[op], switch)
+            if (op, key) in self._cache or (op, key) in self._futures:
+                continue
+            previous = self._previous[op]
+            made = None if self._families is None else self._families.ahead(op, key, previous)
+            if made is None:  # the whole build there (a family point's members loaded or built there)
+                task = functools.partial(self._build_ahead, op, key, previous, switch)
                 self._futures[(op, key)] = (self._pool.submit(task), task)
+                continue
+            # a speed family's point whose members are at hand is made here, and the build threads
+            # form only its node products: their Python would hold the interpreter this thread needs
+            # (measured: a threaded run-up then took as long as one without threads)
+            disc, formed = made
+            task = functools.partial(_formed, disc, formed.form, switch)
+            self._futures[(op, key)] = (None, task)
+            products.append(formed)
+            if switch:
+                switches.append(task)
+        # a few points' products a task, in the order the blocks need them (the first at once)
+        products = list(dict.fromkeys(products))
+        for a, b in itertools.pairwise([0, 1, 3, 6, len(products)]):
+            if a < min(b, len(products)):
+                self._pool.submit(form_together, products[a:b])
+        if switches:
+            self._pool.submit(_form_all, switches)
 
-    def _ahead(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
-               switch: bool) -> Callable[[], DiscreteCycle]:  # fmt: skip
-        """What a build thread does for (op, key) ahead of need: for a speed family's point whose
-        members are at hand, only its node products (the point made here: a build thread's Python
-        would hold the interpreter this thread needs; measured, a threaded run-up then took as long
-        as one without threads); else the whole build (members loaded or built there)."""
-        made = None if self._families is None else self._families.ahead(op, key, previous)
-        if made is None:
-            return functools.partial(self._build_ahead, op, key, previous, switch)
-        return functools.partial(_formed, *made, switch)
+    def _drop(self, entry: tuple) -> None:
+        """Forget the build announced for (op, key) ``entry``, cancelled if it has not started."""
+        future, _ = self._futures.pop(entry)
+        if future is not None:
+            future.cancel()
 
     def _wanted(self, ops: Sequence[OperatingCondition], block_seconds: float) -> dict[tuple, bool]:
         """``prefetch``'s discretisations, (op, fault key) -> whether a block switch will likely fall
@@ -374,10 +391,10 @@ class Stepper:
         if entry is None:
             return None
         future, task = entry
-        if future.cancel():
+        if future is None or future.cancel():  # (a family point's products: formed here if not yet)
             return task()
         while not future.done():
-            other = next(((k, e) for k, e in self._futures.items() if e[0].cancel()), None)
+            other = next(((k, e) for k, e in self._futures.items() if e[0] and e[0].cancel()), None)
             if other is None:
                 break
             (o, k), (_, work) = other
@@ -676,7 +693,7 @@ class Stepper:
         if prev != op:  # the builds announced for the point left: fault keys it did not meet
             self._before = prev
             for k in [k for k in self._futures if k[0] == prev]:
-                self._futures.pop(k)[0].cancel()
+                self._drop(k)
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
                 self._cached_bytes -= self._cache.pop(k).nbytes
@@ -1012,10 +1029,16 @@ class Stepper:
 
 
 def _formed(disc: DiscreteCycle, form: Callable[[], object], switch: bool) -> DiscreteCycle:
-    """A build thread's part of a speed family's point (``Stepper._ahead``): its node products, and
-    with ``switch`` what a block switch asks of it."""
+    """A speed family's point made by ``Stepper.prefetch``, its node products formed, and with
+    ``switch`` what a block switch asks of it (by a build thread, ahead, or by the stepping thread
+    if it comes first: either does it once)."""
     form()
     return disc.ready() if switch else disc
+
+
+def _form_all(tasks: list[Callable[[], DiscreteCycle]]) -> None:
+    for task in tasks:
+        task()
 
 
 def check_operating_point(system: GearSystem, op: OperatingCondition) -> tuple:
