@@ -657,14 +657,6 @@ def interpolated_products(w, E0, E1, E2, E3, P):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def interpolated_products_many(W, E0, E1, E2, E3, Ps):  # pragma: no cover - compiled
-    """``interpolated_products`` of several points in one call: point b's weights W[b] (B, 4), its
-    members' transitions E0[b] ... E3[b] and its node products Ps[b] (typed lists)."""
-    for b in range(len(Ps)):
-        interpolated_products(W[b], E0[b], E1[b], E2[b], E3[b], Ps[b])
-
-
-@njit(cache=True, nogil=True)
 def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma: no cover - compiled
     """The Hermite coefficients C[j] of the intervals js not ``done`` yet (then marked done), from
     the node products P and A just inside each interval's start and end: ``base`` (n, n), but its

@@ -31,13 +31,11 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import typed
 
 from ._kernels import (
     cycle_exponentials,
     interpolated_hermite,
     interpolated_products,
-    interpolated_products_many,
     sample_cycle_direct,
     shared_walk,
 )
@@ -152,23 +150,11 @@ class _Products:
 
 
 def form_together(products: Sequence[_Products]) -> None:
-    """Form the node products of several points (those not formed yet) in one compiled call: a
-    build thread's way, its interpreter then handed to the stepping thread and back once, not per
-    point (each handoff a sleep and a wake-up of the stepping thread, ~60 us on these machines)."""
-    held = sorted(dict.fromkeys(products), key=id)  # (always in one order: no two threads wait on each other)
-    for p in held:
-        p._lock.acquire()
-    try:
-        todo = [p for p in held if not p._formed]
-        if todo:
-            W = np.array([p._w for p in todo])
-            E = [typed.List([p._E[i] for p in todo]) for i in range(4)]
-            interpolated_products_many(W, *E, typed.List([p.P for p in todo]))
-            for p in todo:
-                p._formed = True
-    finally:
-        for p in held:
-            p._lock.release()
+    """Form the node products of several points in turn (those not formed yet): a build thread's
+    task, one for a few points. (Not one compiled call for them all: the typed lists it would take
+    cost a new process 0.56 s the first time.)"""
+    for p in products:
+        p.form()
 
 
 def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np.ndarray:
