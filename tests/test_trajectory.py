@@ -569,8 +569,6 @@ def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coeffi
     (``sample_cycle_direct``) without forming its Hermite coefficients, a block switch's one
     interval aside (``DeferredHermite``): the interpolant of the coefficients (``states``) to
     rounding. Those formed are the same as formed all at once, in order."""
-    from geardyn_ros.core.speed_family import DeferredHermite
-
     op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,))
     s = RunSettings()
     engine = Engine(ii_b, s, ProfileSource(Profile.ramp(rpm(2000), rpm(2500), 0.1, op.torque), op,
@@ -584,7 +582,7 @@ def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coeffi
         d = disc.deferred
         formed = d.done.copy()
         C = np.empty_like(disc.C)
-        DeferredHermite(d.w, d.A, d.base, d.dt).fill(np.arange(disc.intervals), disc.P, C)
+        dataclasses.replace(d).fill(np.arange(disc.intervals), disc.P, C)
         assert np.array_equal(C[formed], disc.C[formed])
         phases = rng.uniform(0.0, disc.s_nodes[-1], 64)
         cyc = np.zeros(64, dtype=np.int64)

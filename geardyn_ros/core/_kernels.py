@@ -306,23 +306,25 @@ def sample_cycle(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, C, ste0_
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P, w, A0, A1, A2, A3, base, dt,
-                        ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on, clip, c_damp,
-                        K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc, excc, excRc,
-                        tol, z_out, out, ste_out, hit):  # pragma: no cover  # fmt: skip
+def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P, offsets, terms, mass, f,
+                        base, dt, ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on, clip,
+                        c_damp, K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc,
+                        excc, excRc, tol, z_out, out, ste_out, hit):  # pragma: no cover  # fmt: skip
     """``sample_cycle`` of a speed family's point without its Hermite coefficients: each sample's
     state is the cubic Hermite interpolant between the node states P[j] Z0 and P[j + 1] Z0 with the
     derivatives A_s P[j] Z0 and A_e P[j + 1] Z0 (the coefficients' interpolant, applied to the states
     instead of formed as matrices), A_s and A_e as ``interpolated_hermite`` forms them (``base``
-    but its rows N to 2N-1, weighted by w from the members' A[j, 0] and A[j, 1]); dt: the intervals'
-    durations [s]. P may be a cycle's node states themselves, (P+1, n, 1), with Z0 the unit state
-    ((1, 1): ``speed_family.FaultCycle``)."""
+    but the accelerations' rows, N to 2N-1, from the pair terms at the interval's ends:
+    ``_end_columns``, ``_accelerations``); dt: the intervals' durations [s]. P may be a cycle's
+    node states themselves, (P+1, n, cycles), with Z0 unit states (``speed_family.FaultCycle``)."""
     ss, cc, j, th, Zf = _sample_points(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell)
-    m, n, na, N = sel.size, P.shape[1], P.shape[2], A0.shape[2]
+    m, n, na, N = sel.size, P.shape[1], P.shape[2], mass.size
     z = np.empty((m, n - 1))
     za = np.empty(n)
     zb = np.empty(n)
-    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    eKa, eCa, eKb, eCb = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+    acc_a, acc_b = np.empty(N), np.empty(N)
+    eps = terms[7]
     for i in range(m):
         jj = j[i]
         zc = Zf[cc[i]]
@@ -342,16 +344,18 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
         h01 = 3.0 * t2 - 2.0 * t3
         h10 = (t3 - 2.0 * t2 + t1) * dt[jj]
         h11 = (t3 - t2) * dt[jj]
-        a, b, c3, d = A0[jj], A1[jj], A2[jj], A3[jj]
+        ds = nodes[jj + 1] - nodes[jj]
+        _end_columns(nodes[jj] + eps * ds, kS[jj], musS[jj], on, offsets, terms, eKa, eCa)
+        _end_columns(nodes[jj + 1] - eps * ds, kE[jj], musE[jj], on, offsets, terms, eKb, eCb)
+        _accelerations(eKa, eCa, za, g, mass, K_bear, C_bear, f, exc, excR, acc_a)
+        _accelerations(eKb, eCb, zb, g, mass, K_bear, C_bear, f, exc, excR, acc_b)
         for r in range(n - 1):
-            da = 0.0
-            db = 0.0
             if N <= r < 2 * N:
-                q = r - N
-                for c in range(n):
-                    da += (w0 * a[0, q, c] + w1 * b[0, q, c] + w2 * c3[0, q, c] + w3 * d[0, q, c]) * za[c]
-                    db += (w0 * a[1, q, c] + w1 * b[1, q, c] + w2 * c3[1, q, c] + w3 * d[1, q, c]) * zb[c]
+                da = acc_a[r - N]
+                db = acc_b[r - N]
             else:
+                da = 0.0
+                db = 0.0
                 for c in range(n):
                     da += base[r, c] * za[c]
                     db += base[r, c] * zb[c]
@@ -359,6 +363,75 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
     _sample_channels(sel, ss, j, th, z, ste0_s, ste0_v, ste1_s, ste1_v, s_exit, g, kS, kE, musS, musE, on,
                      clip, c_damp, K_bear, C_bear, split_a, split_b, exc, excR, gc, backlash, kcS, kcE, onc,
                      excc, excRc, tol, z_out, out, ste_out, hit)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _end_columns(x, k, mus, on, offsets, terms, eK, eC):  # pragma: no cover - compiled
+    """The drive flanks' coupling columns e_K, e_C (``_drive_columns``) at roll distance x from the
+    pairs' stiffness k and signed friction coefficient mus there (slots,), the model's constants
+    ``terms`` (L_XA, L_XY, a_p, a_g, D, zeta2, J_e, EPS)."""
+    L_XA, L_XY, a_p, a_g, D, zeta2, J_e = terms[0], terms[1], terms[2], terms[3], terms[4], terms[5], terms[6]
+    Ks = 0.0
+    Cs = 0.0
+    KG = 0.0
+    CG = 0.0
+    Kf = 0.0
+    Cf = 0.0
+    for i in range(offsets.size):
+        kk = k[i] * on[i]
+        c = zeta2 * math.sqrt(kk * J_e)
+        mu = mus[i] * (1.0 if kk > 0 else 0.0)
+        X_p = L_XA + (x + offsets[i])
+        X_g = L_XY - X_p
+        rho = (a_p * X_p + a_g * X_g) / D
+        Ks += kk
+        Cs += c
+        KG += mu * kk * rho
+        CG += mu * c * rho
+        Kf += mu * kk
+        Cf += mu * c
+    eK[0] = Ks + KG
+    eC[0] = Cs + CG
+    if eK.size > 1:
+        eK[1], eK[2], eK[3], eK[4] = Ks, -Ks, Kf, -Kf
+        eC[1], eC[2], eC[3], eC[4] = Cs, -Cs, Cf, -Cf
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _accelerations(eK, eC, z, g, mass, K_bear, C_bear, f, exc, excR, out):  # pragma: no cover - compiled
+    """The accelerations' rows of the augmented A (``model_augmented``, drive flanks) applied to
+    the augmented state z: out (N,)."""
+    N, n_osc = mass.size, exc.size
+    gq = 0.0
+    gv = 0.0
+    for b in range(N):
+        gq += g[b] * z[b]
+        gv += g[b] * z[N + b]
+    ew = 0.0
+    erw = 0.0
+    for i in range(n_osc):
+        ew += exc[i] * z[2 * N + i]
+        erw += excR[i] * z[2 * N + i]
+    zc = z[2 * N + n_osc]
+    for a in range(N):
+        out[a] = (-(eK[a] * gq + K_bear[a] * z[a]) - (eC[a] * gv + C_bear[a] * z[N + a])
+                  - (eK[a] * ew + eC[a] * erw) + f[a] * zc) / mass[a]  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _acceleration_rows(eK, eC, g, mass, K_bear, C_bear, f, exc, excR, A):  # pragma: no cover - compiled
+    """Into A (na, na): the accelerations' rows of the augmented A (``model_augmented``'s, drive flanks)."""
+    N, n_osc = mass.size, exc.size
+    n = 2 * N + n_osc
+    for a in range(N):
+        for b in range(N):
+            kb = K_bear[a] if a == b else 0.0
+            cb = C_bear[a] if a == b else 0.0
+            A[N + a, b] = -(eK[a] * g[b] + kb) / mass[a]
+            A[N + a, N + b] = -(eC[a] * g[b] + cb) / mass[a]
+        A[N + a, n] = f[a] / mass[a]
+        for i in range(n_osc):
+            A[N + a, 2 * N + i] = -(eK[a] * exc[i] + eC[a] * excR[i]) / mass[a]
 
 
 @njit(cache=True, nogil=True)
@@ -657,31 +730,35 @@ def interpolated_products(w, E0, E1, E2, E3, P):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def interpolated_hermite(js, done, w, A0, A1, A2, A3, base, dt, P, C):  # pragma: no cover - compiled
+def interpolated_hermite(js, done, nodes, kS, kE, musS, musE, on, g, K_bear, C_bear, exc, excR, offsets,
+                         terms, mass, f, base, dt, P, C):  # pragma: no cover  # fmt: skip
     """The Hermite coefficients C[j] of the intervals js not ``done`` yet (then marked done), from
-    the node products P and A just inside each interval's start and end: ``base`` (n, n), but its
-    rows N to 2N-1, weighted by w from the four members' A[j, 0] and A[j, 1] (P, 2, N, n)."""
-    N, n = A0.shape[2], base.shape[0]
+    the node products P and A just inside each interval's start and end: ``base`` (n, n) but the
+    accelerations' rows, N to 2N-1, from the pair terms there (kS, musS and kE, musE: ``_end_columns``,
+    ``_acceleration_rows``)."""
+    N, n = mass.size, base.shape[0]
     As = base.copy()
     Ae = base.copy()
     Da = np.empty((n, n))
     Db = np.empty((n, n))
-    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    eK, eC = np.empty(N), np.empty(N)
+    eps = terms[7]
     for i in range(js.size):
         j = js[i]
         if done[j]:
             continue
         done[j] = True
-        a, b, c3, d = A0[j], A1[j], A2[j], A3[j]
-        for r in range(N):
-            for c in range(n):
-                As[N + r, c] = w0 * a[0, r, c] + w1 * b[0, r, c] + w2 * c3[0, r, c] + w3 * d[0, r, c]
-                Ae[N + r, c] = w0 * a[1, r, c] + w1 * b[1, r, c] + w2 * c3[1, r, c] + w3 * d[1, r, c]
+        ds = nodes[j + 1] - nodes[j]
+        _end_columns(nodes[j] + eps * ds, kS[j], musS[j], on, offsets, terms, eK, eC)
+        _acceleration_rows(eK, eC, g, mass, K_bear, C_bear, f, exc, excR, As)
+        _end_columns(nodes[j + 1] - eps * ds, kE[j], musE[j], on, offsets, terms, eK, eC)
+        _acceleration_rows(eK, eC, g, mass, K_bear, C_bear, f, exc, excR, Ae)
         _hermite(As, Ae, dt[j], P[j], P[j + 1], C[j], Da, Db)
 
 
 @njit(cache=True, nogil=True)
-def deferred_transition(s, nodes, cell_first, inv_cell, done, w, A0, A1, A2, A3, base, dt, P, C, forcing,
+def deferred_transition(s, nodes, cell_first, inv_cell, done, kS, kE, musS, musE, on, g, K_bear, C_bear, exc,
+                        excR, offsets, terms, mass, f, base, dt, P, C, forcing,
                         out):  # pragma: no cover  # fmt: skip
     """``hermite_transition`` at roll distance s of a discretisation whose Hermite coefficients are
     formed where asked (``interpolated_hermite``: its interval's, if not done yet), in one call:
@@ -691,7 +768,8 @@ def deferred_transition(s, nodes, cell_first, inv_cell, done, w, A0, A1, A2, A3,
     j = np.empty(1, dtype=np.int64)
     theta = np.empty(1)
     locate(at, nodes, cell_first, inv_cell, j, theta)
-    interpolated_hermite(j, done, w, A0, A1, A2, A3, base, dt, P, C)
+    interpolated_hermite(j, done, nodes, kS, kE, musS, musE, on, g, K_bear, C_bear, exc, excR, offsets, terms,
+                         mass, f, base, dt, P, C)  # fmt: skip
     hermite_transition(C, j[0], theta[0], forcing, out)
 
 

@@ -169,6 +169,7 @@ class DeferredHermite(Protocol):
     samples' states without them (a speed family's point: ``speed_family.DeferredHermite``)."""
 
     arrays: tuple  # what ``_kernels.sample_cycle_direct`` takes after the node products
+    hermite_args: tuple  # what ``_kernels.deferred_transition`` takes after ``done``, before P
     done: np.ndarray  # (P,) bool: the intervals whose coefficients are formed
 
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
@@ -357,8 +358,8 @@ class DiscreteCycle:
         if self.deferred is not None:  # (its interval's coefficients formed if not yet, in the call)
             d = self.deferred
             inv_cell = self.uniform_step / self.s_nodes[-1]
-            deferred_transition(float(s), self.s_nodes, self._cell_first, inv_cell, d.done, *d.arrays, self.P,
-                                self.C, self.forcing, out)  # fmt: skip
+            deferred_transition(float(s), self.s_nodes, self._cell_first, inv_cell, d.done, *d.hermite_args,
+                                self.P, self.C, self.forcing, out)  # fmt: skip
             return out
         j, theta = self.locate(np.array([s]))
         hermite_transition(self.C, int(j[0]), float(theta[0]), self.forcing, out)

@@ -39,14 +39,14 @@ from ._kernels import (
     sample_cycle_direct,
     shared_walk,
 )
-from .discretisation import CycleParts, DiscreteCycle, cell_starts, uniform_intervals
+from .discretisation import EPS, CycleParts, DiscreteCycle, cell_starts, uniform_intervals
 from .disk_cache import ArrayStore
 from .model import GearSystem, LTVModel, OperatingCondition
 
 __all__ = ["GRID_RATIO", "SpeedFamilies", "family_op", "form_together"]
 
 GRID_RATIO = 1.05  # the members' mesh periods: t_c = GRID_RATIO ** k [s]
-_FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "A", "agree")  # a member's stored arrays (``_Member.arrays``)
+_FIELDS = ("nodes", "d", "k", "mus", "kc", "E", "agree")  # a member's stored arrays (``_Member.arrays``)
 RECENT_POINTS = 16  # healthy points whose node products their fault keys' points share (FaultCycle)
 RECENT_CELLS = 16  # the grid cells' shared parts kept (their members with them, beyond FAMILY_BYTES)
 _NOT_MADE = object()  # (what would have to be built: ``SpeedFamilies._cell``)
@@ -66,13 +66,11 @@ def family_op(op: OperatingCondition) -> OperatingCondition:
 class _Member:
     """One grid point's discretisation as its points use it: its node grid (M uniform intervals and
     the model's breakpoints), balancing powers d, the pair terms at the interval ends (k, mus, kc as
-    in :class:`CycleParts`), each interval's transition E but its last row (P, n-1, n; the last
-    is the augmented constant's, e_n, in every member), and the rows of A just inside its start and
-    its end that vary along the cycle (A (P, 2, N, n): the equations of motion's accelerations,
-    rows N to 2N-1; the others are those of ``LTVModel.augmented`` at any roll distance). A fault
-    key's member also knows the intervals a to b-1 outside which its transitions are the healthy
-    key's member's bit for bit (``agree`` [a, b]; the healthy key's own: [P, P]; on another grid:
-    [0, P])."""
+    in :class:`CycleParts`), and each interval's transition E but its last row (P, n-1, n; the last
+    is the augmented constant's, e_n, in every member; a point's A at the interval ends comes from
+    its own pair terms there, ``DeferredHermite``). A fault key's member also knows the intervals a
+    to b-1 outside which its transitions are the healthy key's member's bit for bit (``agree``
+    [a, b]; the healthy key's own: [P, P]; on another grid: [0, P])."""
 
     M: int
     nodes: np.ndarray
@@ -81,12 +79,11 @@ class _Member:
     mus: np.ndarray
     kc: np.ndarray
     E: np.ndarray
-    A: np.ndarray
     agree: np.ndarray
 
     @property
     def nbytes(self) -> int:
-        return self.E.nbytes + self.A.nbytes
+        return self.E.nbytes
 
     @cached_property
     def cell_first(self) -> np.ndarray:
@@ -100,10 +97,10 @@ class _Member:
 
     @classmethod
     def of_arrays(cls, M: int, arrays: list[np.ndarray]) -> _Member:
-        """(E and A as they are, read-only: the store's mapped file; the small arrays copied, as a
-        built member's, for the kernels that take them writable.)"""
+        """(E as it is, read-only: the store's mapped file; the small arrays copied, as a built
+        member's, for the kernels that take them writable.)"""
         fields = dict(zip(_FIELDS, arrays, strict=True))
-        return cls(M, **{f: a if f in ("E", "A") else np.array(a) for f, a in fields.items()})
+        return cls(M, **{f: a if f == "E" else np.array(a) for f, a in fields.items()})
 
     def parts(self, model: LTVModel, dt: np.ndarray, mus: np.ndarray) -> CycleParts:
         """The parts of a point of ``model`` on this member's grid (intervals dt, friction mus), as a
@@ -118,13 +115,15 @@ class _Point:
     """What a point's fault keys share: its family (``family_op``), its mesh period t_c [s], the grid
     point k below it (t_c in [GRID_RATIO^k, GRID_RATIO^(k+1)) s), the four members' weights w (the
     cubic Lagrange basis at t_c of grid points k-1 ... k+2), and the rows of its augmented A that
-    no member holds (``DeferredHermite.base``: set by its first key's discretisation)."""
+    do not vary and what makes those that do (``DeferredHermite``: set by its first key's
+    discretisation)."""
 
     family: OperatingCondition
     t_c: float
     k: int
     w: np.ndarray
     base: np.ndarray | None = None
+    rows: tuple | None = None  # (``DeferredHermite``'s rows and terms)
 
 
 class _Products:
@@ -166,7 +165,7 @@ def _products(w: np.ndarray, E: tuple[np.ndarray, ...], nodes: np.ndarray) -> np
 class _Cell:
     """What the points of one fault key between two grid points share: the four members (grid
     points k-1 ... k+2) and their mesh periods [s], the intervals' lengths over the base pitch
-    (their durations over the mesh period), their transitions' and A's streams, and for a fault
+    (their durations over the mesh period), their transitions' streams, and for a fault
     key, the healthy key's members and the intervals a to b-1 outside which they agree (``FaultCycle``;
     None: no sharing)."""
 
@@ -174,7 +173,6 @@ class _Cell:
     grid: list[float]
     ds: np.ndarray
     E: tuple[np.ndarray, ...]
-    A: tuple[np.ndarray, ...]
     healthy: list[_Member] | None
     agree: tuple[int, int] | None
 
@@ -191,17 +189,23 @@ def _agreement(E: np.ndarray, healthy: _Member | None) -> np.ndarray:
 
 @dataclass
 class DeferredHermite:
-    """What a family point's samples take instead of its Hermite coefficients: the weights w of the
-    members' rows of A that vary (``_Member.A``), the point's rows that do not (``base``,
-    ``LTVModel.fixed_rows``) and the intervals' durations dt [s]. Its samples' states are the coefficients'
-    interpolant applied to the node states (``_kernels.sample_cycle_direct``): a block samples a
-    cycle at a few hundred phases (a fault key's cycle at a few tens) of its 256-1024 intervals, and
-    one interval's coefficients cost two of its node products. The coefficients themselves are formed
-    interval by interval where asked (``fill``: a block switch's state, the nonlinear contact's
-    margins)."""
+    """What a family point's samples take instead of its Hermite coefficients: its node grid, the
+    pair terms at its intervals' ends (k and signed friction mus at the starts and the ends, as the
+    discretisation's kS, kE, musS, musE) and the model's constants that make the accelerations' rows
+    of A there from them (``rows``: the drive slots in contact, g, the bearings' K and C, the
+    eccentricities' excitation exc and exc R; ``terms``: the slot offsets, the pair terms'
+    constants and EPS, the masses, the forcing: ``_kernels._end_columns``, ``_accelerations``),
+    the point's rows of A that do not vary (``base``, ``LTVModel.fixed_rows``) and the intervals'
+    durations dt [s]. Its samples' states are the coefficients' interpolant applied to the node
+    states (``_kernels.sample_cycle_direct``): a block samples a cycle at a few hundred phases (a
+    fault key's cycle at a few tens) of its 256-1024 intervals, and one interval's coefficients
+    cost two of its node products. The coefficients themselves are formed interval by interval
+    where asked (``fill``: a block switch's state, the nonlinear contact's margins)."""
 
-    w: np.ndarray
-    A: tuple[np.ndarray, ...]
+    nodes: np.ndarray
+    ends: tuple[np.ndarray, ...]  # kS, kE, musS, musE (P, slots)
+    rows: tuple[np.ndarray, ...]
+    terms: tuple[np.ndarray, ...]
     base: np.ndarray
     dt: np.ndarray
     done: np.ndarray = dataclasses.field(init=False)  # (P,) the intervals formed
@@ -211,10 +215,26 @@ class DeferredHermite:
 
     @property
     def arrays(self) -> tuple:
-        return (self.w, *self.A, self.base, self.dt)
+        """(What ``sample_cycle_direct`` takes after the node products.)"""
+        return (*self.terms, self.base, self.dt)
+
+    @property
+    def hermite_args(self) -> tuple:
+        """(What ``interpolated_hermite`` and ``deferred_transition`` take after the grid.)"""
+        return (*self.ends, *self.rows, *self.terms, self.base, self.dt)
 
     def fill(self, j: np.ndarray, P: np.ndarray, C: np.ndarray) -> None:
-        interpolated_hermite(j, self.done, *self.arrays, P, C)
+        interpolated_hermite(j, self.done, self.nodes, *self.hermite_args, P, C)
+
+
+def _row_constants(model: LTVModel) -> tuple[tuple, tuple]:
+    """``DeferredHermite``'s rows and terms of ``model`` (as its ``_kernel_arguments`` has them)."""
+    sysm, geo, b = model.system, model.system.geometry, model.system.bodies
+    consts = np.array([geo.L_XA, geo.L_XY, b.J_g * geo.r_bp, b.J_p * geo.r_bg, sysm.D,
+                       2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e, EPS])  # fmt: skip
+    excR = model.exc @ model.R if model.n_osc else model.exc
+    return ((model.drive_on, model.g, model.K_bear, model.C_bear, model.exc, excR),
+            (model.table.offsets, consts, model.mass, model.forcing))  # fmt: skip
 
 
 class FaultCycle:
@@ -367,9 +387,10 @@ class SpeedFamilies:
         dt = cell.ds * point.t_c
         mus = w[0] * members[0].mus + w[1] * members[1].mus + w[2] * members[2].mus + w[3] * members[3].mus
         model = self._point_model(op, key) if model is None else model
-        if point.base is None:
-            point.base = model.fixed_rows()
-        deferred = DeferredHermite(w, cell.A, point.base, dt)
+        if point.base is None:  # (what a point's keys share)
+            point.base, point.rows = model.fixed_rows(), _row_constants(model)
+        ends = (first.k[0], first.k[1], mus[0], mus[1])
+        deferred = DeferredHermite(first.nodes, ends, *point.rows, point.base, dt)
         parts = first.parts(model, dt, mus)
         if cell.healthy is not None:  # a fault key's
             shell = DiscreteCycle.of_parts(parts, None, None, deferred=deferred, cell_first=first.cell_first)
@@ -446,8 +467,7 @@ class SpeedFamilies:
                     healthy = None
             ds = np.diff(members[1].nodes) / self.system.geometry.base_pitch
             grid = [GRID_RATIO**i for i in range(k - 1, k + 3)]
-            cell = _Cell(members, grid, ds, tuple(m.E for m in members), tuple(m.A for m in members), healthy,
-                         agree)  # fmt: skip
+            cell = _Cell(members, grid, ds, tuple(m.E for m in members), healthy, agree)
         with self._lock:
             self._cells[name] = cell
             while len(self._cells) > RECENT_CELLS:
@@ -548,17 +568,14 @@ class SpeedFamilies:
         E = np.empty(parts.A1.shape)
         cycle_exponentials(parts.A1, parts.A2, parts.dt, parts.d, E)
         self.built += 1
-        N = parts.model.n_dof
-        A = np.stack([parts.As[:, N : 2 * N], parts.Ae[:, N : 2 * N]], axis=1)
-        E, A = np.ascontiguousarray(E[:, :-1]), A
-        for x in (E, A):  # (as a stored member's: one compiled form of the interpolation)
-            x.flags.writeable = False
+        E = np.ascontiguousarray(E[:, :-1])
+        E.flags.writeable = False  # (as a stored member's: one compiled form of the interpolation)
         agree = np.array([float(E.shape[0])] * 2)
         if key:
             healthy = self._member(family, (), M, k)
             same = healthy is not None and np.array_equal(healthy.nodes, parts.nodes)
             agree = _agreement(E, healthy if same else None)
-        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, A, agree)
+        member = _Member(M, parts.nodes, parts.d, parts.k, parts.mus, parts.kc, E, agree)
         if self.store is not None:
             self.store.put(name, member.arrays)
         return member
