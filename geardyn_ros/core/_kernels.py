@@ -350,13 +350,16 @@ def sample_cycle_direct(sel, s, cyc, Z0, forcing, nodes, cell_first, inv_cell, P
         _accelerations(eKa, eCa, za, g, mass, K_bear, C_bear, f, exc, excR, acc_a)
         _accelerations(eKb, eCb, zb, g, mass, K_bear, C_bear, f, exc, excR, acc_b)
         for r in range(n - 1):
-            if N <= r < 2 * N:
+            if r < N:  # (q' = v: base's row r is e_(N+r))
+                da = za[N + r]
+                db = zb[N + r]
+            elif r < 2 * N:
                 da = acc_a[r - N]
                 db = acc_b[r - N]
-            else:
+            else:  # (the shaft oscillators: w' = R w, base's block on their columns)
                 da = 0.0
                 db = 0.0
-                for c in range(n):
+                for c in range(2 * N, n - 1):
                     da += base[r, c] * za[c]
                     db += base[r, c] * zb[c]
             z[i, r] = h00 * za[r] + h10 * da + h01 * zb[r] + h11 * db
