@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,6 +54,19 @@ class FrictionState:
         return np.interp(u, self.u, self.mu_of_u)
 
 
+class _Path(NamedTuple):
+    """One pair's path at one load (``FrictionModel._path``): roll distances u from A [m], the load
+    share X_G, log10(3.17e8 X_G W / V_e^2) with W the normal load per face width [lb/in] and V_e
+    the entraining velocity at 1 rad/s [in/s] (-inf where unloaded), log10 of the sliding
+    velocity at 1 rad/s [in/s], and the loaded points' weights of a mean (1/count, else 0)."""
+
+    u: np.ndarray
+    xg: np.ndarray
+    log_rest: np.ndarray
+    log_vs: np.ndarray
+    weights: np.ndarray
+
+
 @dataclass
 class FrictionModel:
     config: GearboxConfig
@@ -62,28 +76,30 @@ class FrictionModel:
     def __post_init__(self) -> None:
         self.viscosity = ViscosityLaw.from_config(self.config.lubricant)
         self._states: dict[tuple, FrictionState] = {}
-        self._paths: dict[tuple, tuple] = {}
+        self._paths: dict[tuple, _Path] = {}
 
     def benedict_kelley(self, *, torque: float, speed: float, oil_temp_c: float,
                         points: int = 801) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """mu(u) along one pair's path: (u [m], mu, X_G), uncapped except mu >= 0."""
-        u, xg, log_load, log_vs, log_ve = self._path(torque, points)
-        # V_s and V_e are the speed times their values at 1 rad/s: the law's logarithm is the load's
-        # part less the velocities' at 1 rad/s and 3 log10(speed), V_s held at 1e-12 in/s or more
-        ls = np.log10(speed)
+        path = self._path(torque, points)
+        return path.u, self._mu(path, speed, oil_temp_c), path.xg
+
+    def _mu(self, path: _Path, speed: float, oil_temp_c: float) -> np.ndarray:
+        # V_s and V_e are the speed times their values at 1 rad/s: the law's logarithm is the path's
+        # part (the load's less 2 log10 V_e at 1 rad/s) less log10 nu_0, 3 log10(speed) and log10 V_s
+        # at 1 rad/s, V_s held at 1e-12 in/s or more
+        ls = math.log10(speed)
         nu0_cp = self.viscosity.dynamic(oil_temp_c) * 1e3
         r_avg = self.config.friction.surface_roughness_m / MICROINCH
         c_r = 44.5 / (44.5 - r_avg)
-        log_arg = log_load - math.log10(nu0_cp) - np.maximum(log_vs + ls, -12.0) - 2.0 * (log_ve + ls)
-        mu = np.where(xg > 0, np.maximum(0.0127 * c_r * log_arg, 0.0), 0.0)
-        return u, mu, xg
+        log_vs = np.maximum(path.log_vs + ls, -12.0)
+        log_arg = np.subtract(path.log_rest - (math.log10(nu0_cp) + 2.0 * ls), log_vs, out=log_vs)
+        return np.maximum(np.multiply(log_arg, 0.0127 * c_r, out=log_arg), 0.0, out=log_arg)
 
-    def _path(self, torque: float, points: int) -> tuple[np.ndarray, ...]:
-        """(u [m], the load share X_G, and the logarithms the law takes that do not depend on the
-        speed or the oil: log10(3.17e8 X_G W), W the normal load per face width [lb/in], and
-        log10 of |V_s| and |V_e| [in/s] at 1 rad/s) along one pair's path at ``torque``: what the
-        law takes from the contact analysis and the geometry, the same at every speed (kept for the
-        last few loads: a run-up asks for one load at every block)."""
+    def _path(self, torque: float, points: int) -> _Path:
+        """What the law takes from the contact analysis and the geometry along one pair's path at
+        ``torque``, the same at every speed and oil temperature (kept for the last few loads: a
+        run-up asks for one load at every block)."""
         key = (torque, points)
         path = self._paths.get(key)
         if path is None:
@@ -94,10 +110,13 @@ class FrictionModel:
             xg = self._load_share(table, u)
             w_n = table.total_load / self.geometry.face_width / LBF_PER_IN
             _, _, v_s, v_e = self.geometry.surface_velocities(u, 1.0)
+            loaded = xg > 0
             with np.errstate(divide="ignore"):
-                logs = np.log10(3.17e8 * xg * w_n), np.log10(np.abs(v_s) / IN), np.log10(np.abs(v_e) / IN)
-            path = (u, xg, *logs)
-            for a in path:
+                log_load = np.log10(3.17e8 * xg * w_n)
+                log_rest = np.where(loaded, log_load - 2.0 * np.log10(np.abs(v_e) / IN), -np.inf)
+                log_vs = np.log10(np.abs(v_s) / IN)
+            path = _Path(u, xg, log_rest, log_vs, loaded / max(np.count_nonzero(loaded), 1))
+            for a in (u, xg, log_rest, log_vs, path.weights):
                 a.flags.writeable = False  # (shared by every state at this load)
             if len(self._paths) >= 16:
                 self._paths.clear()
@@ -148,9 +167,11 @@ class FrictionModel:
             return FrictionState("constant", f.mu if mu is None else mu, False, empty, empty)
         if law != "benedict_kelley":
             raise ValueError(f"friction law {law!r} is not one of none, constant, benedict_kelley")
-        u, mu_u, xg = self.benedict_kelley(torque=torque, speed=speed, oil_temp_c=oil_temp_c)
-        mean, local = self.loaded_mean(mu_u, xg), f.evaluation == "local"
-        return FrictionState("benedict_kelley", mean, local, u, np.minimum(mu_u, f.mu_local_max))
+        path = self._path(torque, 801)
+        mu_u = self._mu(path, speed, oil_temp_c)
+        capped = np.minimum(mu_u, f.mu_local_max, out=mu_u)
+        mean = float(capped @ path.weights)  # (loaded_mean)
+        return FrictionState("benedict_kelley", mean, f.evaluation == "local", path.u, capped)
 
     @staticmethod
     def _load_share(table, u) -> np.ndarray:

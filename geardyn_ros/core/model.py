@@ -309,6 +309,16 @@ class OperatingCondition:
             object.__setattr__(self, "_hash", h)
         return h
 
+    def __eq__(self, other: object) -> bool:
+        # the same object, or (the hashes kept) one that differs is told apart without comparing
+        # every field: the stepper's tables compare points every block
+        if self is other:
+            return True
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return hash(self) == hash(other) and all(
+            getattr(self, f.name) == getattr(other, f.name) for f in dataclasses.fields(self))
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state.pop("_hash", None)  # (string hashes differ between processes)
