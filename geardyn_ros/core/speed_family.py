@@ -171,7 +171,7 @@ class _Cell:
     (``FaultCycle``; None: no sharing)."""
 
     members: list[_Member]
-    mus: np.ndarray  # (4, 2, P, slots): the members' ``mus`` (a point's are their weighted sum)
+    mus: np.ndarray  # (4, 2 P slots): the members' ``mus`` flat (a point's are their weighted sum)
     ds: np.ndarray
     E: tuple[np.ndarray, ...]
     healthy: list[_Member] | None
@@ -311,8 +311,8 @@ class FaultCycle:
                z: np.ndarray, table: np.ndarray, ste: np.ndarray) -> tuple[int, int]:  # fmt: skip
         """``DiscreteCycle.sample``, in one compiled call: its cycles' node states side by side, as
         the columns of node "products" (P+1, n, cycles) applied to unit states."""
-        picked = cyc[sel]
-        cycles = np.unique(picked)
+        picked = cyc[sel]  # (in time order)
+        cycles = picked[np.flatnonzero(np.diff(picked, prepend=-1))]
         nodes = np.stack([self.nodes(Z0[c]) for c in cycles], axis=2)
         column = np.zeros(cyc.size, dtype=np.int64)
         column[sel] = np.searchsorted(cycles, picked)
@@ -393,7 +393,7 @@ class SpeedFamilies:
         members, w = cell.members, point.w
         first = members[1]
         dt = cell.ds * point.t_c
-        mus = np.tensordot(w, cell.mus, 1)
+        mus = (w @ cell.mus).reshape(first.mus.shape)
         model = self._point_model(op, key) if model is None else model
         if point.base is None:  # (what a point's keys share)
             point.base, point.rows = model.fixed_rows(), _row_constants(model)
@@ -474,7 +474,7 @@ class SpeedFamilies:
                 else:
                     healthy = None
             ds = np.diff(members[1].nodes) / self.system.geometry.base_pitch
-            mus = np.stack([m.mus for m in members])
+            mus = np.stack([m.mus.ravel() for m in members])
             cell = _Cell(members, mus, ds, tuple(m.E for m in members), healthy, agree)
         with self._lock:
             self._cells[name] = cell
