@@ -553,28 +553,35 @@ def find_crossing(lo, hi, m_lo, m_hi, on, t_c0, t_c, lam, resolution, nodes, cel
 
 @njit(cache=True, nogil=True, fastmath=True, inline="always")
 def _mm(X, Y, out):  # pragma: no cover - compiled
-    """out = X Y (n, n), four columns of out at a time in registers (about 1.7x the plain loop's
-    speed at n = 11: the compiler knows no n, and this lets it keep the sums out of memory)."""
-    n = X.shape[0]
-    n4 = n - n % 4
-    for r in range(n):
-        for c in range(0, n4, 4):
-            s0 = s1 = s2 = s3 = 0.0
-            for k in range(n):
-                x = X[r, k]
-                s0 += x * Y[k, c]
-                s1 += x * Y[k, c + 1]
-                s2 += x * Y[k, c + 2]
-                s3 += x * Y[k, c + 3]
-            out[r, c] = s0
-            out[r, c + 1] = s1
-            out[r, c + 2] = s2
-            out[r, c + 3] = s3
-        for c in range(n4, n):
-            s0 = 0.0
-            for k in range(n):
-                s0 += X[r, k] * Y[k, c]
-            out[r, c] = s0
+    """out = X Y (n, n), row by row (``_row_times``)."""
+    for r in range(X.shape[0]):
+        _row_times(X[r], Y, out[r])
+
+
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _row_times(x, Y, out):  # pragma: no cover - compiled
+    """out = x Y (x: (n,), Y: (n, m)), four columns of out at a time in registers (about 1.7x the
+    plain loop's speed at n = 11: the compiler knows no n, and this lets it keep the sums out of
+    memory)."""
+    n, m = Y.shape
+    m4 = m - m % 4
+    for c in range(0, m4, 4):
+        s0 = s1 = s2 = s3 = 0.0
+        for k in range(n):
+            v = x[k]
+            s0 += v * Y[k, c]
+            s1 += v * Y[k, c + 1]
+            s2 += v * Y[k, c + 2]
+            s3 += v * Y[k, c + 3]
+        out[c] = s0
+        out[c + 1] = s1
+        out[c + 2] = s2
+        out[c + 3] = s3
+    for c in range(m4, m):
+        s0 = 0.0
+        for k in range(n):
+            s0 += x[k] * Y[k, c]
+        out[c] = s0
 
 
 @njit(cache=True, nogil=True)
@@ -704,30 +711,13 @@ def interpolated_products(w, E0, E1, E2, E3, P):  # pragma: no cover - compiled
             P[0, r, c] = 1.0 if r == c else 0.0
     e = np.empty(n)
     w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
-    n4 = n - n % 4
     for j in range(P.shape[0] - 1):
         a, b, c3, d = E0[j], E1[j], E2[j], E3[j]
         Pj, out = P[j], P[j + 1]
         for r in range(n - 1):
             for k in range(n):
                 e[k] = w0 * a[r, k] + w1 * b[r, k] + w2 * c3[r, k] + w3 * d[r, k]
-            for c in range(0, n4, 4):  # (four columns at a time in registers, as ``_mm``)
-                s0 = s1 = s2 = s3 = 0.0
-                for k in range(n):
-                    x = e[k]
-                    s0 += x * Pj[k, c]
-                    s1 += x * Pj[k, c + 1]
-                    s2 += x * Pj[k, c + 2]
-                    s3 += x * Pj[k, c + 3]
-                out[r, c] = s0
-                out[r, c + 1] = s1
-                out[r, c + 2] = s2
-                out[r, c + 3] = s3
-            for c in range(n4, n):
-                s0 = 0.0
-                for k in range(n):
-                    s0 += e[k] * Pj[k, c]
-                out[r, c] = s0
+            _row_times(e, Pj, out[r])
         for c in range(n):
             out[n - 1, c] = Pj[n - 1, c]
 
