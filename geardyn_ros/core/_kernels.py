@@ -374,12 +374,7 @@ def _end_columns(x, k, mus, on, offsets, terms, eK, eC):  # pragma: no cover - c
     pairs' stiffness k and signed friction coefficient mus there (slots,), the model's constants
     ``terms`` (L_XA, L_XY, a_p, a_g, D, zeta2, J_e, EPS)."""
     L_XA, L_XY, a_p, a_g, D, zeta2, J_e = terms[0], terms[1], terms[2], terms[3], terms[4], terms[5], terms[6]
-    Ks = 0.0
-    Cs = 0.0
-    KG = 0.0
-    CG = 0.0
-    Kf = 0.0
-    Cf = 0.0
+    Ks = Cs = KG = CG = Kf = Cf = 0.0
     for i in range(offsets.size):
         kk = k[i] * on[i]
         c = zeta2 * math.sqrt(kk * J_e)
@@ -393,6 +388,13 @@ def _end_columns(x, k, mus, on, offsets, terms, eK, eC):  # pragma: no cover - c
         CG += mu * c * rho
         Kf += mu * kk
         Cf += mu * c
+    _set_drive_columns(Ks, Cs, KG, CG, Kf, Cf, eK, eC)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _set_drive_columns(Ks, Cs, KG, CG, Kf, Cf, eK, eC):  # pragma: no cover - compiled
+    """The drive flanks' coupling columns from the pairs' summed stiffness Ks and damping Cs, their
+    friction moments KG, CG and friction forces Kf, Cf (``_drive_columns``)."""
     eK[0] = Ks + KG
     eC[0] = Cs + CG
     if eK.size > 1:
@@ -863,12 +865,7 @@ def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean
                    a_p, a_g, D, zeta2, J_e, eK, eC):  # pragma: no cover - compiled
     """The drive flanks' coupling columns e_K, e_C at roll distance x (``LTVModel.coupling``), into
     eK, eC (n_dof,): the same operations in the same order as the numpy form."""
-    Ks = 0.0
-    Cs = 0.0
-    KG = 0.0
-    CG = 0.0
-    Kf = 0.0
-    Cf = 0.0
+    Ks = Cs = KG = CG = Kf = Cf = 0.0
     for i in range(offsets.size):
         k = _interp(x, xs1, k1[i]) if x >= s_exit else _interp(x, xs0, k0[i])
         k = k * on[i]
@@ -880,11 +877,7 @@ def _drive_columns(x, xs0, k0, xs1, k1, s_exit, offsets, on, mu_u, mu_v, mu_mean
         CG += cg
         Kf += kf
         Cf += cf
-    eK[0] = Ks + KG
-    eC[0] = Cs + CG
-    if eK.size > 1:
-        eK[1], eK[2], eK[3], eK[4] = Ks, -Ks, Kf, -Kf
-        eC[1], eC[2], eC[3], eC[4] = Cs, -Cs, Cf, -Cf
+    _set_drive_columns(Ks, Cs, KG, CG, Kf, Cf, eK, eC)
 
 
 @njit(cache=True, nogil=True)
@@ -893,12 +886,7 @@ def _coast_columns(x, xs0, k0, xs1, k1, s_exit, offsets, mu_u, mu_v, mu_mean, lo
     """The coast flanks' coupling columns at roll distance x (``LTVModel.coast_coupling``), into eK, eC
     (n_dof,): coast pair j at u = c0 + j lam - x on the path, with the stiffness a drive pair has there
     (``CycleTable.along_path``; zero outside the support [lo, hi]); the numpy form's operations."""
-    Ks = 0.0
-    Cs = 0.0
-    KG = 0.0
-    CG = 0.0
-    Kf = 0.0
-    Cf = 0.0
+    Ks = Cs = KG = CG = Kf = Cf = 0.0
     for j in range(on.size):
         u = c0 + lam * j - x
         k = _path_stiffness(u, xs0, k0, xs1, k1, s_exit, offsets, lam, lo, hi) * on[j]
