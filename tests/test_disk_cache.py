@@ -1,7 +1,6 @@
 """The on-disk store of arrays between runs (``core/disk_cache``) and the speed families' use of it."""
 
 import dataclasses
-import itertools
 import math
 import os
 
@@ -95,31 +94,6 @@ def test_speed_family_members_from_the_store_give_the_points_of_built_ones_bit_f
         x.complete(), y.complete()
         for name in ("P", "C", "s_nodes", "kS", "musS", "musE", "balance"):
             assert np.array_equal(getattr(x, name), getattr(y, name)), name
-
-
-def test_a_trajectory_entering_a_grid_cell_finds_its_stored_members_loaded_by_the_build_thread(ii_b, tmp_path):
-    """With a loader, the point a run-up makes in one grid cell has the stored member the next cell
-    adds (the mesh period falls: the grid point below; a coast-down's, the one above) taken from the
-    store by a build thread, before any point of that cell asks for it. None is built."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from geardyn_ros.core.speed_family import GRID_RATIO, SpeedFamilies
-
-    a = OperatingCondition.from_config(ii_b.config, speed=3000 * math.pi / 30)
-    runs = {+1: [dataclasses.replace(a, speed=a.speed * GRID_RATIO**x, acceleration=100.0) for x in (0, 0.5, 1, 1.5)],
-            -1: [dataclasses.replace(a, speed=a.speed / GRID_RATIO**x, acceleration=-100.0) for x in (0, 0.5, 1, 1.5)]}
-    first = SpeedFamilies(ii_b, store=ArrayStore(tmp_path, "speed_families"))
-    for run in runs.values():
-        for q, p in itertools.pairwise(run):
-            assert first.disc(p, (), q) is not None
-    for sign, run in runs.items():
-        k = math.floor(math.log(ii_b.geometry.mesh_period(run[1].speed)) / math.log(GRID_RATIO))
-        with ThreadPoolExecutor(1) as pool:
-            families = SpeedFamilies(ii_b, store=ArrayStore(tmp_path, "speed_families"), loader=pool)
-            families.disc(run[1], (), run[0])
-        in_memory = sorted(name[3] for name in families._members)
-        assert in_memory == sorted([*range(k - 1, k + 3), k - 2 if sign > 0 else k + 3])
-        assert (families.built, families.loaded) == (0, 5)
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,6 @@ import math
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
-from concurrent.futures import Executor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -328,17 +327,12 @@ class SpeedFamilies:
     any thread may ask."""
 
     def __init__(self, system: GearSystem, *, min_points: int = 256, max_points: int = 4096,
-                 store: ArrayStore | None = None, loader: Executor | None = None) -> None:  # fmt: skip
-        """``store``: where members and spectral radii are kept between runs (None: nowhere);
-        ``loader``: the build threads, which take from the store the members of the grid cell a
-        trajectory's points will enter next (``ahead``), so that the thread that asks finds them in
-        memory (None: each is taken when asked for)."""
+                 store: ArrayStore | None = None) -> None:  # fmt: skip
+        """``store``: where members and spectral radii are kept between runs (None: nowhere)."""
         self.system = system
         self.min_points = min_points
         self.max_points = max_points
         self.store = store
-        self.loader = loader
-        self._loading: set[tuple] = set()  # (family, fault key, k) of the cells given to the loader
         self._config: str | None = None  # the configuration's digest, the stored names' first part
         self._tags: dict[tuple, str] = {}  # (family, fault key) -> its part of the stored names
         self._members: OrderedDict[tuple, _Member] = OrderedDict()
@@ -388,8 +382,6 @@ class SpeedFamilies:
             return None
         if cell is None or cell is _NOT_MADE:
             return None
-        if self.loader is not None and self.store is not None:
-            self._load_next(point.family, key, point.k, op.speed > previous.speed)
         members, w = cell.members, point.w
         first = members[1]
         dt = cell.ds * point.t_c
@@ -481,30 +473,6 @@ class SpeedFamilies:
             while len(self._cells) > RECENT_CELLS:
                 self._cells.popitem(last=False)
         return cell
-
-    def _load_next(self, family: OperatingCondition, key: tuple, k: int, faster: bool) -> None:
-        """Have the loader take from the store the members (and spectral radius) of the cell a
-        trajectory in cell k enters next: k - 1 speeding up (the mesh period falls), else k + 1."""
-        following = k - 1 if faster else k + 1
-        name = (family, key, following)
-        if name in self._loading:
-            return
-        if len(self._loading) > 4096:
-            self._loading.clear()
-        self._loading.add(name)
-        t_c = GRID_RATIO ** (k if faster else k + 1)  # (the end of the cell the trajectory meets first)
-        self.loader.submit(self._load_cell, family, key, following, t_c)
-
-    def _load_cell(self, family: OperatingCondition, key: tuple, k: int, t_c: float) -> None:
-        """The members of cell k at mesh period t_c [s] (and of its healthy key) that are stored but
-        not in memory, taken from the store (none built)."""
-        rho = self._spectral_radius(family, key, k, build=False)
-        if rho is _NOT_MADE:
-            return
-        M = uniform_intervals(rho, t_c, self.min_points, self.max_points)
-        for kk in dict.fromkeys((key, ())):
-            for i in range(k - 1, k + 3):
-                self._member(family, kk, M, i, build=False)
 
     def _healthy_products(self, op: OperatingCondition, w: np.ndarray, members: list[_Member]) -> _Products:
         """The node products of the healthy key's point ``op`` (from its members weighted by w), for

@@ -164,7 +164,7 @@ class Stepper:
         # a speed trajectory's points from families of exact discretisations (``speed_family``); not
         # with a builder (real time: it builds each new point in another process)
         self._families = None if builder is not None else SpeedFamilies(
-            system, min_points=min_points, store=ArrayStore.default("speed_families"), loader=self._pool)
+            system, min_points=min_points, store=ArrayStore.default("speed_families"))
         self._before: OperatingCondition | None = None  # the point in force before the current one
         self._cache: dict[tuple, DiscreteCycle] = {}
         self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)
