@@ -31,6 +31,8 @@ from .units import IN, LBF_PER_IN, MICROINCH
 
 __all__ = ["FrictionModel", "FrictionState"]
 
+PATH_POINTS = 801  # roll distances at which mu(u) is tabulated along one pair's path
+
 
 @dataclass(frozen=True)
 class FrictionState:
@@ -79,7 +81,7 @@ class FrictionModel:
         self._paths: dict[tuple, _Path] = {}
 
     def benedict_kelley(self, *, torque: float, speed: float, oil_temp_c: float,
-                        points: int = 801) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+                        points: int = PATH_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """mu(u) along one pair's path: (u [m], mu, X_G), uncapped except mu >= 0."""
         path = self._path(torque, points)
         return path.u, self._mu(path, speed, oil_temp_c), path.xg
@@ -167,7 +169,7 @@ class FrictionModel:
             return FrictionState("constant", f.mu if mu is None else mu, False, empty, empty)
         if law != "benedict_kelley":
             raise ValueError(f"friction law {law!r} is not one of none, constant, benedict_kelley")
-        path = self._path(torque, 801)
+        path = self._path(torque, PATH_POINTS)
         mu_u = self._mu(path, speed, oil_temp_c)
         capped = np.minimum(mu_u, f.mu_local_max, out=mu_u)
         mean = float(capped @ path.weights)  # (loaded_mean)
