@@ -51,6 +51,22 @@ def test_csv_and_yaml_profiles_read_the_same(tmp_path):
     assert op.acceleration == pytest.approx((rpm(3000) - rpm(2800)) / 0.2)
 
 
+def test_a_blocks_means_within_a_segment_are_those_across_segments():
+    """A block within one linear segment of a profile (a run-up's, mostly) takes its means from the
+    values at its ends; they are the general trapezoids' to rounding, at a segment's knots too, and
+    a flat segment's acceleration is exactly zero (a standing point, not a family's)."""
+    p = Profile(np.array([0.0, 1.0, 2.5, 3.0]), np.array([100.0, 300.0, 300.0, 200.0]),
+                np.array([50.0, 60.0, 40.0, 40.0]), np.array([40.0, 60.0, 60.0, 70.0]))  # fmt: skip
+    base = OperatingCondition(speed=100.0, torque=1.0)
+    for t0 in (*np.random.default_rng(1).uniform(0.0, 3.2, 300), 0.0, 0.99, 1.0, 2.49):
+        op, (w0, _), (w1, _) = p.block(base, t0, t0 + 0.01), p.at(t0), p.at(t0 + 0.01)
+        assert op.speed == pytest.approx(p.mean(p.speed, t0, t0 + 0.01), rel=1e-15)
+        assert op.torque == pytest.approx(p.mean(p.torque, t0, t0 + 0.01), rel=1e-15)
+        assert op.oil_temp_c == pytest.approx(p.mean(p.oil_temp_c, t0, t0 + 0.01), rel=1e-15)
+        assert op.acceleration == pytest.approx((w1 - w0) / 0.01, rel=1e-12, abs=1e-9)
+    assert p.block(base, 1.5, 1.51).acceleration == 0.0
+
+
 @pytest.mark.parametrize(
     ("text", "fragment"),
     [
@@ -473,6 +489,21 @@ def test_a_run_up_keeps_its_cache_within_its_bytes(ii_b, monkeypatch):
 CRACK = ToothFault(kind="root_crack", gear="pinion", tooth=2, crack_depth_m=0.001)
 
 
+def test_a_run_ups_family_points_leave_the_cache_with_their_operating_point(ii_b, monkeypatch):
+    """A trajectory does not come back to a point: a speed family's points stay cached only while
+    their operating point is in force (their memory then serves the next points), exact builds as
+    long as the cache's bytes allow; the bytes counted are those of what is cached."""
+    engine, family = _family_run(ii_b, monkeypatch)
+    st = engine.stepper
+    assert len(family) >= 15  # (10 blocks, the healthy key and the crack's)
+    cached = [d for d in st._cache.values() if d.deferred is not None]
+    assert cached
+    assert all(d.model.op == st.op for d in cached)
+    assert {k[0] for k in st._passing} == {st.op}
+    assert st._cached_bytes == sum(st._sizes.values())
+    assert set(st._sizes) == set(st._cache)
+
+
 def _balanced(disc, X):
     d = disc.balance
     return X * d[None, None, :] / d[None, :, None]
@@ -512,14 +543,15 @@ def test_a_speed_family_gives_the_exact_discretisation_to_1e_6(ii_b, cracked):
 
 def test_only_a_speed_trajectory_takes_a_family(ii_b):
     """A standing point, a step (no acceleration), and a change of anything but the speed between
-    two points keep exact builds."""
+    two points keep exact builds; a trajectory's first point (none before it) takes its family."""
     from geardyn_ros.core.speed_family import SpeedFamilies
 
     families = SpeedFamilies(ii_b)
     a = OperatingCondition.from_config(ii_b.config, speed=rpm(3000), acceleration=100.0)
     b = dataclasses.replace(a, speed=rpm(3010))
     assert families.disc(b, (), a) is not None
-    assert families.disc(b, (), None) is None
+    assert families.disc(b, (), None) is not None
+    assert families.disc(dataclasses.replace(b, acceleration=0.0), (), None) is None
     assert families.disc(dataclasses.replace(b, acceleration=0.0), (), dataclasses.replace(a, acceleration=0.0)) is None
     assert families.disc(dataclasses.replace(b, torque=60.0), (), a) is None
     # (a profile's block means of one torque differ by rounding: the same family)
@@ -564,17 +596,27 @@ def test_a_run_up_from_its_families_is_the_exact_one(ii_b, cracked, monkeypatch)
         assert np.abs(a - b).max() < 1e-6 * np.ptp(b), name
 
 
-def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coefficients(ii_b):
+def _family_run(ii_b, monkeypatch, seconds: float = 0.1) -> tuple[Engine, list]:
+    """A cracked run-up from 2000 rpm, 500 rpm a second, and the speed families' points its stepper
+    cached (each while its operating point was in force)."""
+    stored = []
+    store = stepper_module.Stepper._store
+    monkeypatch.setattr(stepper_module.Stepper, "_store",
+                        lambda self, op, key, disc, *a: stored.append(disc) or store(self, op, key, disc, *a))  # fmt: skip
+    op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,))
+    s = RunSettings()
+    ramp = Profile.ramp(rpm(2000), rpm(2000 + 5000 * seconds), seconds, op.torque)
+    engine = Engine(ii_b, s, ProfileSource(ramp, op, block_seconds=s.block_seconds))
+    engine.run([Collector(keep=1)], samples=round(seconds * s.sample_rate))
+    return engine, [d for d in stored if d.deferred is not None]
+
+
+def test_a_family_points_samples_are_its_hermite_interpolants_without_its_coefficients(ii_b, monkeypatch):
     """A speed family's point samples its states from its node states and their derivatives
     (``sample_cycle_direct``) without forming its Hermite coefficients, a block switch's one
     interval aside (``DeferredHermite``): the interpolant of the coefficients (``states``) to
     rounding. Those formed are the same as formed all at once, in order."""
-    op = OperatingCondition.from_config(ii_b.config, tooth_faults=(CRACK,))
-    s = RunSettings()
-    engine = Engine(ii_b, s, ProfileSource(Profile.ramp(rpm(2000), rpm(2500), 0.1, op.torque), op,
-                                           block_seconds=s.block_seconds))  # fmt: skip
-    engine.run([Collector(keep=1)], samples=round(0.1 * s.sample_rate))
-    deferred = [d for d in engine.stepper._cache.values() if d.deferred is not None]
+    _, deferred = _family_run(ii_b, monkeypatch)
     assert len(deferred) >= 15  # (10 blocks, the healthy key and the crack's; measured 18)
     assert max(d.deferred.done.sum() for d in deferred) <= 2
     rng = np.random.default_rng(3)

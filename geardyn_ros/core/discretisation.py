@@ -418,15 +418,10 @@ class DiscreteCycle:
     def _columns(self) -> int:
         return len(channel_names(self.kS.shape[1]))
 
-    @cached_property
+    @property
     def _contact_args(self) -> tuple:
         """The model's coupling and excitation arguments of the contact kernels."""
-        m = self.model
-        c_damp = 2.0 * m.system.config.pair.mesh_damping_ratio * math.sqrt(m.system.J_e)
-        excR = m.exc @ m.R if m.n_osc else m.exc
-        excRc = m.exc_coast @ m.R if m.n_osc else m.exc_coast
-        backlash = m.backlash if m.contact == "nonlinear" else 0.0
-        return m.g, m.g_coast, backlash, c_damp, m.exc, excR, m.exc_coast, excRc
+        return self.model.contact_args
 
     def cycle_margins(self, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
         """The contact margin [N] of one pair at roll distances s of the cycle that starts in the

@@ -16,7 +16,23 @@ import numpy as np
 
 from .config import ToothFault
 
-__all__ = ["FaultSchedule", "describe_fault", "fault_record"]
+__all__ = ["FaultKey", "FaultSchedule", "describe_fault", "fault_record"]
+
+
+class FaultKey(tuple):
+    """A cycle's key ((slot, fault), ...) that keeps its hash: the stepper's and the speed families'
+    tables are keyed by it (with an operating point) several times a block, and a tuple hashes its
+    faults, pydantic models, again each time. Equal to, and hashed as, the plain tuple; pickled as
+    one made again (the hash of its faults' strings differs from process to process)."""
+
+    def __hash__(self) -> int:
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = self.__dict__["_hash"] = tuple.__hash__(self)
+        return h
+
+    def __reduce__(self):
+        return FaultKey, (tuple(self),)
 
 
 def fault_record(fault: ToothFault) -> dict:
@@ -114,5 +130,5 @@ class FaultSchedule:
                 continue
             sized = self.sized(c)
             # by slot, then fault (not the faults themselves, which do not order): a pair may hold two
-            out.append(tuple((s, sized[i]) for s, i in sorted(k)))
+            out.append(FaultKey((s, sized[i]) for s, i in sorted(k)))
         return out

@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import operator
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -305,7 +306,7 @@ class OperatingCondition:
         # models each time cost a tenth of a millisecond a block
         h = self.__dict__.get("_hash")
         if h is None:
-            h = hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+            h = hash(_op_fields(self))
             object.__setattr__(self, "_hash", h)
         return h
 
@@ -316,8 +317,7 @@ class OperatingCondition:
             return True
         if other.__class__ is not self.__class__:
             return NotImplemented
-        return hash(self) == hash(other) and all(
-            getattr(self, f.name) == getattr(other, f.name) for f in dataclasses.fields(self))
+        return hash(self) == hash(other) and _op_fields(self) == _op_fields(other)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -357,6 +357,11 @@ def eccentricities(errors, op: OperatingCondition) -> tuple[float, float]:
         else getattr(op, f"{gear}_eccentricity_m")
         for gear in ("pinion", "gear")
     )  # fmt: skip
+
+
+# an operating point's fields' values, in order (one C call: hashing and comparing points is done
+# several times a block)
+_op_fields = operator.attrgetter(*(f.name for f in dataclasses.fields(OperatingCondition)))
 
 
 def tooth_faults(errors, op: OperatingCondition) -> tuple[ToothFault, ...]:
@@ -771,6 +776,18 @@ class LTVModel:
         return self.modes()[0]
 
     @cached_property
+    def contact_args(self) -> tuple:
+        """The coupling and excitation arguments of the contact kernels (``_kernels.mesh_channels``,
+        ``coast_channels``): g, g_coast, the backlash (0 under linear contact), the mesh damping's
+        c_damp = 2 zeta sqrt(J_e), the excitations exc and exc R, exc_coast and exc_coast R. None of
+        them depends on the contact table: a model with other faulty teeth keeps them."""
+        c_damp = 2.0 * self.system.config.pair.mesh_damping_ratio * math.sqrt(self.system.J_e)
+        excR = self.exc @ self.R if self.n_osc else self.exc
+        excRc = self.exc_coast @ self.R if self.n_osc else self.exc_coast
+        backlash = self.backlash if self.contact == "nonlinear" else 0.0
+        return self.g, self.g_coast, backlash, c_damp, self.exc, excR, self.exc_coast, excRc
+
+    @cached_property
     def spectral_radius(self) -> float:
         """Largest |eigenvalue| of A(s) over the cycle [1/s] (sets the step size)."""
         s = np.linspace(0.0, self.system.geometry.base_pitch, 33)[:-1] + 1e-9
@@ -778,8 +795,10 @@ class LTVModel:
         return float(np.abs(np.linalg.eigvals(A)).max())
 
 
-# an LTVModel's cached properties: what ``with_slot_faults`` leaves to be derived again
-_DERIVED = tuple(name for name, v in vars(LTVModel).items() if isinstance(v, cached_property))
+# an LTVModel's cached properties: what ``with_slot_faults`` leaves to be derived again (but those
+# that do not depend on the contact table)
+_DERIVED = tuple(name for name, v in vars(LTVModel).items()
+                 if isinstance(v, cached_property) and name != "contact_args")  # fmt: skip
 
 
 def eq21_frequencies(*, k_m: float, m_e: float, m_p: float, m_g: float, K_px: float,

@@ -14,9 +14,10 @@ where their transitions agree (``FaultCycle``). Members are built once per famil
 as the trajectory reaches them, and kept on disk for the next run (``disk_cache``).
 
 A point takes its discretisation from a family when its drive accelerates (``acceleration`` not 0)
-and the point before it differs from it in speed alone (:func:`family_op`): the blocks of a ramp
-or of a profile's linear segment. A standing point, a step, a change of torque, oil temperature
-or acceleration, and the contact-state variants of the nonlinear contact keep exact builds.
+and the point before it, if any, differs from it in speed alone (:func:`family_op`): the blocks of
+a ramp or of a profile's linear segment, the first of a run that starts on one too. A standing
+point, a step, a change of torque, oil temperature or acceleration, and the contact-state variants
+of the nonlinear contact keep exact builds.
 """
 
 from __future__ import annotations
@@ -311,10 +312,15 @@ class FaultCycle:
         """``DiscreteCycle.sample``, in one compiled call: its cycles' node states side by side, as
         the columns of node "products" (P+1, n, cycles) applied to unit states."""
         picked = cyc[sel]  # (in time order)
-        cycles = picked[np.flatnonzero(np.diff(picked, prepend=-1))]
-        nodes = np.stack([self.nodes(Z0[c]) for c in cycles], axis=2)
         column = np.zeros(cyc.size, dtype=np.int64)
-        column[sel] = np.searchsorted(cycles, picked)
+        if picked[0] == picked[-1]:  # one cycle (a key recurs once a revolution: a block meets it once)
+            cycles = picked[:1]
+            nodes = self.nodes(Z0[cycles[0]])
+            nodes = nodes.reshape(*nodes.shape, 1)
+        else:
+            cycles = picked[np.flatnonzero(np.diff(picked, prepend=-1))]
+            nodes = np.stack([self.nodes(Z0[c]) for c in cycles], axis=2)
+            column[sel] = np.searchsorted(cycles, picked)
         args = self._shell._sample_args
         hit = np.full(2, -1, dtype=np.int64)
         sample_cycle_direct(sel, s, column, np.eye(cycles.size), 1.0, *args[:3], nodes, *self.deferred.arrays,
@@ -351,9 +357,9 @@ class SpeedFamilies:
     def disc(self, op: OperatingCondition, key: tuple, previous: OperatingCondition | None,
              model: LTVModel | None = None) -> DiscreteCycle | None:  # fmt: skip
         """The discretisation of ``op`` (every pair in drive contact, the faulty teeth of ``key`` in
-        mesh; ``model``: its model, if made already) from its family, if it follows ``previous`` on a
-        speed trajectory (see the module docstring) and its members can be built; else None (an
-        exact build is the way)."""
+        mesh; ``model``: its model, if made already) from its family, if it follows ``previous`` (None:
+        the run's first point) on a speed trajectory (see the module docstring) and its members can be
+        built; else None (an exact build is the way)."""
         made = self._disc(op, key, previous, model)
         if made is None:
             return None
@@ -371,10 +377,10 @@ class SpeedFamilies:
               model: LTVModel | None, *, build: bool = True) -> tuple[DiscreteCycle, _Products] | None:
         """(Without ``build``, None if a member would have to be built: a build thread makes the
         point instead, building them.)"""
-        if previous is None or op.acceleration == 0.0 or op.speed == previous.speed:
+        if op.acceleration == 0.0 or (previous is not None and op.speed == previous.speed):
             return None
         point = self._point(op)
-        if point.family != self._point(previous).family:
+        if previous is not None and point.family != self._point(previous).family:
             return None
         try:
             cell = self._cell(point.family, key, point.t_c, point.k, build=build)

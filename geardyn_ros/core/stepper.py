@@ -167,7 +167,9 @@ class Stepper:
             system, min_points=min_points, store=ArrayStore.default("speed_families"))
         self._before: OperatingCondition | None = None  # the point in force before the current one
         self._cache: dict[tuple, DiscreteCycle] = {}
-        self._cached_bytes = 0  # the arrays of the cache's discretisations (``DiscreteCycle.nbytes``)
+        self._sizes: dict[tuple, int] = {}  # the bytes counted for each entry (``DiscreteCycle.nbytes``)
+        self._cached_bytes = 0  # ... their sum
+        self._passing: list[tuple] = []  # the entries of speed families' points (see ``_store``)
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
         self._used: dict[Variant, int] = {}  # contact-state variants by the block that last used them
@@ -355,7 +357,7 @@ class Stepper:
                 switches = tuple(keys[i] for i in at)
             else:
                 keys = self._keys(op)
-            for key in keys:
+            for key in dict.fromkeys(keys):  # (one per distinct key: a block meets 5-25 cycles)
                 wanted[(op, key)] = wanted.get((op, key), False) or key in switches
         return wanted
 
@@ -634,18 +636,37 @@ class Stepper:
         go, down to three quarters of it (never the point in force: dropping it would rebuild it on
         the stepping path). A run-up meets a new point every block and never again: a cache by
         count (160 entries, 0.4-0.8 GB) grew the process by that much and faulted in new pages for
-        every build."""
+        every build. A speed family's point (``disc.deferred``) goes as soon as another point is in
+        force (``_leave``): a trajectory does not come back to it, and it is made again for a
+        fraction of a millisecond if one does; its arrays' memory then serves the next points."""
         entry = (op, key) if regime is None else (op, key, regime)
-        replaced = self._cache.get(entry)
+        size = disc.nbytes
+        self._cached_bytes += size - self._sizes.get(entry, 0)
         self._cache[entry] = disc
-        self._cached_bytes += disc.nbytes - (0 if replaced is None else replaced.nbytes)
+        self._sizes[entry] = size
+        if disc.deferred is not None:
+            self._passing.append(entry)
         if self._cached_bytes > CACHE_BYTES:
             cur = getattr(self, "_op", None)
             keep = {cur, self._interim_base.get(cur), self._pending, op}
             for k in [k for k in self._cache if k[0] not in keep]:
-                self._cached_bytes -= self._cache.pop(k).nbytes
+                self._evict(k)
                 if self._cached_bytes <= 0.75 * CACHE_BYTES:
                     break
+
+    def _evict(self, entry: tuple) -> None:
+        if self._cache.pop(entry, None) is not None:
+            self._cached_bytes -= self._sizes.pop(entry)
+
+    def _leave(self, op: OperatingCondition) -> None:
+        """The speed families' points of other points than ``op`` (now in force) leave the cache."""
+        keep = []
+        for entry in self._passing:
+            if entry[0] is op or entry[0] == op:
+                keep.append(entry)
+            else:
+                self._evict(entry)
+        self._passing = keep
 
     def _cycle_discs(self, cycles: np.ndarray) -> list[DiscreteCycle]:
         """The discretisation of each of the given (absolute) mesh cycles, from the cycle in progress
@@ -692,11 +713,15 @@ class Stepper:
         prev = getattr(self, "_op", None)
         if prev != op:  # the builds announced for the point left: fault keys it did not meet
             self._before = prev
-            for k in [k for k in self._futures if k[0] == prev]:
+            # (by identity: the points prefetch announces are the objects the engine then sets; an
+            # equal one's entries go at the next prefetch, which drops what it does not ask for)
+            for k in [k for k in self._futures if k[0] is prev]:
                 self._drop(k)
         if prev is not None and prev != op and prev.stiffness_torque is not None:
             for k in [k for k in self._cache if k[0] == prev]:  # an interim's entries go when it does
-                self._cached_bytes -= self._cache.pop(k).nbytes
+                self._evict(k)
+        if self._passing:
+            self._leave(op)
         disc = self._discretise(op, (), self._regime)
         self._op, self._disc, self._model = op, disc, disc.model
         self._nonlinear = disc.model.contact == "nonlinear"

@@ -13,8 +13,10 @@ Files: CSV with a header row, or YAML (a list of mappings, or ``{points: [...]}`
 
 from __future__ import annotations
 
+import bisect
 import csv
 import dataclasses
+import functools
 import io
 import math
 from pathlib import Path
@@ -188,16 +190,37 @@ class Profile:
     def block(self, base: OperatingCondition, t0: float, t1: float) -> OperatingCondition:
         """The operating point of a block spanning [t0, t1]: ``base`` with the profile's mean speed,
         torque (and oil temperature) and mean acceleration there."""
-        speed0, _ = self.at(t0)
-        speed1, _ = self.at(t1)
-        fields = {
-            "speed": self.mean(self.speed, t0, t1),
-            "torque": self.mean(self.torque, t0, t1),
-            "acceleration": (speed1 - speed0) / (t1 - t0),
-        }
-        if self.oil_temp_c is not None:
-            fields["oil_temp_c"] = self.mean(self.oil_temp_c, t0, t1)
-        return dataclasses.replace(base, **fields)
+        i = bisect.bisect_right(self._times, t0) - 1
+        if 0 <= i < len(self._times) - 1 and t1 <= self._times[i + 1]:
+            # within one linear segment (a block of a run-up, mostly): each mean is the mean of the
+            # values at the ends, the trapezoid of ``mean`` (a tenth of its cost: once a block)
+            ta, tb = self._times[i], self._times[i + 1]
+            f0, f1 = (t0 - ta) / (tb - ta), (t1 - ta) / (tb - ta)
+
+            def ends(v: list[float]) -> tuple[float, float]:
+                return v[i] + (v[i + 1] - v[i]) * f0, v[i] + (v[i + 1] - v[i]) * f1
+
+            (speed0, speed1), torque = ends(self._values[0]), ends(self._values[1])
+            fields = {"speed": 0.5 * (speed0 + speed1), "torque": 0.5 * (torque[0] + torque[1])}
+            if self.oil_temp_c is not None:
+                fields["oil_temp_c"] = 0.5 * sum(ends(self._values[2]))
+        else:
+            speed0, _ = self.at(t0)
+            speed1, _ = self.at(t1)
+            fields = {"speed": self.mean(self.speed, t0, t1), "torque": self.mean(self.torque, t0, t1)}
+            if self.oil_temp_c is not None:
+                fields["oil_temp_c"] = self.mean(self.oil_temp_c, t0, t1)
+        return dataclasses.replace(base, **fields, acceleration=(speed1 - speed0) / (t1 - t0))
+
+    @functools.cached_property
+    def _times(self) -> list[float]:
+        return self.time.tolist()
+
+    @functools.cached_property
+    def _values(self) -> tuple[list[float], ...]:
+        """(speed, torque[, oil temperature]) as lists (``block``'s)."""
+        columns = (self.speed, self.torque) + (() if self.oil_temp_c is None else (self.oil_temp_c,))
+        return tuple(c.tolist() for c in columns)
 
     def check(self, system: GearSystem, base: OperatingCondition) -> None:
         """ProfileError naming the point if the model cannot run it: a speed below its minimum,
