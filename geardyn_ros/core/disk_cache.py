@@ -39,7 +39,11 @@ DEFAULT_BYTES = 2 << 30
 _OFF = ("", "off", "none", "0", "false", "no")
 _MAGIC = int.from_bytes(b"geardyn1", "little")  # an entry's first 8 bytes
 _MAX_NDIM = 8  # an entry's arrays have at most this many dimensions
-_MAP = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)  # (Linux: pages mapped in one call, ~2x quicker)
+# an entry up to this size is read, a larger one mapped (a 32-byte spectral radius: 14 us read, 40
+# mapped); its pages are not populated at once: the build thread that forms a point's products from
+# its members' transitions takes their page faults, off the stepping thread (MAP_POPULATE: 230 us a
+# 1 MB member, there)
+_READ_BYTES = 1 << 16
 
 
 def cache_dir() -> Path | None:
@@ -130,12 +134,13 @@ class ArrayStore:
         return self._path(name).exists()
 
     def get(self, name: tuple, count: int) -> list[np.ndarray] | None:
-        """The ``count`` arrays stored as ``name`` (read-only views of the file, mapped: pages are
-        read as they are used), or None."""
+        """The ``count`` arrays stored as ``name`` (read-only: a small entry read, a larger one's
+        views of the file, mapped, its pages read as they are used), or None."""
         path = self._path(name)
         try:
-            with open(path, "rb") as f:  # (its pages mapped at once: a member's are all read)
-                arrays = _read(mmap.mmap(f.fileno(), 0, flags=_MAP, prot=mmap.PROT_READ), count)
+            with open(path, "rb") as f:
+                small = os.fstat(f.fileno()).st_size <= _READ_BYTES
+                arrays = _read(f.read() if small else mmap.mmap(f.fileno(), 0, prot=mmap.PROT_READ), count)
         except (FileNotFoundError, NotADirectoryError):
             return None
         except (OSError, ValueError):  # a damaged entry: gone, and built again
