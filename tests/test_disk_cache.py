@@ -3,11 +3,12 @@
 import dataclasses
 import math
 import os
+import time
 
 import numpy as np
 import pytest
 
-from geardyn_ros.core import OperatingCondition
+from geardyn_ros.core import OperatingCondition, disk_cache
 from geardyn_ros.core.disk_cache import ArrayStore, cache_dir, fingerprint
 
 
@@ -53,6 +54,21 @@ def test_the_store_keeps_within_its_bytes_the_least_recently_used_going_first(tm
     assert kept == [0, 3, 4, 5]  # over the bound: down to 90 % of it, 1 and 2 first
 
 
+def test_a_read_marks_an_entry_used_only_if_it_was_not_lately(tmp_path):
+    """A read sets the entry's time (the least recently used go first) if it was set more than
+    ``_TOUCH_SECONDS`` ago: not a system call at every read."""
+    store = ArrayStore(tmp_path, "x")
+    store.put(("a",), [np.ones(3)])
+    path = store._path(("a",))
+    recent = time.time() - 0.5 * disk_cache._TOUCH_SECONDS
+    os.utime(path, (recent, recent))
+    assert store.get(("a",), 1) is not None
+    assert path.stat().st_mtime == recent
+    os.utime(path, (1000.0, 1000.0))
+    assert store.get(("a",), 1) is not None
+    assert path.stat().st_mtime > recent
+
+
 def test_the_first_write_removes_other_fingerprints_and_an_unwritable_folder_is_reported_once(tmp_path):
     old = tmp_path / "x" / "0123456789abcdef0123"
     old.mkdir(parents=True)
@@ -79,17 +95,25 @@ def test_speed_family_members_from_the_store_give_the_points_of_built_ones_bit_f
     a = OperatingCondition.from_config(ii_b.config, speed=3000 * math.pi / 30, acceleration=100.0)
     points = [dataclasses.replace(a, speed=a.speed * (1 + 0.004 * i)) for i in range(1, 6)]
 
+    reads = []
+
     def discs():
-        families = SpeedFamilies(ii_b, store=ArrayStore(tmp_path, "speed_families"))
+        store = ArrayStore(tmp_path, "speed_families")
+        get = store.get
+        store.get = lambda name, count: reads.append(name[3]) or get(name, count)
+        families = SpeedFamilies(ii_b, store=store)
         out = [families.disc(p, (), q) for q, p in zip([a, *points], points, strict=False)]
         return families, out
 
     first, built = discs()
+    reads.clear()
     second, loaded = discs()
     assert first.built >= 4
     assert first.loaded == 0
     assert second.built == 0
     assert second.loaded == first.built
+    assert reads.count("radii") == 1  # (the family's spectral radii in one entry)
+    assert reads.count("member") == second.loaded
     for x, y in zip(built, loaded, strict=True):
         x.complete(), y.complete()
         for name in ("P", "C", "s_nodes", "kS", "musS", "musE", "balance"):

@@ -24,6 +24,7 @@ import mmap
 import os
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Sequence
 from functools import cache
@@ -44,6 +45,9 @@ _MAX_NDIM = 8  # an entry's arrays have at most this many dimensions
 # its members' transitions takes their page faults, off the stepping thread (MAP_POPULATE: 230 us a
 # 1 MB member, there)
 _READ_BYTES = 1 << 16
+# an entry read is marked as used (its time set: the least recently used go first) if it was last
+# marked this long ago [s]: not at every read, a system call a member of every run-up
+_TOUCH_SECONDS = 600.0
 
 
 def cache_dir() -> Path | None:
@@ -139,7 +143,8 @@ class ArrayStore:
         path = self._path(name)
         try:
             with open(path, "rb") as f:
-                small = os.fstat(f.fileno()).st_size <= _READ_BYTES
+                st = os.fstat(f.fileno())
+                small = st.st_size <= _READ_BYTES
                 arrays = _read(f.read() if small else mmap.mmap(f.fileno(), 0, prot=mmap.PROT_READ), count)
         except (FileNotFoundError, NotADirectoryError):
             return None
@@ -147,8 +152,9 @@ class ArrayStore:
             with contextlib.suppress(OSError):
                 path.unlink(missing_ok=True)
             return None
-        with contextlib.suppress(OSError):
-            os.utime(path)  # (least recently used go first)
+        if time.time() - st.st_mtime > _TOUCH_SECONDS:  # (least recently used go first)
+            with contextlib.suppress(OSError):
+                os.utime(path)
         return arrays
 
     def put(self, name: tuple, arrays: Sequence[np.ndarray]) -> None:

@@ -343,7 +343,7 @@ class SpeedFamilies:
         self._tags: dict[tuple, str] = {}  # (family, fault key) -> its part of the stored names
         self._members: OrderedDict[tuple, _Member] = OrderedDict()
         self._bytes = 0
-        self._radius: dict[tuple, float] = {}  # (family, fault key, k) -> rho(A) at the member's speed
+        self._radius: dict[tuple, dict[int, float]] = {}  # (family, fault key) -> k -> rho(A) there
         self._lock = threading.Lock()
         self._building: dict[tuple, threading.Lock] = {}
         self.built = 0  # members built so far
@@ -517,20 +517,22 @@ class SpeedFamilies:
 
     def _spectral_radius(self, family: OperatingCondition, key: tuple, k: int, *,
                          build: bool = True) -> float:  # fmt: skip
-        """(Without ``build``, _NOT_MADE if it is neither in memory nor stored.)"""
-        rho = self._radius.get((family, key, k))
+        """(Without ``build``, _NOT_MADE if it is neither in memory nor stored.) A family's and fault
+        key's radii are stored in one entry, (k, rho) pairs, read once: one read a run, not one a
+        grid point (each read's system calls let a build thread take the interpreter)."""
+        radii = self._radius.get((family, key))
+        if radii is None:
+            stored = None if self.store is None else self.store.get(self._name("radii", family, key), 1)
+            pairs = [] if stored is None or stored[0].ndim != 2 else stored[0].tolist()
+            radii = self._radius.setdefault((family, key), {int(kk): rho for kk, rho in pairs})
+        rho = radii.get(k)
         if rho is None:
-            name = self._name("radius", family, key, k)
-            stored = None if self.store is None else self.store.get(name, 1)
-            if stored is not None:
-                rho = float(stored[0])
-            elif not build:
+            if not build:
                 return _NOT_MADE
-            else:
-                rho = self._model(family, key, k).spectral_radius
-                if self.store is not None:
-                    self.store.put(name, [np.array(rho)])
-            self._radius[(family, key, k)] = rho
+            rho = radii[k] = self._model(family, key, k).spectral_radius
+            if self.store is not None:
+                table = np.array(sorted(radii.items()), dtype=float)
+                self.store.put(self._name("radii", family, key), [table])
         return rho
 
     def _name(self, kind: str, family: OperatingCondition, key: tuple, *rest) -> tuple:
@@ -556,18 +558,31 @@ class SpeedFamilies:
             with self._lock:
                 if name in self._members:
                     return self._members[name]
-            if self.store is None or not self.store.has(self._name("member", family, key, M, k)):
+            member = self._stored(family, key, M, k)
+            if member is None:
                 return _NOT_MADE
+            with self._lock:
+                if name not in self._members:
+                    self._add(name, member)
+                return self._members[name]
         return self._once(self._members, name, lambda: self._build(family, key, M, k),
                           lambda member: self._add(name, member))  # fmt: skip
 
+    def _stored(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
+        """The member from the store, or None if it is not there."""
+        stored = None if self.store is None else self.store.get(self._name("member", family, key, M, k),
+                                                                len(_FIELDS))  # fmt: skip
+        if stored is None:
+            return None
+        self.loaded += 1
+        return _Member.of_arrays(M, stored)
+
     def _build(self, family: OperatingCondition, key: tuple, M: int, k: int) -> _Member | None:
         """The member, from the store if it has it (else built, and stored)."""
+        member = self._stored(family, key, M, k)
+        if member is not None:
+            return member
         name = self._name("member", family, key, M, k)
-        stored = None if self.store is None else self.store.get(name, len(_FIELDS))
-        if stored is not None:
-            self.loaded += 1
-            return _Member.of_arrays(M, stored)
         parts = CycleParts.of(self._model(family, key, k), M)
         if not parts.hermite:
             return None
