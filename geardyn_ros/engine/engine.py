@@ -278,6 +278,7 @@ class Engine:
         self.changed: threading.Event = getattr(source, "changed", None) or threading.Event()
         self._ahead_passes = True  # blocks computed ahead in passes (until a pass meets a contact change)
         self._ahead_cost = 0.0  # [s] per block computed ahead, the last time
+        self._planned: dict[tuple[int, float], OperatingCondition] = {}  # (block, t) -> its point (``steps``)
 
     @property
     def time(self) -> float:
@@ -324,6 +325,7 @@ class Engine:
     def restore(self, state: tuple) -> None:
         """Back to a :meth:`state` taken while ``standing``."""
         self.index, self._samples, self.op, stepper, sensors, bearings = state
+        self._planned.clear()
         self.stepper.restore(stepper)
         self.sensors.restore(sensors)
         self.bearings.restore(bearings)
@@ -337,11 +339,14 @@ class Engine:
         wait for the builder to finish a new operating point's discretisations [s]."""
         return self.steps(1, n, wait=wait)[0]
 
-    def steps(self, count: int, n: int | None = None, *, wait: float = 0.0) -> list[RunBlock]:
+    def steps(self, count: int, n: int | None = None, *, wait: float = 0.0, plan: int = 0) -> list[RunBlock]:
         """The next ``count`` blocks of ``n`` samples (default the settings' block), the operating
         points asked of the source block by block first; consecutive blocks at one point are
         computed in one pass (physics, sensors), which costs less than block by block and gives
-        the same data to rounding. ``wait`` as in ``step``, for the first block."""
+        the same data to rounding. ``wait`` as in ``step``, for the first block. ``plan``: of a
+        source whose points are known ahead (``planned``: a profile, a schedule), the points of
+        that many blocks after these are asked too, and the build threads start on them now,
+        while these are stepped (the next call takes them as asked)."""
         n = self.settings.block_samples if n is None else n
         if self._reset is not None:
             initial, self._reset = self._reset, None
@@ -349,10 +354,17 @@ class Engine:
             self.bearings.reset()
         ops, op = [], self.op
         for i in range(count):
-            op = self.source.at(self.index + i, (self._samples + i * n) / self.settings.sample_rate, op)
+            op = self._point_at(self.index + i, (self._samples + i * n) / self.settings.sample_rate, op)
             ops.append(op)
+        later = []
+        if plan and count > 1 and getattr(self.source, "planned", False):
+            self._planned.clear()
+            for i in range(count, count + plan):
+                t = (self._samples + i * n) / self.settings.sample_rate
+                op = self._planned[(self.index + i, t)] = self.source.at(self.index + i, t, op)
+                later.append(op)
         if count > 1:
-            self.stepper.prefetch(ops, n / self.settings.sample_rate)
+            self.stepper.prefetch(ops + later, n / self.settings.sample_rate)
         c0, physics, waited = time.perf_counter(), [], 0.0
         i = 0
         while i < count:  # (the physics in one pass per run of blocks at one point, the sensors in one)
@@ -367,6 +379,12 @@ class Engine:
             waited += self.stepper.waited
             i += run
         return self._blocks(physics, self.sensors.sense(physics, self._samples), n, c0, waited)
+
+    def _point_at(self, block: int, t: float, current: OperatingCondition) -> OperatingCondition:
+        """The source's point of block ``block`` at run time ``t`` (planned by ``steps`` before, or
+        asked now)."""
+        op = self._planned.pop((block, t), None)
+        return self.source.at(block, t, current) if op is None else op
 
     def ahead(self, count: int) -> tuple[list[RunBlock], list[tuple]] | None:
         """While ``standing``: the next ``count`` whole blocks, the physics in one pass and the
@@ -448,10 +466,13 @@ class Engine:
         # an unpaced run computes its blocks BATCH_SECONDS at a time (the physics and sensors of
         # a block cost less in one pass with the next ones)
         batch = max(1, math.floor(BATCH_SECONDS / self.settings.block_seconds + 1e-9))
+        block_samples = self.settings.block_samples
         while not stop.is_set() and (samples is None or self._samples < samples):
             count, n = self._next_count(batch, samples)
+            # the next batch's points planned (not beyond the run: their builds would be waited for)
+            after = batch if samples is None else (samples - self._samples) // block_samples - count
             with deliver.reporting_divergence():
-                blocks = self.steps(count, n)
+                blocks = self.steps(count, n, plan=max(min(batch, after), 0))
             for rb in deliver.computed(blocks):
                 deliver.write(rb)
 

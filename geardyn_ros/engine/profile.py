@@ -257,6 +257,8 @@ class ProfileSource:
     """Blocks follow ``profile`` from the start of the run; ``base`` gives what the profile does
     not (friction, gear errors, faults, the model)."""
 
+    planned = True  # (``at`` depends on its arguments alone: the engine may ask it ahead)
+
     def __init__(self, profile: Profile, base: OperatingCondition, *, block_seconds: float) -> None:
         self.profile = profile
         self.base = base

@@ -20,7 +20,10 @@ class OperatingPointSource(Protocol):
     """Gives each block's operating point. A source may also say when its points stand still
     (``standing(current)``: every later block gets ``current`` until something changes) and
     signal a change (``changed``, a ``threading.Event`` it sets): a paced run then computes blocks
-    ahead of time while it stands, and recomputes them from the change on (``Pacer.lookahead``)."""
+    ahead of time while it stands, and recomputes them from the change on (``Pacer.lookahead``).
+    One whose ``at`` depends on its arguments alone (no set-points arriving) may say so
+    (``planned = True``): an unpaced run then asks it for the next batch's points early, so that
+    the build threads start on them sooner (``Engine.steps``)."""
 
     initial: OperatingCondition
 
@@ -58,6 +61,8 @@ class Ramp:
 class Schedule:
     """The initial operating point, changed by a ramp or by a recorded history
     (``[{"block": k, ...OperatingCondition fields}]``, as a bag's ``geardyn.operating_points``)."""
+
+    planned = True  # (``at`` depends on its arguments alone: the engine may ask it ahead)
 
     def __init__(self, initial: OperatingCondition, *, ramp: Ramp | None = None,
                  history: list[dict] | None = None) -> None:  # fmt: skip
