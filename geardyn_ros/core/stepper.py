@@ -170,6 +170,7 @@ class Stepper:
         self._sizes: dict[tuple, int] = {}  # the bytes counted for each entry (``DiscreteCycle.nbytes``)
         self._cached_bytes = 0  # ... their sum
         self._passing: list[tuple] = []  # the entries of speed families' points (see ``_store``)
+        self._fault_records: tuple = (None, ())  # ((faults' sizes, eccentricities), their records)
         self._period_keys: dict[tuple, list[tuple]] = {}
         self._sequence = 0
         self._used: dict[Variant, int] = {}  # contact-state variants by the block that last used them
@@ -754,11 +755,15 @@ class Stepper:
         """The record of samples k_a ... k_b-1 (``channels``): the model in force at the first."""
         m = next(model for k, model in reversed(self._models) if k <= k_a)
         cycle = int(channels["mesh_cycle"][0])
-        faults = (
-            m.faults
-            if not self._faults
-            else gear_faults(self.system.config.gear_errors, self._op, self._faults.sized(cycle))
-        )
+        if not self._faults:
+            faults = m.faults
+        else:  # (the same records block after block unless a fault grows or the eccentricities change)
+            sized = self._faults.sized(cycle)
+            key = (sized, self._op.pinion_eccentricity_m, self._op.gear_eccentricity_m)
+            if self._fault_records[0] != key:
+                records = gear_faults(self.system.config.gear_errors, self._op, sized)
+                self._fault_records = (key, tuple(records))
+            faults = self._fault_records[1]
         pinion, gear = self.system.slot_teeth(cycle)
         slots = len(pinion)
         on = tuple(bool(channels[f"pair{i}_normal_load"][0] > 0) for i in range(slots))
