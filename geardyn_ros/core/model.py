@@ -461,6 +461,7 @@ class LTVModel:
         from the table (the cached properties) is derived again when asked."""
         if slot_faults == self.slot_faults:
             return self
+        self.contact_args  # noqa: B018 - (formed once, for every copy: it does not depend on the table)
         out = copy.copy(self)
         for name in _DERIVED:
             out.__dict__.pop(name, None)
