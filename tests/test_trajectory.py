@@ -445,6 +445,27 @@ def test_build_threads_give_the_same_run_bit_for_bit(ii_b, case, monkeypatch):
     assert all(k[0] == st2.op for k in st2._futures)
 
 
+def test_a_planned_sources_next_points_are_asked_ahead_once_each_in_order(ii_b, monkeypatch):
+    """A profile's points are asked a batch ahead (``planned``) so the build threads start on them
+    sooner: each block's point is asked once, in block order, never beyond the run, and the run is
+    the one asked block by block to the last bit."""
+    asked = []
+    at = ProfileSource.at
+    monkeypatch.setattr(ProfileSource, "at", lambda self, block, t, cur: asked.append(block) or at(self, block, t, cur))
+    seen = []  # how many blocks' points were asked when each batch's builds were announced
+    prefetch = Stepper.prefetch
+    monkeypatch.setattr(Stepper, "prefetch", lambda self, ops, dt: seen.append(len(asked)) or prefetch(self, ops, dt))
+    profile, faults = Profile.ramp(rpm(2000), rpm(2600), 0.25, 56.49), (CRACK,)
+    planned, _ = _run_with_threads(ii_b, profile, 0.25, 1, faults)
+    assert asked == list(range(25))
+    assert seen == [20, 25, 25]  # (10 blocks a batch, the next batch's asked with it; not beyond the run)
+    monkeypatch.setattr(ProfileSource, "planned", False)
+    in_turn, _ = _run_with_threads(ii_b, profile, 0.25, 1, faults)
+    for name, v in in_turn.channels.items():
+        assert np.array_equal(v, planned.channels[name], equal_nan=True), name
+    assert in_turn.record == planned.record
+
+
 def test_prefetch_drops_what_is_no_longer_ahead(ii_b):
     st = Stepper(ii_b, OperatingCondition.from_config(ii_b.config), build_threads=1)
     a = dataclasses.replace(st.op, speed=1.1 * st.op.speed)
