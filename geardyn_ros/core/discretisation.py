@@ -371,7 +371,7 @@ class DiscreteCycle:
         ``tol`` [N] or (-1, -1))."""
         m = self.model
         a, b = m.system.split
-        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
+        g, gc, backlash, c_damp, exc, excR, excc, excRc = m.contact_args
         out = np.empty((j.size, self._columns))
         hit = np.full(2, -1, dtype=np.int64)
         nonlinear = m.contact == "nonlinear"
@@ -408,7 +408,7 @@ class DiscreteCycle:
         """The arguments of ``sample_cycle`` this discretisation fixes."""
         m = self.model
         a, b = m.system.split
-        g, gc, backlash, c_damp, exc, excR, excc, excRc = self._contact_args
+        g, gc, backlash, c_damp, exc, excR, excc, excRc = m.contact_args
         return (self.s_nodes, self._cell_first, self.uniform_step / self.s_nodes[-1], self.C,
                 *m.table.segment_ste, m.table.s_exit, g, self.kS, self.kE, self.musS, self.musE, m.drive_on,
                 m.contact == "nonlinear", c_damp, m.K_bear, m.C_bear, a, b, exc, excR, gc, backlash, self.kcS,
@@ -417,11 +417,6 @@ class DiscreteCycle:
     @cached_property
     def _columns(self) -> int:
         return len(channel_names(self.kS.shape[1]))
-
-    @property
-    def _contact_args(self) -> tuple:
-        """The model's coupling and excitation arguments of the contact kernels."""
-        return self.model.contact_args
 
     def cycle_margins(self, Z0: np.ndarray, s: np.ndarray, pair: int) -> np.ndarray:
         """The contact margin [N] of one pair at roll distances s of the cycle that starts in the
@@ -463,7 +458,7 @@ class DiscreteCycle:
     @cached_property
     def _margin_args(self) -> tuple:
         """The ``pair_margin`` arguments between the states and the pair."""
-        g, gc, b, c_damp, exc, excR, excc, excRc = self._contact_args
+        g, gc, b, c_damp, exc, excR, excc, excRc = self.model.contact_args
         return g, gc, b, self.kS, self.kE, self.kcS, self.kcE, c_damp, exc, excR, excc, excRc
 
     def margins(self, j: np.ndarray, theta: np.ndarray, z: np.ndarray, pair: int) -> np.ndarray:

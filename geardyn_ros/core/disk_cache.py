@@ -133,10 +133,6 @@ class ArrayStore:
     def _path(self, name: tuple) -> Path:
         return self.dir / (hashlib.sha256(repr(name).encode()).hexdigest()[:32] + ".f64")
 
-    def has(self, name: tuple) -> bool:
-        """Whether an entry ``name`` is stored (``get`` may still find it damaged)."""
-        return self._path(name).exists()
-
     def get(self, name: tuple, count: int) -> list[np.ndarray] | None:
         """The ``count`` arrays stored as ``name`` (read-only: a small entry read, a larger one's
         views of the file, mapped, its pages read as they are used), or None."""

@@ -233,7 +233,7 @@ def _row_constants(model: LTVModel) -> tuple[tuple, tuple]:
     sysm, geo, b = model.system, model.system.geometry, model.system.bodies
     consts = np.array([geo.L_XA, geo.L_XY, b.J_g * geo.r_bp, b.J_p * geo.r_bg, sysm.D,
                        2.0 * sysm.config.pair.mesh_damping_ratio, sysm.J_e, EPS])  # fmt: skip
-    excR = model.exc @ model.R if model.n_osc else model.exc
+    excR = model.contact_args[5]  # (exc R)
     return ((model.drive_on, model.g, model.K_bear, model.C_bear, model.exc, excR),
             (model.table.offsets, consts, model.mass, model.forcing))  # fmt: skip
 
